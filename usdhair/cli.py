@@ -1,0 +1,191 @@
+"""Command line: ``usdhair process SHOT`` and ``usdhair inspect SHOT``.
+
+Exit codes: 0 ok, 1 processing failed, 2 bad input or usage. User errors print one line on
+stderr and no traceback (``-v`` adds the details).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+from . import __version__
+from .errors import UsdhairError
+
+log = logging.getLogger("usdhair")
+
+
+class _Progress:
+    """One updating line on stderr while the stages run (only on a terminal)."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.t0 = time.perf_counter()
+
+    def __call__(self, stage: str, index: int, total: int) -> None:
+        if self.enabled:
+            sys.stderr.write(f"\r\033[K[{index + 1}/{total}] {stage} ({time.perf_counter() - self.t0:.1f} s)")
+            sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\r\033[K")
+            sys.stderr.flush()
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="usdhair",
+        description="Hair guide curves from a sculpted hair mesh in a USD stage (Pellegrin et al., CGI 2021).")
+    parser.add_argument("--version", action="version", version=f"usdhair {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    def common(p: argparse.ArgumentParser) -> None:
+        p.add_argument("shot", help="input USD file (.usd, .usda, .usdc); never modified")
+        p.add_argument("--hair", metavar="PATH", help="prim path of the hair mesh (overrides discovery)")
+        p.add_argument("--head", metavar="PATH", help="prim path of the head mesh (overrides discovery)")
+        p.add_argument("--frame", type=float, metavar="F", help="time code to read (default: the default time)")
+        p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+        p.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-vv for debug)")
+        p.add_argument("-q", "--quiet", action="store_true", help="only errors")
+
+    proc = sub.add_parser("process", help="extract guides and write the guides layer")
+    common(proc)
+    proc.add_argument("-o", "--output", metavar="OUT", help="layer to write (default: <shot>.hair.usda beside it)")
+    proc.add_argument("--config", metavar="FILE.toml", help="parameters as [stage] tables")
+    proc.add_argument("--set", dest="sets", action="append", default=[], metavar="STAGE.KEY=VALUE",
+                      help="override one parameter, e.g. --set curvature.threshold=0.002 (repeatable)")
+    proc.add_argument("--guides-path", metavar="PATH", help="prim path of the guides (default: sibling Guides)")
+    proc.add_argument("--overlay-only", action="store_true",
+                      help="write only the new opinions, without sublayering the input")
+    insp = sub.add_parser("inspect", help="show what usdhair finds in a shot and what it would do")
+    common(insp)
+    return parser
+
+
+def _setup_logging(verbose: int, quiet: bool) -> None:
+    level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else logging.INFO if verbose else logging.WARNING)
+    root = logging.getLogger("usdhair")
+    root.setLevel(level)
+    if not any(getattr(h, "_usdhair", False) for h in root.handlers):
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("usdhair: %(levelname)s: %(message)s"))
+        handler._usdhair = True  # type: ignore[attr-defined]
+        root.addHandler(handler)
+    for h in root.handlers:
+        if getattr(h, "_usdhair", False):
+            h.setLevel(level)
+            h.stream = sys.stderr
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; return the exit code."""
+    parser = _parser()
+    try:
+        args = parser.parse_args(list(argv) if argv is not None else None)
+    except SystemExit as exc:  # argparse exits 2 on usage errors, 0 on --help/--version
+        return int(exc.code or 0)
+    if args.command is None:
+        parser.print_usage(sys.stderr)
+        sys.stderr.write("usdhair: error: choose a command: process or inspect\n")
+        return 2
+    _setup_logging(args.verbose, args.quiet)
+    try:
+        if args.command == "process":
+            return _process(args)
+        return _inspect(args)
+    except UsdhairError as exc:
+        log.debug("details", exc_info=True)
+        sys.stderr.write(f"usdhair: error: {exc}\n")
+        return exc.exit_code
+    except KeyboardInterrupt:
+        sys.stderr.write("usdhair: interrupted\n")
+        return 1
+    except Exception as exc:  # a bug: say so in one line, details with -v
+        log.debug("internal error", exc_info=True)
+        sys.stderr.write(f"usdhair: internal error: {type(exc).__name__}: {exc} (run with -v for details)\n")
+        return 1
+
+
+def _process(args: argparse.Namespace) -> int:
+    from .params import PipelineParams, parse_set_options
+    from .pipeline import process
+
+    params = PipelineParams.from_toml(args.config) if args.config else PipelineParams()
+    sets = parse_set_options(args.sets)
+    progress = _Progress(sys.stderr.isatty() and not args.quiet and not args.json)
+    t0 = time.perf_counter()
+    try:
+        res = process(args.shot, output=args.output, params=params, sets=sets, hair=args.hair, head=args.head,
+                      frame=args.frame, guides_path=args.guides_path, overlay_only=args.overlay_only,
+                      progress=progress)
+    finally:
+        progress.done()
+    elapsed = time.perf_counter() - t0
+    n = len(res.result.curves)
+    if args.json:
+        _print_json({"output": str(res.output), "vdb": str(res.vdb) if res.vdb else None,
+                     "guides_path": res.guides_path, "guides": n, "summary": res.result.summary,
+                     "timings_s": {k: round(v, 4) for k, v in res.result.timings.items()},
+                     "seconds": round(elapsed, 3)})
+    elif not args.quiet:
+        print(f"wrote {res.output} ({n} guides at {res.guides_path}) in {elapsed:.2f} s")
+    return 0
+
+
+def _inspect(args: argparse.Namespace) -> int:
+    from .usd.reader import read_shot
+    from .usd.writer import default_output, guides_prim_path
+
+    shot = read_shot(args.shot, hair=args.hair, head=args.head, frame=args.frame)
+    info = shot.summary()
+    out = default_output(shot.path)
+    info["would_write"] = {"layer": str(out), "vdb": str(out.with_suffix(".vdb")),
+                           "guides_path": str(guides_prim_path(shot, None)),
+                           "flow": shot.flow or "falling",
+                           "partingInfluence_mm": shot.parting_influence or 110.0,
+                           "roots": "parting, then gravity" if shot.parting is not None else "gravity (no parting)"}
+    if args.json:
+        _print_json(info)
+        return 0
+    print(_format_inspect(info))
+    return 0
+
+
+def _format_inspect(info: dict[str, Any]) -> str:
+    def mesh(name: str, m: dict) -> str:
+        sx, sy, sz = m["size_mm"]
+        return (f"{name:8} {m['path']}: {m['points']} points, {m['faces']} faces ({m['triangles']} triangles), "
+                f"{sx:.1f} x {sy:.1f} x {sz:.1f} mm")
+    lines = [f"stage    {info['stage']}",
+             f"units    metersPerUnit {info['metersPerUnit']:g} ({info['metersPerUnit'] * 1000:g} mm per unit), "
+             f"upAxis {info['upAxis']}, time {info['time']}",
+             mesh("hair", info["hair"]), mesh("head", info["head"]),
+             f"scalp    {info['scalp']['faces']} faces, {info['scalp']['area_mm2'] / 100:.1f} cm² ({info['scalp']['source']})"]
+    part = info["parting"]
+    lines.append(f"parting  {part['vertices']} vertices ({part['source']})" if part else "parting  none")
+    w = info["would_write"]
+    lines.append(f"would    write {w['layer']} with guides at {w['guides_path']}; roots from {w['roots']}; "
+                 f"flow {w['flow']}, parting influence {w['partingInfluence_mm']:g} mm")
+    for warn in info["warnings"]:
+        lines.append(f"warning  {warn}")
+    return "\n".join(lines)
+
+
+def _print_json(data: Any) -> None:
+    json.dump(data, sys.stdout, indent=2, sort_keys=True, default=str)
+    sys.stdout.write("\n")
+
+
+def entry() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    entry()

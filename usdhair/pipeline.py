@@ -1,0 +1,209 @@
+"""The pipeline: read a shot, run the stages in the paper's order, write the layer.
+
+Each stage is timed and reported through ``logging`` and an optional progress callback;
+counts per stage form the run's summary (``usdhair process --json``). A run that ends with no
+guide raises :class:`ProcessingError` saying which stage removed everything and what to try.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping
+
+import numpy as np
+
+from .errors import ProcessingError
+from .params import PipelineParams
+from .stages.connection import connect_guides
+from .stages.curvature import kept_triangles, vertex_curvature
+from .stages.direction import orient_guides
+from .stages.groups import strand_groups
+from .stages.guides import generate_guides
+from .stages.plausibility import plausible_guides
+
+log = logging.getLogger(__name__)
+
+#: progress(stage_name, index, total) is called before each stage.
+Progress = Callable[[str, int, int], None]
+
+STAGES = ("curvature", "groups", "guides", "plausibility", "direction", "connection")
+
+
+@dataclass
+class GuideResult:
+    """Guides extracted from a sculpt.
+
+    Attributes
+    ----------
+    curves : (K_i, 3) polylines in mm, world space, root first, ``segment_length`` apart.
+    primvars : per-guide arrays (``guideId``, ``strategy``, ``connected``, ``byParting``).
+    summary : counts per stage (deterministic).
+    timings : seconds per stage.
+    params : the parameters used (after per-sculpt attributes).
+    """
+
+    curves: list[np.ndarray]
+    primvars: dict[str, np.ndarray]
+    summary: dict[str, Any]
+    timings: dict[str, float] = field(default_factory=dict)
+    params: PipelineParams = field(default_factory=PipelineParams)
+
+
+class _Timer:
+    def __init__(self, progress: Progress | None, total: int) -> None:
+        self.timings: dict[str, float] = {}
+        self.progress = progress
+        self.total = total
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        if self.progress is not None:
+            self.progress(name, len(self.timings), self.total)
+        t0 = time.perf_counter()
+        yield
+        self.timings[name] = time.perf_counter() - t0
+        log.info("%-13s %7.3f s", name, self.timings[name])
+
+
+def sculpt_params(params: PipelineParams, *, flow: str | None, parting_influence: float | None,
+                  explicit: Mapping[str, Any] = ()) -> PipelineParams:
+    """Apply the hair prim's per-sculpt attributes unless ``--set`` gave the same keys."""
+    changes: dict[str, Any] = {}
+    if flow is not None and "direction.flow" not in explicit:
+        changes["direction.flow"] = flow
+    if parting_influence is not None and "direction.parting_influence" not in explicit:
+        changes["direction.parting_influence"] = parting_influence
+    return params.replace(changes) if changes else params
+
+
+def extract_guides(points: np.ndarray, triangles: np.ndarray, *, gravity: np.ndarray,
+                   parting_points: np.ndarray | None = None, params: PipelineParams | None = None,
+                   progress: Progress | None = None) -> GuideResult:
+    """Run §3.1–3.5 on a hair mesh.
+
+    Parameters
+    ----------
+    points : (N, 3) mm, world space.
+    triangles : (M, 3).
+    gravity : (3,) unit vector.
+    parting_points : (P, 3) mm points of the painted parting, or None.
+    params : pipeline parameters (defaults: the paper's).
+    """
+    p = params or PipelineParams()
+    timer = _Timer(progress, len(STAGES))
+    summary: dict[str, Any] = {"hair_triangles": int(len(triangles))}
+    with timer.stage("curvature"):
+        curv = vertex_curvature(points, triangles)
+        kept = kept_triangles(curv.measure(p.curvature.measure), triangles, threshold=p.curvature.threshold)
+    summary["curvature"] = {"kept_triangles": int(kept.sum()), "kept_share": round(float(kept.mean()), 6)}
+    with timer.stage("groups"):
+        groups = strand_groups(points, triangles, kept, min_obb_diagonal=p.groups.min_obb_diagonal,
+                               max_boundary_distance=p.groups.max_boundary_distance)
+    summary["groups"] = {"found": groups.before, "after_size_filter": groups.after_size,
+                         "after_width_filter": groups.count}
+    with timer.stage("guides"):
+        raw = generate_guides(points, triangles, groups, strategy=p.guides.strategy,
+                              order=p.guides.spline_order, smoothing=p.guides.smoothing)
+        dense = [g.spline.evaluate(np.linspace(0, 1, max(16, int(g.spline.length_estimate() * 2)))) for g in raw]
+    summary["guides"] = {"strategy": p.guides.strategy, "count": len(raw)}
+    with timer.stage("plausibility"):
+        pieces, source, splits = plausible_guides(
+            dense, gravity, segment_length=p.plausibility.segment_length,
+            min_extrema_distance=p.plausibility.min_extrema_distance,
+            min_guide_length=p.plausibility.min_guide_length)
+    summary["plausibility"] = {"splits": splits, "pieces": len(pieces)}
+    with timer.stage("direction"):
+        oriented, by_parting = orient_guides(
+            pieces, gravity, parting_points=parting_points, flow=p.direction.flow,
+            parting_influence=p.direction.parting_influence)
+    summary["direction"] = {"rooted_by_parting": int(by_parting.sum()),
+                            "rooted_by_gravity": int((~by_parting).sum()), "flow": p.direction.flow}
+    with timer.stage("connection"):
+        conn = connect_guides(oriented, max_end_distance=p.connection.max_end_distance,
+                              end_points=p.connection.end_points, max_rms=p.connection.max_rms,
+                              segment_length=p.plausibility.segment_length, order=p.guides.spline_order,
+                              smoothing=p.guides.smoothing)
+    summary["connection"] = {"candidates": conn.candidates, "connections": conn.links}
+    curves = conn.guides
+    summary["guides_out"] = len(curves)
+    if not curves:
+        raise ProcessingError(_why_empty(summary, p))
+    strategy_of = np.array([raw[source[m[0]]].strategy for m in conn.members])
+    primvars = {
+        "guideId": np.arange(len(curves), dtype=np.int64),
+        "strategy": strategy_of,
+        "connected": conn.connected.astype(np.int64),
+        "byParting": np.array([bool(by_parting[m[0]]) for m in conn.members], dtype=np.int64),
+    }
+    return GuideResult(curves, primvars, summary, timer.timings, p)
+
+
+def _why_empty(summary: Mapping[str, Any], p: PipelineParams) -> str:
+    c, g = summary["curvature"], summary["groups"]
+    if c["kept_triangles"] == 0 or c["kept_share"] < 0.01:
+        return (f"no guides: curvature kept {100 * c['kept_share']:.2f}% of the triangles; is the sculpt too "
+                f"smooth or too coarse? try --set curvature.threshold={p.curvature.threshold * 3:g} or "
+                f"--set curvature.measure=mean")
+    if g["found"] == 0 or g["after_size_filter"] == 0:
+        return (f"no guides: none of the {g['found']} groups of kept triangles is {p.groups.min_obb_diagonal:g} mm "
+                f"long; try a smaller --set groups.min_obb_diagonal")
+    if g["after_width_filter"] == 0:
+        return (f"no guides: all {g['after_size_filter']} groups are wider than {p.groups.max_boundary_distance:g} mm "
+                f"(the grooves merge into sheets); try --set curvature.threshold={p.curvature.threshold / 3:g}, "
+                f"--set curvature.measure=mean or a larger groups.max_boundary_distance")
+    return (f"no guides: {summary['guides']['count']} guide(s) were made but none is longer than "
+            f"{p.plausibility.min_guide_length:g} mm after splitting; try a smaller plausibility.min_guide_length")
+
+
+@dataclass
+class ProcessResult:
+    """What :func:`process` did: the output paths and the extraction result."""
+
+    output: Path
+    vdb: Path | None
+    guides_path: str
+    result: GuideResult
+    shot_summary: dict[str, Any]
+
+
+def process(shot_path: str | Path, *, output: str | Path | None = None, params: PipelineParams | None = None,
+            sets: Mapping[str, Any] | None = None, hair: str | None = None, head: str | None = None,
+            frame: float | None = None, guides_path: str | None = None, overlay_only: bool = False,
+            progress: Progress | None = None) -> ProcessResult:
+    """Read a shot, extract guides, write the guides layer.
+
+    Parameters
+    ----------
+    shot_path : the input USD file (never modified).
+    output : the layer to write (default ``<shot>.hair.usda`` beside the input).
+    params : base parameters (default: the paper's); ``sets`` (``{"stage.key": value}``) are
+        applied on top and win over the hair prim's per-sculpt attributes.
+    hair, head, frame, guides_path, overlay_only : as the CLI flags.
+    """
+    from .usd.reader import read_shot
+    from .usd.writer import Guides, check_output_path, default_output, write_output
+
+    base = params or PipelineParams()
+    explicit = dict(sets or {})
+    if explicit:
+        base = base.replace(explicit)
+    t0 = time.perf_counter()
+    shot = read_shot(shot_path, hair=hair, head=head, frame=frame)
+    out = check_output_path(output or default_output(shot.path), shot.path)
+    read_time = time.perf_counter() - t0
+    p = sculpt_params(base, flow=shot.flow, parting_influence=shot.parting_influence, explicit=explicit)
+    parting_pts = shot.hair.points[shot.parting] if shot.parting is not None else None
+    result = extract_guides(shot.hair.points, shot.hair.triangles, gravity=shot.gravity,
+                            parting_points=parting_pts, params=p, progress=progress)
+    result.timings = {"read": read_time, **result.timings}
+    t1 = time.perf_counter()
+    written = write_output(shot, Guides(result.curves, result.primvars), output=out, grids=None,
+                           params=p.to_dict(), guides_path=guides_path, overlay_only=overlay_only,
+                           summary=result.summary)
+    result.timings["write"] = time.perf_counter() - t1
+    return ProcessResult(written.layer, written.vdb, written.guides_path, result, shot.summary())
+

@@ -1,0 +1,105 @@
+"""§3.1 Curvature analysis: per-vertex curvature from the Weingarten map, and the triangles
+whose vertices all curve less than a threshold (the strand grooves).
+
+The shape operator is estimated per face from the change of the vertex normals along its
+edges (Rusinkiewicz, "Estimating curvatures and their derivatives on triangle meshes", 2004),
+carried to the vertices as an area-weighted average of ambient 3×3 tensors and projected on
+each vertex's tangent plane. Gaussian curvature is the determinant of that 2×2 map; it is not
+the angle defect, which is an integrated quantity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..mesh import vertex_normals
+
+
+@dataclass(frozen=True, eq=False)
+class Curvature:
+    """Per-vertex curvatures of a mesh (outward normals: convex is positive).
+
+    Attributes
+    ----------
+    gaussian : (N,) mm⁻².
+    mean : (N,) mm⁻¹.
+    k_min, k_max : (N,) principal curvatures, mm⁻¹.
+    """
+
+    gaussian: np.ndarray
+    mean: np.ndarray
+    k_min: np.ndarray
+    k_max: np.ndarray
+
+    def measure(self, name: str) -> np.ndarray:
+        return {"gaussian": self.gaussian, "mean": self.mean, "min_principal": self.k_min}[name]
+
+
+def vertex_curvature(points: np.ndarray, triangles: np.ndarray, *, normals: np.ndarray | None = None) -> Curvature:
+    """Curvatures at every vertex.
+
+    Parameters
+    ----------
+    points : (N, 3) mm.
+    triangles : (M, 3) counter-clockwise seen from outside.
+    normals : (N, 3) unit vertex normals; area-weighted face normals by default.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    tris = np.asarray(triangles, dtype=np.int64)
+    nrm = vertex_normals(pts, tris) if normals is None else np.asarray(normals, dtype=np.float64)
+    p = pts[tris]                       # (M, 3, 3)
+    n = nrm[tris]
+    e = np.stack([p[:, 2] - p[:, 1], p[:, 0] - p[:, 2], p[:, 1] - p[:, 0]], axis=1)   # (M, 3 edges, 3)
+    dn = np.stack([n[:, 2] - n[:, 1], n[:, 0] - n[:, 2], n[:, 1] - n[:, 0]], axis=1)
+    fn = np.cross(e[:, 2], -e[:, 1])
+    area2 = np.linalg.norm(fn, axis=1)
+    ok = area2 > 1e-12
+    fn = np.divide(fn, area2[:, None], out=np.zeros_like(fn), where=ok[:, None])
+    u = e[:, 2] / np.maximum(np.linalg.norm(e[:, 2], axis=1, keepdims=True), 1e-12)
+    v = np.cross(fn, u)
+    eu, ev = np.einsum("mkj,mj->mk", e, u), np.einsum("mkj,mj->mk", e, v)
+    nu, nv = np.einsum("mkj,mj->mk", dn, u), np.einsum("mkj,mj->mk", dn, v)
+    # Least squares for II = [[a, b], [b, c]] with II (eu, ev) = (nu, nv) over the 3 edges.
+    A = np.zeros((len(tris), 6, 3))
+    A[:, 0::2, 0] = eu
+    A[:, 0::2, 1] = ev
+    A[:, 1::2, 1] = eu
+    A[:, 1::2, 2] = ev
+    rhs = np.zeros((len(tris), 6))
+    rhs[:, 0::2] = nu
+    rhs[:, 1::2] = nv
+    AtA = np.einsum("mki,mkj->mij", A, A)
+    Atb = np.einsum("mki,mk->mi", A, rhs)
+    AtA[~ok] = np.eye(3)
+    Atb[~ok] = 0.0
+    a, b, c = np.linalg.solve(AtA, Atb[..., None])[..., 0].T
+    # Ambient tensor of each face: S = a uu^T + b (uv^T + vu^T) + c vv^T.
+    S = (a[:, None, None] * np.einsum("mi,mj->mij", u, u)
+         + b[:, None, None] * (np.einsum("mi,mj->mij", u, v) + np.einsum("mi,mj->mij", v, u))
+         + c[:, None, None] * np.einsum("mi,mj->mij", v, v))
+    w = 0.5 * area2 * ok
+    acc = np.zeros((len(pts), 3, 3))
+    wsum = np.zeros(len(pts))
+    for k in range(3):
+        np.add.at(acc, tris[:, k], S * w[:, None, None])
+        np.add.at(wsum, tris[:, k], w)
+    acc /= np.maximum(wsum, 1e-30)[:, None, None]
+    # Tangent frame at each vertex, and the 2x2 map in it.
+    ref = np.where(np.abs(nrm[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    t1 = np.cross(nrm, ref)
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-30)
+    t2 = np.cross(nrm, t1)
+    m11 = np.einsum("ni,nij,nj->n", t1, acc, t1)
+    m12 = 0.5 * (np.einsum("ni,nij,nj->n", t1, acc, t2) + np.einsum("ni,nij,nj->n", t2, acc, t1))
+    m22 = np.einsum("ni,nij,nj->n", t2, acc, t2)
+    K = m11 * m22 - m12 * m12
+    H = 0.5 * (m11 + m22)
+    disc = np.sqrt(np.maximum(H * H - K, 0.0))
+    return Curvature(gaussian=K, mean=H, k_min=H - disc, k_max=H + disc)
+
+
+def kept_triangles(values: np.ndarray, triangles: np.ndarray, *, threshold: float) -> np.ndarray:
+    """(M,) bool: triangles whose three vertices have ``values`` below ``threshold``."""
+    return np.all(np.asarray(values)[np.asarray(triangles)] < threshold, axis=1)

@@ -1,0 +1,111 @@
+"""§3.2 Guide generation from strand groups.
+
+Strategies share one signature, ``strategy(points, triangles, groups, **params) -> list of
+GuideCurve``, and are looked up by name in :data:`STRATEGIES`, so a second strategy (the
+skeleton by mesh contraction) plugs in beside shortest paths.
+
+Shortest-path strategy: per group, the group vertex nearest each corner of the group's
+oriented bounding box (≤ 8 vertices); the shortest paths along the mesh edges between them;
+the longest of those paths joins the group's extremities; an order-6 B-spline is fitted to the
+path's vertices (smoothing, not interpolation: the path zig-zags along triangle edges).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from scipy.sparse import csgraph
+
+from ..curves import Spline, fit_spline
+from .groups import Groups, edge_graph, obb, obb_corners
+
+
+@dataclass(frozen=True, eq=False)
+class GuideCurve:
+    """A guide before resampling.
+
+    Attributes
+    ----------
+    spline : the fitted curve (mm).
+    path : (K, 3) the vertices it was fitted to (mm).
+    group : index of the strand group it came from.
+    strategy : name of the strategy that made it.
+    """
+
+    spline: Spline
+    path: np.ndarray
+    group: int
+    strategy: str
+
+
+def shortest_path_guides(points: np.ndarray, triangles: np.ndarray, groups: Groups, *,
+                         order: int = 6, smoothing: float = 0.5) -> list[GuideCurve]:
+    """One guide per group along the longest of the shortest paths between OBB-corner vertices.
+
+    Parameters
+    ----------
+    points : (N, 3) mm.
+    triangles : (M, 3).
+    groups : strand groups (:func:`usdhair.stages.groups.strand_groups`).
+    order : B-spline order (paper: 6).
+    smoothing : RMS distance (mm) allowed between the path vertices and the spline.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    tris = np.asarray(triangles, dtype=np.int64)
+    out: list[GuideCurve] = []
+    if groups.count == 0:
+        return out
+    order_idx = np.argsort(groups.labels, kind="stable")
+    order_idx = order_idx[groups.labels[order_idx] >= 0]
+    splits = np.flatnonzero(np.diff(groups.labels[order_idx])) + 1
+    for chunk in np.split(order_idx, splits):
+        g = int(groups.labels[chunk[0]])
+        gtris = tris[chunk]
+        verts = np.unique(gtris.ravel())
+        local = np.searchsorted(verts, gtris)
+        gp = pts[verts]
+        graph = edge_graph(gp, local)
+        corners = obb_corners(*obb(gp))
+        d2 = ((corners[:, None, :] - gp[None, :, :]) ** 2).sum(axis=2)
+        cand = np.unique(np.argmin(d2, axis=1))
+        if len(cand) < 2:
+            continue
+        dist, pred = csgraph.dijkstra(graph, directed=False, indices=cand, return_predecessors=True)
+        sub = dist[:, cand]
+        sub[~np.isfinite(sub)] = -1.0
+        a, b = np.unravel_index(int(np.argmax(sub)), sub.shape)
+        if sub[a, b] <= 0:
+            continue
+        path = _walk(pred[a], int(cand[a]), int(cand[b]))
+        poly = gp[path]
+        try:
+            spline = fit_spline(poly, order=order, smoothing=smoothing)
+        except ValueError:
+            continue
+        out.append(GuideCurve(spline, poly, g, "shortest"))
+    return out
+
+
+def _walk(pred: np.ndarray, source: int, target: int) -> np.ndarray:
+    """Vertex sequence source → target from a Dijkstra predecessor row."""
+    seq = [target]
+    while seq[-1] != source:
+        p = int(pred[seq[-1]])
+        if p < 0:
+            break
+        seq.append(p)
+    return np.array(seq[::-1], dtype=np.int64)
+
+
+Strategy = Callable[..., list[GuideCurve]]
+
+#: Guide strategies by the name used in ``guides.strategy``.
+STRATEGIES: dict[str, Strategy] = {"shortest": shortest_path_guides}
+
+
+def generate_guides(points: np.ndarray, triangles: np.ndarray, groups: Groups, *, strategy: str = "shortest",
+                    order: int = 6, smoothing: float = 0.5) -> list[GuideCurve]:
+    """Run the named strategy (see :data:`STRATEGIES`)."""
+    return STRATEGIES[strategy](points, triangles, groups, order=order, smoothing=smoothing)

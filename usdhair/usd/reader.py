@@ -1,0 +1,459 @@
+"""Reading a shot: find the hair, head, scalp and parting in a USD stage and convert them to
+millimetres, world space.
+
+Discovery rules (explicit flags win over what the stage says, so a TD can always override):
+
+* hair: ``--hair PATH``, else the one Mesh with the applied ``HairSculptAPI``, else the one
+  Mesh whose name contains "hair" (case-insensitive);
+* head: ``--head PATH``, else the hair prim's ``usdhair:head`` relationship, else the one
+  Mesh whose name contains "head";
+* scalp: a ``GeomSubset`` named ``scalp`` (elementType face) on the head, else a primvar
+  ``usdhair:scalp`` (uniform or vertex, > 0.5 is scalp);
+* parting: a primvar ``usdhair:parting`` on the hair (vertex or uniform, > 0.5 on the line),
+  else a ``GeomSubset`` named ``parting``; absent means no parting.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pxr import Sdf, Tf, Usd, UsdGeom
+
+from ..errors import MeshError, StageError
+from ..mesh import TriangleMesh, triangulate
+from .schemas import HAIR_SCULPT_API
+
+log = logging.getLogger(__name__)
+
+#: USD's fallback when a stage authors no metersPerUnit (centimetres).
+FALLBACK_METERS_PER_UNIT = 0.01
+#: Plausible width of a hair sculpt's bounding box, mm; outside it the units are suspect.
+PLAUSIBLE_SIZE_MM = (20.0, 5000.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Shot:
+    """Everything the pipeline needs from a stage, in millimetres, world space.
+
+    Attributes
+    ----------
+    path : the stage's root layer file.
+    meters_per_unit, up_axis : the stage's metadata (up_axis "Y" or "Z").
+    gravity : (3,) unit vector, minus the up axis.
+    time : the time code read (``None`` = default time).
+    hair, head : triangulated meshes, mm, world space.
+    hair_path, head_path : prim paths.
+    scalp_faces : (head.face_count,) bool, the head polygons that are scalp.
+    parting : (hair.vertex_count,) bool vertices on the painted parting line, or None.
+    flow, parting_influence : per-sculpt settings authored on the hair prim, or None.
+    hair_parent_to_world : (4, 4) row-vector matrix of the hair's parent, stage units.
+    default_prim : the stage's defaultPrim name, or None.
+    """
+
+    path: Path
+    meters_per_unit: float
+    up_axis: str
+    gravity: np.ndarray
+    time: float | None
+    hair: TriangleMesh
+    hair_path: str
+    head: TriangleMesh
+    head_path: str
+    scalp_faces: np.ndarray
+    scalp_source: str
+    parting: np.ndarray | None
+    parting_source: str | None
+    flow: str | None
+    parting_influence: float | None
+    hair_parent_to_world: np.ndarray
+    default_prim: str | None
+    stage: Usd.Stage | None = None
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def mm_per_unit(self) -> float:
+        return self.meters_per_unit * 1000.0
+
+    def summary(self) -> dict:
+        """Plain-dict description for ``usdhair inspect`` (sizes in mm)."""
+        def mesh_info(mesh: TriangleMesh, path: str) -> dict:
+            lo, hi = mesh.bounds()
+            return {"path": path, "points": mesh.vertex_count, "faces": mesh.face_count,
+                    "triangles": len(mesh.triangles),
+                    "size_mm": [round(float(v), 3) for v in hi - lo],
+                    "bounds_mm": [[round(float(v), 3) for v in lo], [round(float(v), 3) for v in hi]]}
+        scalp_tris = self.head.face_mask_to_triangles(self.scalp_faces)
+        info = {
+            "stage": str(self.path),
+            "metersPerUnit": self.meters_per_unit,
+            "upAxis": self.up_axis,
+            "time": "default" if self.time is None else self.time,
+            "hair": mesh_info(self.hair, self.hair_path),
+            "head": mesh_info(self.head, self.head_path),
+            "scalp": {"source": self.scalp_source, "faces": int(self.scalp_faces.sum()),
+                      "area_mm2": round(float(self.head.triangle_areas()[scalp_tris].sum()), 3)},
+            "parting": None if self.parting is None else {
+                "source": self.parting_source, "vertices": int(self.parting.sum())},
+            "flow": self.flow,
+            "partingInfluence_mm": self.parting_influence,
+            "warnings": list(self.warnings),
+        }
+        return info
+
+
+def open_stage(path: str | Path) -> Usd.Stage:
+    """Open a USD file, turning every failure into a :class:`StageError` naming the file."""
+    path = Path(path)
+    if not path.exists():
+        raise StageError(f"{path}: no such file")
+    if path.is_dir():
+        raise StageError(f"{path}: is a directory, expected a USD file (.usd, .usda, .usdc)")
+    try:
+        with open(path, "rb"):
+            pass
+    except OSError as exc:
+        raise StageError(f"{path}: cannot be read ({exc.strerror})") from None
+    if Sdf.FileFormat.FindByExtension(path.suffix.lstrip(".")) is None:
+        raise StageError(f"{path}: '{path.suffix}' is not a USD file extension (use .usd, .usda or .usdc)")
+    try:
+        stage = Usd.Stage.Open(str(path.resolve()), Usd.Stage.LoadAll)
+    except Tf.ErrorException as exc:
+        raise StageError(f"{path}: not a readable USD file: {_first_line(exc)}") from None
+    if stage is None:
+        raise StageError(f"{path}: not a readable USD file")
+    return stage
+
+
+def read_shot(path: str | Path, *, hair: str | None = None, head: str | None = None,
+              frame: float | None = None) -> Shot:
+    """Read a shot for processing.
+
+    Parameters
+    ----------
+    path : the shot's USD file.
+    hair, head : prim paths that override discovery.
+    frame : time code to read; default: the default time, or the start frame when the points
+        are only time-sampled.
+    """
+    path = Path(path)
+    stage = open_stage(path)
+    warnings: list[str] = []
+
+    if UsdGeom.StageHasAuthoredMetersPerUnit(stage):
+        mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
+        if not (math.isfinite(mpu) and mpu > 0):
+            raise StageError(f"{path}: metersPerUnit = {mpu} is not a positive number")
+    else:
+        mpu = FALLBACK_METERS_PER_UNIT
+        warnings.append(f"{path.name} authors no metersPerUnit; assuming USD's fallback "
+                        f"{FALLBACK_METERS_PER_UNIT} (centimetres)")
+    up_axis = str(UsdGeom.GetStageUpAxis(stage))
+    gravity = np.array([0.0, 0.0, -1.0]) if up_axis == "Z" else np.array([0.0, -1.0, 0.0])
+
+    hair_prim = _find_hair(stage, hair, path)
+    head_prim = _find_head(stage, hair_prim, head, path)
+    time = _choose_time(stage, [hair_prim, head_prim], frame, path)
+    tc = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
+
+    mm = mpu * 1000.0
+    hair_mesh, hair_counts = _read_mesh(hair_prim, tc, mm)
+    head_mesh, _ = _read_mesh(head_prim, tc, mm)
+    scalp, scalp_source = _read_scalp(head_prim, head_mesh, tc)
+    parting, parting_source = _read_parting(hair_prim, hair_mesh, hair_counts, tc)
+
+    size = float(np.linalg.norm(np.ptp(hair_mesh.points, axis=0)))
+    lo, hi = PLAUSIBLE_SIZE_MM
+    if not lo <= size <= hi:
+        raise StageError(
+            f"{path}: the hair {hair_prim.GetPath()} is {size:.4g} mm across with metersPerUnit = {mpu:g}; "
+            f"a hairstyle is 100 to 1000 mm. Are the units right? {_suggest_units(size / mm)}")
+    h_lo, h_hi = hair_mesh.bounds()
+    d_lo, d_hi = head_mesh.bounds()
+    if np.any(h_hi < d_lo) or np.any(d_hi < h_lo):
+        raise StageError(f"{path}: the hair {hair_prim.GetPath()} and the head {head_prim.GetPath()} do not "
+                         f"overlap (bounding boxes apart); are they in the same frame and units?")
+
+    flow, influence = _read_sculpt_settings(hair_prim)
+    parent = hair_prim.GetParent()
+    parent_xf = (np.asarray(UsdGeom.Xformable(parent).ComputeLocalToWorldTransform(tc), dtype=np.float64)
+                 if parent.IsA(UsdGeom.Xformable) else np.eye(4))
+    default_prim = stage.GetDefaultPrim()
+    for w in warnings:
+        log.warning(w)
+    return Shot(
+        path=path, meters_per_unit=mpu, up_axis=up_axis, gravity=gravity, time=time,
+        hair=hair_mesh, hair_path=str(hair_prim.GetPath()),
+        head=head_mesh, head_path=str(head_prim.GetPath()),
+        scalp_faces=scalp, scalp_source=scalp_source,
+        parting=parting, parting_source=parting_source,
+        flow=flow, parting_influence=influence,
+        hair_parent_to_world=parent_xf,
+        default_prim=default_prim.GetName() if default_prim else None,
+        stage=stage,
+        warnings=warnings,
+    )
+
+
+#: Units a DCC may have written, for suggestions: metersPerUnit and name.
+COMMON_UNITS = ((0.001, "millimetres"), (0.01, "centimetres"), (0.0254, "inches"), (0.1, "decimetres"),
+                (1.0, "metres"))
+
+
+def _suggest_units(size_in_units: float) -> str:
+    """The common unit that makes ``size_in_units`` closest to a 300 mm hairstyle."""
+    best = min(COMMON_UNITS, key=lambda u: abs(math.log(size_in_units * u[0] * 1000.0 / 300.0)))
+    return (f"metersPerUnit = {best[0]:g} ({best[1]}) would make it {size_in_units * best[0] * 1000:.0f} mm; "
+            f"set it in the stage's metadata")
+
+
+# ---------------------------------------------------------------------------- discovery
+def _meshes(stage: Usd.Stage) -> list[Usd.Prim]:
+    return [p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)]
+
+
+def _paths(prims: list[Usd.Prim]) -> str:
+    return ", ".join(str(p.GetPath()) for p in prims) or "none"
+
+
+def _require_mesh(stage: Usd.Stage, path_str: str, what: str, flag: str, file: Path) -> Usd.Prim:
+    try:
+        sdf_path = Sdf.Path(path_str)
+    except Tf.ErrorException:
+        sdf_path = Sdf.Path()
+    if sdf_path.isEmpty or not sdf_path.IsAbsolutePath() or not sdf_path.IsPrimPath():
+        raise StageError(f"{flag} {path_str!r}: not an absolute prim path like /Char/Hair")
+    prim = stage.GetPrimAtPath(sdf_path)
+    if not prim or not prim.IsActive():
+        raise StageError(f"{file}: {what} {path_str} does not exist; meshes in the stage: {_paths(_meshes(stage))}")
+    if not prim.IsA(UsdGeom.Mesh):
+        raise StageError(f"{file}: {what} {path_str} is a {prim.GetTypeName() or 'typeless prim'}, not a Mesh")
+    return prim
+
+
+def _find_hair(stage: Usd.Stage, hair: str | None, file: Path) -> Usd.Prim:
+    if hair:
+        return _require_mesh(stage, hair, "hair", "--hair", file)
+    tagged = [p for p in stage.Traverse() if HAIR_SCULPT_API in p.GetAppliedSchemas()]
+    if len(tagged) == 1:
+        if not tagged[0].IsA(UsdGeom.Mesh):
+            raise StageError(f"{file}: {tagged[0].GetPath()} has HairSculptAPI but is a "
+                             f"{tagged[0].GetTypeName() or 'typeless prim'}, not a Mesh")
+        return tagged[0]
+    if len(tagged) > 1:
+        raise StageError(f"{file}: several prims have HairSculptAPI ({_paths(tagged)}); choose one with --hair")
+    meshes = _meshes(stage)
+    if not meshes:
+        raise StageError(f"{file}: the stage has no Mesh prims")
+    named = [p for p in meshes if "hair" in p.GetName().lower()]
+    if len(named) == 1:
+        return named[0]
+    if not named:
+        raise StageError(f"{file}: no hair mesh found (no HairSculptAPI, no Mesh named *hair*); "
+                         f"pass --hair PATH; meshes in the stage: {_paths(meshes)}")
+    raise StageError(f"{file}: several meshes could be the hair ({_paths(named)}); pass --hair PATH or "
+                     f"apply HairSculptAPI to one")
+
+
+def _find_head(stage: Usd.Stage, hair_prim: Usd.Prim, head: str | None, file: Path) -> Usd.Prim:
+    if head:
+        prim = _require_mesh(stage, head, "head", "--head", file)
+    else:
+        rel = hair_prim.GetRelationship("usdhair:head")
+        targets = rel.GetForwardedTargets() if rel else []
+        if targets:
+            if len(targets) > 1:
+                raise StageError(f"{file}: {hair_prim.GetPath()}.usdhair:head has {len(targets)} targets; "
+                                 f"it must name one head Mesh")
+            prim = _require_mesh(stage, str(targets[0]), "head (usdhair:head target)", "usdhair:head", file)
+        else:
+            meshes = [p for p in _meshes(stage) if p != hair_prim]
+            named = [p for p in meshes if "head" in p.GetName().lower()]
+            if len(named) != 1:
+                which = "no" if not named else "several"
+                raise StageError(f"{file}: {which} head mesh found ({_paths(named)}); pass --head PATH or set "
+                                 f"the relationship usdhair:head on {hair_prim.GetPath()}; "
+                                 f"meshes in the stage: {_paths(meshes)}")
+            prim = named[0]
+    if prim == hair_prim:
+        raise StageError(f"{file}: the hair and the head are the same prim {prim.GetPath()}")
+    return prim
+
+
+def _choose_time(stage: Usd.Stage, prims: list[Usd.Prim], frame: float | None, file: Path) -> float | None:
+    if frame is not None:
+        if not math.isfinite(frame):
+            raise StageError(f"--frame {frame}: not a finite number")
+        return float(frame)
+    sampled = [p for p in prims if UsdGeom.Mesh(p).GetPointsAttr().GetNumTimeSamples() > 0]
+    if not sampled:
+        return None
+    if stage.HasAuthoredTimeCodeRange():
+        start = float(stage.GetStartTimeCode())
+        log.info("points of %s are time-sampled; reading the start frame %g (use --frame to choose)",
+                 _paths(sampled), start)
+        return start
+    raise StageError(f"{file}: the points of {_paths(sampled)} are time-sampled and the stage has no "
+                     f"startTimeCode; choose the frame with --frame")
+
+
+# ---------------------------------------------------------------------------- geometry
+def _first_line(exc: BaseException) -> str:
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    return lines[-1] if lines else type(exc).__name__
+
+
+def _read_mesh(prim: Usd.Prim, tc: Usd.TimeCode, mm_per_unit: float) -> tuple[TriangleMesh, np.ndarray]:
+    """Triangulated mesh in mm, world space, and the source faceVertexCounts."""
+    name = str(prim.GetPath())
+    mesh = UsdGeom.Mesh(prim)
+    pts = mesh.GetPointsAttr().Get(tc)
+    counts = mesh.GetFaceVertexCountsAttr().Get(tc)
+    indices = mesh.GetFaceVertexIndicesAttr().Get(tc)
+    if pts is None or len(pts) == 0:
+        raise MeshError(f"{name}: the mesh has no points")
+    if counts is None or indices is None or len(counts) == 0:
+        raise MeshError(f"{name}: the mesh has no faces (faceVertexCounts/faceVertexIndices empty)")
+    holes = mesh.GetHoleIndicesAttr().Get(tc)
+    if holes is not None and len(holes):
+        raise MeshError(f"{name}: holeIndices are authored ({len(holes)} faces); remove the holes "
+                        f"(delete those faces) before processing")
+    pts = np.asarray(pts, dtype=np.float64)
+    counts = np.asarray(counts, dtype=np.int64)
+    left = mesh.GetOrientationAttr().Get(tc) == UsdGeom.Tokens.leftHanded
+    xf = np.asarray(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(tc), dtype=np.float64)
+    # A mirroring transform flips the winding just as leftHanded does.
+    flip = left != (np.linalg.det(xf[:3, :3]) < 0)
+    if not np.all(np.isfinite(pts)):
+        bad = int(np.count_nonzero(~np.isfinite(pts).all(axis=1)))
+        raise MeshError(f"{name}: {bad} point(s) are NaN or infinite; fix the points attribute")
+    tris, tri_face = triangulate(counts, np.asarray(indices), len(pts), left_handed=flip, name=name)
+    world = pts @ xf[:3, :3] + xf[3, :3]
+    return TriangleMesh(world * mm_per_unit, tris, tri_face, len(counts), name), counts
+
+
+def _subset(prim: Usd.Prim, name: str) -> UsdGeom.Subset | None:
+    for s in UsdGeom.Subset.GetAllGeomSubsets(UsdGeom.Imageable(prim)):
+        if s.GetPrim().GetName() == name:
+            return s
+    return None
+
+
+def _subset_faces(subset: UsdGeom.Subset, face_count: int, tc: Usd.TimeCode, what: str) -> np.ndarray:
+    path = subset.GetPath()
+    etype = subset.GetElementTypeAttr().Get()
+    if etype != UsdGeom.Tokens.face:
+        raise StageError(f"{path}: the {what} GeomSubset has elementType '{etype}'; it must be 'face'")
+    idx = subset.GetIndicesAttr().Get(tc)
+    idx = np.asarray(idx if idx is not None else [], dtype=np.int64)
+    if len(idx) == 0:
+        raise StageError(f"{path}: the {what} GeomSubset is empty; add the {what} faces' indices")
+    if idx.min() < 0 or idx.max() >= face_count:
+        raise StageError(f"{path}: the {what} GeomSubset has face index {int(idx.max() if idx.max() >= face_count else idx.min())} "
+                         f"but the mesh has {face_count} faces; is it on the wrong mesh?")
+    mask = np.zeros(face_count, dtype=bool)
+    mask[idx] = True
+    return mask
+
+
+def _primvar_values(prim: Usd.Prim, name: str, tc: Usd.TimeCode) -> tuple[np.ndarray, str] | None:
+    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(name)
+    if not pv or not pv.HasValue():
+        return None
+    values = pv.ComputeFlattened(tc)
+    if values is None:
+        return None
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.ndim != 1:
+        raise StageError(f"{prim.GetPath()}: primvar {name} must hold one number per element, got shape {arr.shape}")
+    return arr, str(pv.GetInterpolation())
+
+
+def _read_scalp(prim: Usd.Prim, mesh: TriangleMesh, tc: Usd.TimeCode) -> tuple[np.ndarray, str]:
+    hint = (f"mark the scalp faces of {prim.GetPath()} with a GeomSubset named 'scalp' (elementType face) "
+            f"or a primvar usdhair:scalp (uniform or vertex, 1 on the scalp)")
+    subset = _subset(prim, "scalp")
+    if subset is not None:
+        faces, source = _subset_faces(subset, mesh.face_count, tc, "scalp"), "GeomSubset scalp"
+    else:
+        got = _primvar_values(prim, "usdhair:scalp", tc)
+        if got is None:
+            raise StageError(f"{prim.GetPath()}: no scalp found; {hint}")
+        values, interp = got
+        faces = _per_face(values, interp, mesh, str(prim.GetPath()), "usdhair:scalp")
+        source = f"primvar usdhair:scalp ({interp})"
+    if not faces.any():
+        raise StageError(f"{prim.GetPath()}: the scalp marks no face; {hint}")
+    if faces.all():
+        raise StageError(f"{prim.GetPath()}: the scalp marks every face of the head; mark only the "
+                         f"region where hair grows")
+    return faces, source
+
+
+def _per_face(values: np.ndarray, interp: str, mesh: TriangleMesh, path: str, name: str) -> np.ndarray:
+    if interp == UsdGeom.Tokens.uniform:
+        if len(values) != mesh.face_count:
+            raise StageError(f"{path}: primvar {name} is uniform with {len(values)} values but the mesh has "
+                             f"{mesh.face_count} faces")
+        return values > 0.5
+    if interp in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying):
+        if len(values) != mesh.vertex_count:
+            raise StageError(f"{path}: primvar {name} is {interp} with {len(values)} values but the mesh has "
+                             f"{mesh.vertex_count} points")
+        # A face belongs to the region when its corners are, on average, painted in.
+        tri_mean = values[mesh.triangles].mean(axis=1)
+        sums = np.bincount(mesh.tri_face, weights=tri_mean, minlength=mesh.face_count)
+        n = np.bincount(mesh.tri_face, minlength=mesh.face_count)
+        return sums / np.maximum(n, 1) > 0.5
+    raise StageError(f"{path}: primvar {name} has interpolation '{interp}'; use 'uniform' (per face) or "
+                     f"'vertex' (per point)")
+
+
+def _read_parting(prim: Usd.Prim, mesh: TriangleMesh, counts: np.ndarray,
+                  tc: Usd.TimeCode) -> tuple[np.ndarray | None, str | None]:
+    path = str(prim.GetPath())
+    got = _primvar_values(prim, "usdhair:parting", tc)
+    if got is not None:
+        values, interp = got
+        if interp in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying):
+            if len(values) != mesh.vertex_count:
+                raise StageError(f"{path}: primvar usdhair:parting is {interp} with {len(values)} values but the "
+                                 f"mesh has {mesh.vertex_count} points")
+            verts = values > 0.5
+        else:
+            verts = _face_vertices(_per_face(values, interp, mesh, path, "usdhair:parting"), mesh)
+        source = f"primvar usdhair:parting ({interp})"
+    else:
+        subset = _subset(prim, "parting")
+        if subset is None:
+            return None, None
+        verts = _face_vertices(_subset_faces(subset, mesh.face_count, tc, "parting"), mesh)
+        source = "GeomSubset parting"
+    if not verts.any():
+        log.warning("%s: the parting marks no vertex (values > 0.5); guides take their roots from gravity", path)
+        return None, None
+    return verts, source
+
+
+def _face_vertices(face_mask: np.ndarray, mesh: TriangleMesh) -> np.ndarray:
+    verts = np.zeros(mesh.vertex_count, dtype=bool)
+    verts[mesh.triangles[mesh.face_mask_to_triangles(face_mask)].ravel()] = True
+    return verts
+
+
+def _read_sculpt_settings(prim: Usd.Prim) -> tuple[str | None, float | None]:
+    flow = influence = None
+    attr = prim.GetAttribute("usdhair:flow")
+    if attr and attr.HasAuthoredValue():
+        flow = str(attr.Get())
+        if flow not in ("falling", "rising"):
+            raise StageError(f"{prim.GetPath()}.usdhair:flow = {flow!r}; it must be 'falling' or 'rising'")
+    attr = prim.GetAttribute("usdhair:partingInfluence")
+    if attr and attr.HasAuthoredValue():
+        influence = float(attr.Get())
+        if not (math.isfinite(influence) and influence > 0):
+            raise StageError(f"{prim.GetPath()}.usdhair:partingInfluence = {influence}; it must be > 0 (mm)")
+    return flow, influence

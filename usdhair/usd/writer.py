@@ -1,0 +1,339 @@
+"""Writing the guides layer (and its VDB file) beside the shot.
+
+The output is a **new layer**: it sublayers the input by a relative path (unless
+``overlay_only``), keeps the input's ``upAxis``, ``metersPerUnit`` and ``defaultPrim``, and
+authors
+
+* ``<hair parent>/Guides``: a ``BasisCurves`` (linear, nonperiodic, root = first point) in
+  its parent's space, stage units, with ``extent``, ``widths`` and per-curve primvars;
+* ``<hair parent>/HairFlow``: a ``Volume`` with ``field:flow`` and ``field:headSdf``, two
+  ``OpenVDBAsset`` prims reading the grids of ``<output stem>.vdb``.
+
+Both files are written to temporary names in the output directory and renamed into place,
+so a failed run leaves nothing behind and never clobbers a previous good output.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdVol, Vt
+
+from .. import __version__
+from ..errors import OutputError
+from .reader import Shot
+from .schemas import HAIR_GUIDES_API
+
+log = logging.getLogger(__name__)
+
+USD_SUFFIXES = (".usda", ".usdc", ".usd")
+
+
+@dataclass(frozen=True, eq=False)
+class Guides:
+    """Guide curves in mm, world space.
+
+    Attributes
+    ----------
+    curves : list of (K_i, 3) float arrays, K_i >= 2, root first.
+    primvars : per-curve (uniform) values, name -> (len(curves),) array of int, float or str.
+        Names are authored as ``primvars:usdhair:<name>``.
+    """
+
+    curves: list[np.ndarray]
+    primvars: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class OutputPaths:
+    layer: Path
+    vdb: Path | None
+    guides_path: str
+    volume_path: str | None
+
+
+def default_output(shot_path: str | Path) -> Path:
+    """``shot.usda`` → ``shot.hair.usda`` beside it."""
+    p = Path(shot_path)
+    return p.with_name(p.stem + ".hair.usda")
+
+
+def check_output_path(output: str | Path, input_path: str | Path) -> Path:
+    """Validate where the layer goes; raise :class:`OutputError` saying what to change."""
+    out = Path(output)
+    if out.suffix not in USD_SUFFIXES:
+        raise OutputError(f"output {out}: use a USD extension ({', '.join(USD_SUFFIXES)})")
+    if out.exists() and out.is_dir():
+        raise OutputError(f"output {out} is a directory; give a file name like {out / 'shot.hair.usda'}")
+    if out.resolve() == Path(input_path).resolve():
+        raise OutputError(f"output {out} is the input file; usdhair never modifies its input, choose another "
+                          f"name with -o")
+    parent = out.resolve().parent
+    if not parent.is_dir():
+        raise OutputError(f"output directory {parent} does not exist; create it first")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"output directory {parent} is not writable")
+    if out.exists() and not os.access(out, os.W_OK):
+        raise OutputError(f"output {out} exists and is not writable")
+    return out
+
+
+def guides_prim_path(shot: Shot, guides_path: str | None) -> Sdf.Path:
+    """The guides prim's path: ``guides_path`` or a sibling of the hair mesh named Guides."""
+    if guides_path:
+        try:
+            path = Sdf.Path(guides_path)
+        except Exception:  # Sdf raises Tf.ErrorException on malformed paths
+            path = Sdf.Path()
+        if path.isEmpty or not path.IsAbsolutePath() or not path.IsPrimPath() or path == Sdf.Path.absoluteRootPath:
+            raise OutputError(f"--guides-path {guides_path!r}: not an absolute prim path like /Char/Guides")
+    else:
+        path = Sdf.Path(shot.hair_path).GetParentPath().AppendChild("Guides")
+    if shot.stage is not None:
+        existing = shot.stage.GetPrimAtPath(path)
+        if existing and existing.IsDefined() and not existing.IsA(UsdGeom.BasisCurves):
+            raise OutputError(f"{path} already exists in the input as a {existing.GetTypeName() or 'typeless prim'}; "
+                              f"choose where the guides go with --guides-path")
+    return path
+
+
+def _parent_to_world(shot: Shot, path: Sdf.Path) -> np.ndarray:
+    """(4, 4) local-to-world matrix (stage units) of the parent that ``path`` will have."""
+    if shot.stage is None:
+        return shot.hair_parent_to_world
+    tc = Usd.TimeCode.Default() if shot.time is None else Usd.TimeCode(shot.time)
+    parent = path.GetParentPath()
+    # The nearest existing ancestor decides; prims the layer creates carry no transform.
+    while parent != Sdf.Path.absoluteRootPath and not shot.stage.GetPrimAtPath(parent):
+        parent = parent.GetParentPath()
+    if parent == Sdf.Path.absoluteRootPath:
+        return np.eye(4)
+    cache = UsdGeom.XformCache(tc)
+    return np.asarray(cache.GetLocalToWorldTransform(shot.stage.GetPrimAtPath(parent)), dtype=np.float64)
+
+
+def mm_world_to_local(shot: Shot, parent_to_world: np.ndarray) -> np.ndarray:
+    """(4, 4) row-vector matrix from mm world to a prim's local space in stage units."""
+    s = np.diag([1.0 / shot.mm_per_unit] * 3 + [1.0])
+    return s @ np.linalg.inv(parent_to_world)
+
+
+def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None,
+                 grids: Mapping[str, Any] | None = None, params: Mapping[str, Any] | None = None,
+                 guides_path: str | None = None, overlay_only: bool = False,
+                 summary: Mapping[str, Any] | None = None) -> OutputPaths:
+    """Write the guides layer and, with ``grids``, the VDB file beside it.
+
+    Parameters
+    ----------
+    shot : what :func:`usdhair.usd.reader.read_shot` returned.
+    guides : curves in mm, world space.
+    output : layer path; default ``<shot>.hair.usda`` beside the input.
+    grids : ``{"flow": Vec3SGrid, "headSdf": FloatGrid}`` in mm world space (either optional).
+    params : ``{stage: {key: value}}`` recorded in customLayerData.
+    overlay_only : do not sublayer the input; write only the new opinions.
+    summary : small deterministic facts (counts) recorded in customLayerData.
+    """
+    out = check_output_path(output or default_output(shot.path), shot.path)
+    if not guides.curves:
+        raise OutputError("no guide curves to write")
+    gpath = guides_prim_path(shot, guides_path)
+    vpath = gpath.GetParentPath().AppendChild("HairFlow") if grids else None
+    vdb_out = out.with_suffix(".vdb") if grids else None
+    tmp_layer = _temp_name(out)
+    tmp_vdb = _temp_name(vdb_out) if vdb_out else None
+    try:
+        layer = Sdf.Layer.CreateNew(str(tmp_layer))
+        if layer is None:
+            raise OutputError(f"cannot create {tmp_layer}")
+        stage = Usd.Stage.Open(layer)
+        UsdGeom.SetStageUpAxis(stage, shot.up_axis)
+        UsdGeom.SetStageMetersPerUnit(stage, shot.meters_per_unit)
+        if shot.default_prim:
+            layer.defaultPrim = shot.default_prim
+        parent_xf = _parent_to_world(shot, gpath)
+        to_local = mm_world_to_local(shot, parent_xf)
+        _author_curves(stage, gpath, shot, guides, to_local, params)
+        if grids:
+            from .. import vdb as vdbmod
+            _author_volume(stage, vpath, vdb_out, grids, to_local)
+            scale = 1.0 / (shot.mm_per_unit * abs(np.linalg.det(parent_xf[:3, :3])) ** (1.0 / 3.0))
+            lin = np.linalg.inv(parent_xf)[:3, :3]
+            vdbmod.write_grids(tmp_vdb, list(grids.values()), world_to_file=to_local,
+                               value_scale={"headSdf": scale}, vector_linear={"flow": lin},
+                               metadata={"usdhair_version": __version__,
+                                         "meters_per_unit": float(shot.meters_per_unit),
+                                         "units": "stage units of the Volume prim's local space"})
+        data = {"version": __version__,
+                "input": os.path.relpath(shot.path.resolve(), out.resolve().parent),
+                "hair": shot.hair_path, "head": shot.head_path,
+                "time": "default" if shot.time is None else float(shot.time)}
+        if params is not None:
+            data["params"] = _plain(params)
+        if summary is not None:
+            data["summary"] = _plain(summary)
+        layer.customLayerData = {"usdhair": data}
+        if not overlay_only:
+            layer.subLayerPaths.append(_relative_asset(shot.path, out))
+        if not layer.Save():
+            raise OutputError(f"cannot write {tmp_layer}")
+        del stage
+        if tmp_vdb is not None:
+            os.replace(tmp_vdb, vdb_out)
+        os.replace(tmp_layer, out)
+    except OSError as exc:
+        raise OutputError(f"cannot write {out}: {exc.strerror or exc}") from None
+    finally:
+        for t in (tmp_layer, tmp_vdb):
+            if t is not None and t.exists():
+                t.unlink()
+    # A previous run in this process may have left the old file's layer in USD's registry.
+    cached = Sdf.Layer.Find(str(out.resolve()))
+    if cached is not None:
+        cached.Reload(force=True)
+    log.info("wrote %s (%d guides)%s", out, len(guides.curves), f" and {vdb_out}" if vdb_out else "")
+    return OutputPaths(out, vdb_out, str(gpath), str(vpath) if vpath else None)
+
+
+def _temp_name(final: Path) -> Path:
+    fd, name = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=".tmp" + final.suffix, dir=final.resolve().parent)
+    os.close(fd)
+    os.unlink(name)  # Sdf.Layer.CreateNew refuses an existing file
+    return Path(name)
+
+
+def _relative_asset(target: Path, layer_path: Path) -> str:
+    rel = os.path.relpath(target.resolve(), layer_path.resolve().parent).replace(os.sep, "/")
+    return rel if rel.startswith("../") else "./" + rel
+
+
+def _plain(value: Any) -> Any:
+    """Convert to values customLayerData accepts (dict, str, float, int, bool, lists of those)."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items() if v is not None}
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return str(value)
+
+
+def _author_curves(stage: Usd.Stage, path: Sdf.Path, shot: Shot, guides: Guides,
+                   to_local: np.ndarray, params: Mapping[str, Any] | None) -> None:
+    _define(stage, path, "BasisCurves")
+    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(path))
+    pts_mm = np.concatenate([np.asarray(c, dtype=np.float64) for c in guides.curves])
+    counts = np.array([len(c) for c in guides.curves], dtype=np.int32)
+    if counts.min() < 2:
+        raise OutputError("every guide needs at least 2 points")
+    local = pts_mm @ to_local[:3, :3] + to_local[3, :3]
+    curves.CreateTypeAttr(UsdGeom.Tokens.linear)
+    curves.CreateWrapAttr(UsdGeom.Tokens.nonperiodic)
+    curves.CreateCurveVertexCountsAttr(Vt.IntArray.FromNumpy(counts))
+    curves.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(local.astype(np.float32)))
+    width_mm = float((params or {}).get("output", {}).get("width", 0.5))
+    widths = curves.CreateWidthsAttr(Vt.FloatArray([width_mm / shot.mm_per_unit]))
+    curves.SetWidthsInterpolation(UsdGeom.Tokens.constant)
+    del widths
+    lo = local.min(axis=0) - 0.5 * width_mm / shot.mm_per_unit
+    hi = local.max(axis=0) + 0.5 * width_mm / shot.mm_per_unit
+    curves.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]))
+    pv_api = UsdGeom.PrimvarsAPI(curves)
+    n = len(guides.curves)
+    for name in sorted(guides.primvars):
+        values = np.asarray(guides.primvars[name])
+        if values.shape != (n,):
+            raise OutputError(f"primvar {name}: expected {n} values (one per guide), got shape {values.shape}")
+        if values.dtype.kind in "iub":
+            tname, vt = Sdf.ValueTypeNames.IntArray, Vt.IntArray([int(v) for v in values])
+        elif values.dtype.kind == "f":
+            tname, vt = Sdf.ValueTypeNames.FloatArray, Vt.FloatArray([float(v) for v in values])
+        else:
+            tname, vt = Sdf.ValueTypeNames.StringArray, Vt.StringArray([str(v) for v in values])
+        pv_api.CreatePrimvar(f"usdhair:{name}", tname, UsdGeom.Tokens.uniform).Set(vt)
+    prim = curves.GetPrim()
+    prim.ApplyAPI(HAIR_GUIDES_API)
+    prim.CreateRelationship("usdhair:sculpt", custom=False).SetTargets([Sdf.Path(shot.hair_path)])
+    prim.CreateRelationship("usdhair:head", custom=False).SetTargets([Sdf.Path(shot.head_path)])
+    prim.CreateAttribute("usdhair:version", Sdf.ValueTypeNames.String, custom=False,
+                         variability=Sdf.VariabilityUniform).Set(__version__)
+
+
+def _define(stage: Usd.Stage, path: Sdf.Path, type_name: str) -> None:
+    """Author ``def <type> <path>`` with ``over`` ancestors (they are defined by the input)."""
+    spec = Sdf.CreatePrimInLayer(stage.GetRootLayer(), path)
+    spec.specifier = Sdf.SpecifierDef
+    spec.typeName = type_name
+
+
+def _author_volume(stage: Usd.Stage, path: Sdf.Path, vdb_path: Path, grids: Mapping[str, Any],
+                   to_local: np.ndarray) -> None:
+    from .. import vdb as vdbmod
+
+    _define(stage, path, "Volume")
+    volume = UsdVol.Volume(stage.GetPrimAtPath(path))
+    asset = "./" + vdb_path.name
+    corners = []
+    for name in sorted(grids):
+        grid = grids[name]
+        fpath = path.AppendChild(name)
+        _define(stage, fpath, "OpenVDBAsset")
+        field_prim = UsdVol.OpenVDBAsset(stage.GetPrimAtPath(fpath))
+        field_prim.CreateFilePathAttr(Sdf.AssetPath(asset))
+        field_prim.CreateFieldNameAttr(name)
+        if vdbmod.is_vector_grid(grid):
+            field_prim.CreateFieldDataTypeAttr("float3")
+            field_prim.CreateVectorDataRoleHintAttr("Vector")
+        else:
+            field_prim.CreateFieldDataTypeAttr("float")
+            if vdbmod.is_level_set(grid):
+                field_prim.CreateFieldClassAttr("levelSet")
+        volume.CreateFieldRelationship(name, fpath)
+        corners.append(vdbmod.world_bounds(grid))
+    lo = np.min([c[0] for c in corners], axis=0)
+    hi = np.max([c[1] for c in corners], axis=0)
+    box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    local = box @ to_local[:3, :3] + to_local[3, :3]
+    volume.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, local.min(axis=0))),
+                                           Gf.Vec3f(*map(float, local.max(axis=0)))]))
+
+
+def read_guides(path: str | Path, guides_path: str | None = None) -> dict[str, Any]:
+    """Read guides back from a layer: points (stage units, parent space), counts, primvars.
+
+    Returns ``{"path", "points" (P,3), "counts" (C,), "curves" [list of (K,3)], "primvars"
+    {name: array}, "type", "wrap", "custom" (customLayerData['usdhair'])}``.
+    """
+    stage = Usd.Stage.Open(str(path))
+    if guides_path is None:
+        found = [p for p in stage.Traverse() if HAIR_GUIDES_API in p.GetAppliedSchemas()]
+        if not found:
+            found = [p for p in Usd.PrimRange.Stage(stage, Usd.TraverseInstanceProxies(Usd.PrimAllPrimsPredicate))
+                     if HAIR_GUIDES_API in p.GetAppliedSchemas()]
+        if len(found) != 1:
+            raise OutputError(f"{path}: expected one prim with HairGuidesAPI, found {len(found)}")
+        prim = found[0]
+    else:
+        prim = stage.GetPrimAtPath(guides_path)
+    curves = UsdGeom.BasisCurves(prim)
+    pts = np.asarray(curves.GetPointsAttr().Get(), dtype=np.float64)
+    counts = np.asarray(curves.GetCurveVertexCountsAttr().Get(), dtype=np.int64)
+    splits = np.cumsum(counts)[:-1]
+    primvars = {}
+    for pv in UsdGeom.PrimvarsAPI(prim).GetPrimvars():
+        name = pv.GetPrimvarName()
+        if name.startswith("usdhair:"):
+            primvars[name[len("usdhair:"):]] = np.asarray(list(pv.Get()))
+    return {"path": str(prim.GetPath()), "points": pts, "counts": counts, "curves": np.split(pts, splits),
+            "primvars": primvars, "type": curves.GetTypeAttr().Get(), "wrap": curves.GetWrapAttr().Get(),
+            "custom": dict(stage.GetRootLayer().customLayerData).get("usdhair", {})}
