@@ -107,7 +107,11 @@ def fit_spline(points: np.ndarray, *, order: int = 6, smoothing: float = 0.5) ->
     if degree < 1:
         degree = 1
     s = len(pts) * smoothing ** 2
-    tck, _ = interpolate.splprep([pts[:, 0], pts[:, 1], pts[:, 2]], u=u, k=degree, s=s, quiet=2)
+    # Heavy weights on the first and last points pin the guide's extremities: a smoothing
+    # spline of degree 5 otherwise overshoots its ends by more than the tolerance.
+    w = np.ones(len(pts))
+    w[[0, -1]] = 100.0
+    tck, _ = interpolate.splprep([pts[:, 0], pts[:, 1], pts[:, 2]], w=w, u=u, k=degree, s=s, quiet=2)
     knots, coeffs, k = tck
     ctrl = np.stack([np.asarray(c) for c in coeffs], axis=1)
     n = len(knots) - k - 1

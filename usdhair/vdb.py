@@ -116,7 +116,8 @@ def grid_from_dense(values: np.ndarray, *, index_origin: Sequence[int], index_to
         arr = np.ascontiguousarray(values, dtype=np.float32)
     else:
         raise UsdhairError(f"grid values must be (X, Y, Z) or (X, Y, Z, 3), got {values.shape}")
-    grid.copyFromArray(arr, ijk=tuple(int(v) for v in index_origin), tolerance=0)
+    tol = (0.0, 0.0, 0.0) if values.ndim == 4 else 0.0
+    grid.copyFromArray(arr, ijk=tuple(int(v) for v in index_origin), tolerance=tol)
     grid.transform = _transform(index_to_world)
     grid.name = name
     if level_set:

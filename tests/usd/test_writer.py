@@ -1,0 +1,190 @@
+"""The output layer: round trip, conventions, validators, VDB fields, atomicity."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import shutil
+
+import numpy as np
+import pytest
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdVol
+
+from usdhair import vdb
+from usdhair.errors import OutputError
+from usdhair.params import PipelineParams
+from usdhair.usd.reader import read_shot
+from usdhair.usd.validate import validation_errors
+from usdhair.usd.writer import Guides, default_output, read_guides, write_output
+
+from ..stagekit import make_shot, sphere
+
+
+def _curves(n=5):
+    """Arcs over the cap (mm, world), root first, at different lengths."""
+    out = []
+    for i in range(n):
+        t = np.linspace(0.05, 0.8 + 0.05 * i, 20 + i)
+        phi = 2 * np.pi * i / n
+        out.append(np.stack([105 * np.sin(t) * np.cos(phi), 105 * np.cos(t), 105 * np.sin(t) * np.sin(phi)], 1))
+    return out
+
+
+@pytest.fixture
+def shot(tmp_path):
+    make_shot(tmp_path / "shot.usda", meters_per_unit=0.01, parent_xform=((2.0, 150.0, 1.0), 30.0, 1.5))
+    return read_shot(tmp_path / "shot.usda")
+
+
+def _grids():
+    pts, tris = sphere(90.0, 3)
+    sdf = vdb.level_set_from_mesh(pts, tris, voxel_size=2.0, half_width=3.0, name="headSdf")
+    vals = np.zeros((6, 5, 4, 3), dtype=np.float32)
+    vals[..., 0] = 1.0
+    flow = vdb.grid_from_dense(vals, index_origin=(-3, 30, -2), index_to_world=vdb.index_to_world_matrix(3.0),
+                               name="flow")
+    return {"flow": flow, "headSdf": sdf}
+
+
+def test_round_trip_points_in_parent_space_and_stage_units(shot, tmp_path):
+    curves = _curves()
+    pv = {"guideId": np.arange(5), "strategy": np.array(["shortest"] * 5), "connected": np.array([0, 1, 0, 0, 1])}
+    out = write_output(shot, Guides(curves, pv), params=PipelineParams().to_dict())
+    assert out.layer == tmp_path / "shot.hair.usda" == default_output(tmp_path / "shot.usda")
+    back = read_guides(out.layer)
+    assert back["path"] == "/Char/Guides" and back["type"] == "linear" and back["wrap"] == "nonperiodic"
+    np.testing.assert_array_equal(back["counts"], [len(c) for c in curves])
+    # Back to mm world through the parent transform: equal within float32 precision.
+    xf = shot.hair_parent_to_world
+    world = (back["points"] @ xf[:3, :3] + xf[3, :3]) * shot.mm_per_unit
+    np.testing.assert_allclose(world, np.concatenate(curves), atol=2e-3)
+    np.testing.assert_array_equal(back["primvars"]["connected"], [0, 1, 0, 0, 1])
+    assert list(back["primvars"]["strategy"]) == ["shortest"] * 5
+    assert back["custom"]["params"]["curvature"]["threshold"] == 0.001
+    assert back["custom"]["hair"] == "/Char/Hair"
+
+
+def test_layer_conventions_and_composition(shot, tmp_path):
+    out = write_output(shot, Guides(_curves()))
+    layer = Sdf.Layer.FindOrOpen(str(out.layer))
+    assert list(layer.subLayerPaths) == ["./shot.usda"]
+    assert layer.defaultPrim == "Char"
+    assert layer.pseudoRoot.GetInfo("upAxis") == "Y" and layer.pseudoRoot.GetInfo("metersPerUnit") == 0.01
+    assert layer.GetPrimAtPath("/Char").specifier == Sdf.SpecifierOver
+    spec = layer.GetPrimAtPath("/Char/Guides")
+    assert spec.specifier == Sdf.SpecifierDef and spec.typeName == "BasisCurves"
+    stage = Usd.Stage.Open(str(out.layer))
+    # Opening the layer alone shows sculpt, head and guides.
+    assert stage.GetPrimAtPath("/Char/Hair").IsA(UsdGeom.Mesh)
+    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath("/Char/Guides"))
+    assert "HairGuidesAPI" in curves.GetPrim().GetAppliedSchemas()
+    assert curves.GetPrim().GetRelationship("usdhair:head").GetTargets() == [Sdf.Path("/Char/Head")]
+    ext = np.asarray(curves.GetExtentAttr().Get())
+    pts = np.asarray(curves.GetPointsAttr().Get())
+    assert np.all(ext[0] <= pts.min(axis=0)) and np.all(ext[1] >= pts.max(axis=0))
+    computed = np.asarray(UsdGeom.Boundable.ComputeExtentFromPlugins(curves, Usd.TimeCode.Default()))
+    np.testing.assert_allclose(ext, computed, atol=1e-5)
+    assert validation_errors(out.layer, include_warnings=True) == []
+
+
+def test_validators_do_report_errors(tmp_path):
+    broken = tmp_path / "broken.usda"
+    broken.write_text('#usda 1.0\n(\n    subLayers = [@./missing.usda@]\n)\n')
+    assert validation_errors(broken)
+
+
+def test_overlay_only_writes_only_new_opinions(shot):
+    out = write_output(shot, Guides(_curves()), overlay_only=True)
+    layer = Sdf.Layer.FindOrOpen(str(out.layer))
+    assert list(layer.subLayerPaths) == []
+    assert [p.name for p in layer.rootPrims] == ["Char"]
+    assert [c.name for c in layer.GetPrimAtPath("/Char").nameChildren] == ["Guides"]
+
+
+def test_input_is_never_modified(shot, tmp_path):
+    src = tmp_path / "shot.usda"
+    before = (src.read_bytes(), os.stat(src).st_mtime_ns)
+    write_output(shot, Guides(_curves()), grids=_grids())
+    assert (src.read_bytes(), os.stat(src).st_mtime_ns) == before
+
+
+def test_output_path_checks(shot, tmp_path):
+    with pytest.raises(OutputError, match="is the input file"):
+        write_output(shot, Guides(_curves()), output=tmp_path / "shot.usda")
+    with pytest.raises(OutputError, match="does not exist"):
+        write_output(shot, Guides(_curves()), output=tmp_path / "nope" / "out.usda")
+    with pytest.raises(OutputError, match="USD extension"):
+        write_output(shot, Guides(_curves()), output=tmp_path / "out.txt")
+    with pytest.raises(OutputError, match="already exists in the input as a Mesh"):
+        write_output(shot, Guides(_curves()), guides_path="/Char/Hair")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write anywhere")
+def test_unwritable_directory(shot, tmp_path):  # pragma: no cover - CI runs as root
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    with pytest.raises(OutputError, match="not writable"):
+        write_output(shot, Guides(_curves()), output=ro / "out.usda")
+
+
+def test_failed_write_leaves_previous_output_and_no_temp_files(shot, tmp_path, monkeypatch):
+    good = write_output(shot, Guides(_curves()), grids=_grids())
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+
+    def boom(*a, **k):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(vdb, "write_grids", boom)
+    with pytest.raises(OutputError, match="No space left"):
+        write_output(shot, Guides(_curves(3)), grids=_grids())
+    after = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert after == before
+    assert good.layer.exists() and good.vdb.exists()
+
+
+def test_volume_fields_reference_the_vdb(shot, tmp_path):
+    grids = _grids()
+    out = write_output(shot, Guides(_curves()), grids=grids)
+    assert out.vdb == tmp_path / "shot.hair.vdb" and out.volume_path == "/Char/HairFlow"
+    stage = Usd.Stage.Open(str(out.layer))
+    vol = UsdVol.Volume(stage.GetPrimAtPath("/Char/HairFlow"))
+    fields = vol.GetFieldPaths()
+    assert set(fields) == {"flow", "headSdf"}
+    flow = UsdVol.OpenVDBAsset(stage.GetPrimAtPath(fields["flow"]))
+    assert flow.GetFieldNameAttr().Get() == "flow"
+    assert flow.GetFieldDataTypeAttr().Get() == "float3"
+    assert flow.GetVectorDataRoleHintAttr().Get() == "Vector"
+    assert flow.GetFilePathAttr().Get().path == "./shot.hair.vdb"
+    sdf = UsdVol.OpenVDBAsset(stage.GetPrimAtPath(fields["headSdf"]))
+    assert sdf.GetFieldDataTypeAttr().Get() == "float" and sdf.GetFieldClassAttr().Get() == "levelSet"
+    assert validation_errors(out.layer, include_warnings=True) == []
+    # The grids, read back: transforms in the Volume's local space (stage units).
+    back, meta = vdb.read_grids(out.vdb)
+    assert set(back) == {"flow", "headSdf"} and meta["usdhair_version"]
+    xf = shot.hair_parent_to_world
+    m_file = vdb.grid_index_to_world(back["headSdf"])
+    m_mm = vdb.grid_index_to_world(grids["headSdf"])
+    # index -> local (stage units) -> world (stage units) -> mm equals index -> mm
+    np.testing.assert_allclose(m_file @ xf @ np.diag([10, 10, 10, 1.0]), m_mm, atol=1e-6)
+    # Distances are in stage units of the local space: 2 mm voxels, band of 3 voxels, scale 1.5, cm.
+    assert back["headSdf"].background == pytest.approx(6.0 / 10.0 / 1.5, rel=1e-6)
+    # Flow directions are re-expressed in the local frame: world +x seen from a parent rotated
+    # 30 degrees about y, as Gf computes it.
+    arr, _ = vdb.grid_to_dense(back["flow"])
+    local_x = Gf.Matrix4d().SetRotate(Gf.Rotation(Gf.Vec3d(0, 1, 0), 30.0)).GetInverse().TransformDir(Gf.Vec3d(1, 0, 0))
+    np.testing.assert_allclose(arr.reshape(-1, 3), np.tile(np.array(local_x), (arr.size // 3, 1)), atol=1e-6)
+
+
+@pytest.mark.skipif(shutil.which("vdb_print") is None, reason="vdb_print (libopenvdb-tools) not installed")
+def test_vdb_print_reads_the_file(shot):
+    out = write_output(shot, Guides(_curves()), grids=_grids())
+    res = subprocess.run(["vdb_print", "-l", str(out.vdb)], capture_output=True, text=True, check=True)
+    assert "Name: flow" in res.stdout and "Name: headSdf" in res.stdout
+    assert "vec3s" in res.stdout and "level set" in res.stdout.lower()
+
+
+def test_same_input_gives_identical_files(shot, tmp_path):
+    a = write_output(shot, Guides(_curves()), output=tmp_path / "a.usda", grids=_grids())
+    b = write_output(shot, Guides(_curves()), output=tmp_path / "b.usda", grids=_grids())
+    assert a.vdb.read_bytes() == b.vdb.read_bytes()
+    assert a.layer.read_text().replace("./a.vdb", "X") == b.layer.read_text().replace("./b.vdb", "X")
