@@ -15,9 +15,11 @@ Synthetic shots (checked in under samples/):
 Each hair is a sculpted *volume* on a spherical head (radius 90 mm), centre-parted: two closed
 halves, one each side of a 4 mm parting along the top (x = 0). Each half has an outer shell
 with strand grooves (16 a side, 12 mm apart, 2 mm deep), an inner shell 3 mm above the scalp,
-and a rounded fold joining them along the hairline and the parting; the grooves fade out
-within the fold's first sixth, so the fold stays convex and separates grooves from the inner
-shell as in a real sculpt. ``<shot>.truth.npz`` holds, in mm and the stage's world frame, the
+and a rounded fold joining them along the hairline and the parting; the grooves fill up over
+the fold's first 25 degrees, so each ends in a rounded cap and the fold beyond stays convex,
+separating the grooves from each other and from the inner shell, as in a real sculpt. (Both
+matter: a fold where the grooves merely fade, or along a hem that curves within the surface,
+has saddle bands that join every groove to the inner shell into one sheet.) ``<shot>.truth.npz`` holds, in mm and the stage's world frame, the
 groove centre lines (the lines the paper's method tracks), root (parting end) first, 1 mm apart.
 
 Stages from the real meshes in ``../shared/data`` (never copied into the repo) are built on
@@ -43,12 +45,17 @@ from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 HEAD_RADIUS = 90.0      # mm
 INNER_GAP = 3.0         # inner shell above the scalp, mm
 THICKNESS = 6.0         # hair volume thickness (inner shell to outer base), mm
-WALL_RINGS = 15         # rings of vertices across the rounded hairline fold
+WALL_RINGS = 23         # rings of vertices across the rounded hairline fold
+FILL_ANGLE = math.radians(25.0)  # the grooves fill up over this much of the fold
 GROOVE_DEPTH = 2.0      # amplitude of the groove profile, mm
 GROOVE_SPACING = 12.0   # distance between neighbouring grooves, mm
 GROOVES = 16            # grooves per side of the short and long styles
 ALPHA_CENTRE = math.radians(-12.0)  # the hair band is centred a little behind the top
 PARTING_GAP = 2.0       # half-width of the parting: the halves stop this far from x = 0, mm
+# Hem curvature relative to the small-angle geodesic estimate sin(bend) / rho: the estimate
+# ignores how the surface turns across the band; 1.7 lies mid-way in the range (1.3 to 2.2)
+# where all grooves of the long style stay apart at every mesh resolution tried (0.5 to 1.4 mm).
+HEM_FACTOR = 1.7
 HANG_RADIUS = 180.0     # the long style curls inward below the head (a bob), radius mm
 
 
@@ -96,7 +103,16 @@ def _base(style: Style, alpha: np.ndarray, s: np.ndarray, rho: float) -> np.ndar
 
 
 def _strand_length(style: Style, alpha: np.ndarray, rho: float) -> np.ndarray:
-    return rho * np.cos(alpha) * (math.pi / 2 - style.psi_end) + style.hang
+    sphere_part = rho * np.cos(alpha) * (math.pi / 2 - style.psi_end)
+    if style.hang <= 0:
+        return sphere_part
+    # A curved hem: a hang of the same length everywhere would end on a line that curves
+    # within the surface (the hair bends inwards), and the fold along it would not be convex
+    # enough to end the grooves. Strands at the middle of the band hang longer, by the amount
+    # that makes the hem a geodesic of the surface.
+    bend = style.hang / HANG_RADIUS
+    v = (np.asarray(alpha) - ALPHA_CENTRE) * rho
+    return sphere_part + style.hang + HEM_FACTOR * math.sin(bend) / (2 * rho) * (v_max(style) ** 2 - v ** 2)
 
 
 def _smoothstep(t: np.ndarray) -> np.ndarray:
@@ -108,6 +124,10 @@ def _profile(v: np.ndarray, grooves: int) -> np.ndarray:
     """Height of the outer shell above its base: a groove every GROOVE_SPACING across strands,
     ridges on the band's edges."""
     return GROOVE_DEPTH * np.cos(2 * math.pi * (v - v_min(grooves)) / GROOVE_SPACING)
+
+
+def v_max(style: Style) -> float:
+    return -v_min(style.grooves)
 
 
 def v_min(grooves: int) -> float:
@@ -161,8 +181,10 @@ def _build_side(style: Style, rho: float, side: float) -> dict:
     outer = base + n * h[..., None]
     inner = base - n * THICKNESS
     # Rounded wall joining the shells along the hairline and the parting: a half circle about
-    # a centre line midway through the volume. The grooves fade out over its first sixth, so
-    # that the fold is convex along its whole length (a sculpt's hairline is a sharp edge).
+    # a centre line midway through the volume. Over its first FILL_ANGLE the grooves fill up
+    # to the ridges' height, so each groove ends in a rounded cap (as a sculptor's groove
+    # does) and the fold beyond is convex and the same all along; the wall sinks back to the
+    # inner shell on its inner half, which the width filter removes with the inner shell.
     ring = _boundary_ring(nu, nv)
     tangent = _outward_in_surface(base, ring)
     b = base[ring[:, 0], ring[:, 1]]
@@ -171,8 +193,9 @@ def _build_side(style: Style, rho: float, side: float) -> dict:
     centre = b - nb * (THICKNESS / 2)
     walls = []
     for th in np.linspace(0, math.pi, WALL_RINGS + 2)[1:-1]:
-        fade = 1.0 - _smoothstep(np.array(th / (math.pi / 6)))
-        radius = THICKNESS / 2 + hb * fade
+        fill = _smoothstep(np.array(th / FILL_ANGLE))
+        sink = _smoothstep(np.array((th - math.pi / 2) / (math.pi / 2)))
+        radius = THICKNESS / 2 + GROOVE_DEPTH - (GROOVE_DEPTH - hb) * (1 - fill) - GROOVE_DEPTH * sink
         walls.append(centre + radius * (nb * math.cos(th) + tangent * math.sin(th)))
     points = np.concatenate([outer.reshape(-1, 3), inner.reshape(-1, 3)] + walls)
     grid = np.arange(nu * nv).reshape(nu, nv)

@@ -75,17 +75,22 @@ class GuidesParams:
     strategy : ``shortest`` (shortest path between group extremities).
     spline_order : order of the fitted NURBS (paper: 6, i.e. degree 5).
     smoothing : RMS distance (mm) the fitted spline may keep from the noisy path vertices.
+    centring : mm; > 0 makes the path between the extremities follow the middle of its group
+        (beyond the paper, see :mod:`usdhair.stages.guides`); 0 is the paper's shortest path.
     """
 
     strategy: str = "shortest"
     spline_order: int = 6
     smoothing: float = 0.5
+    centring: float = 1.0
 
     def __post_init__(self) -> None:
         _choice("guides", "strategy", self.strategy, ("shortest",))
         _require(2 <= self.spline_order <= 6, "guides", "spline_order", "must be 2..6", self.spline_order)
         _require(math.isfinite(self.smoothing) and self.smoothing >= 0, "guides", "smoothing",
                  "must be >= 0 (mm)", self.smoothing)
+        _require(math.isfinite(self.centring) and self.centring >= 0, "guides", "centring",
+                 "must be >= 0 (mm)", self.centring)
 
 
 @dataclass(frozen=True)

@@ -107,7 +107,8 @@ def extract_guides(points: np.ndarray, triangles: np.ndarray, *, gravity: np.nda
                          "after_width_filter": groups.count}
     with timer.stage("guides"):
         raw = generate_guides(points, triangles, groups, strategy=p.guides.strategy,
-                              order=p.guides.spline_order, smoothing=p.guides.smoothing)
+                              order=p.guides.spline_order, smoothing=p.guides.smoothing,
+                              centring=p.guides.centring)
         dense = [g.spline.evaluate(np.linspace(0, 1, max(16, int(g.spline.length_estimate() * 2)))) for g in raw]
     summary["guides"] = {"strategy": p.guides.strategy, "count": len(raw)}
     with timer.stage("plausibility"):

@@ -15,15 +15,20 @@ from .test_groups import plane
 def test_guide_joins_the_ends_of_a_strip():
     p, t = plane(6.0, 120.0, step=1.0)
     groups = strand_groups(p, t, np.ones(len(t), dtype=bool))
-    (g,) = generate_guides(p, t, groups)
-    assert g.strategy == "shortest" and g.group == 0
-    ends = g.spline.evaluate(np.array([0.0, 1.0]))
-    ys = sorted(ends[:, 1])
-    assert ys[0] == pytest.approx(0.0, abs=0.5) and ys[1] == pytest.approx(120.0, abs=0.5)
-    dense = g.spline.evaluate(np.linspace(0, 1, 400))
-    # The smoothed guide stays within 1 mm of the strip and is about as long as it.
+    # The paper's plain shortest path: corner to corner, within the strip, its full length.
+    (plain,) = generate_guides(p, t, groups, centring=0.0)
+    ends = plain.spline.evaluate(np.array([0.0, 1.0]))
+    assert sorted(ends[:, 1]) == pytest.approx([0.0, 120.0], abs=0.5)
+    dense = plain.spline.evaluate(np.linspace(0, 1, 400))
     assert np.all((dense[:, 0] > -1.0) & (dense[:, 0] < 7.0))
     assert length(dense) == pytest.approx(np.hypot(120.0, 6.0), rel=0.03)
+    # With centring it follows the middle line (x = 3) and keeps most of the length.
+    (g,) = generate_guides(p, t, groups)
+    assert g.strategy == "shortest" and g.group == 0
+    dense = g.spline.evaluate(np.linspace(0, 1, 400))
+    assert np.percentile(np.abs(dense[:, 0] - 3.0), 90) < 0.5
+    assert np.abs(np.abs(dense[:, 0] - 3.0)).mean() < np.abs(plain.spline.evaluate(np.linspace(0, 1, 400))[:, 0] - 3.0).mean()
+    assert length(dense) > 0.8 * 120.0
 
 
 def test_one_guide_per_group():

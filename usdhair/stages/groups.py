@@ -22,12 +22,15 @@ class Groups:
     count : number of groups (labels 0 .. count-1).
     before : groups found before the filters.
     after_size : groups left after the bounding-box filter.
+    boundary_distance : (N,) distance (mm, along mesh edges) of every vertex to the boundary
+        of its group, inf for vertices in no group (or farther than 1.5 × the width limit).
     """
 
     labels: np.ndarray
     count: int
     before: int
     after_size: int
+    boundary_distance: np.ndarray | None = None
 
     def triangles_of(self, g: int) -> np.ndarray:
         return np.flatnonzero(self.labels == g)
@@ -136,7 +139,7 @@ def strand_groups(points: np.ndarray, triangles: np.ndarray, kept: np.ndarray, *
     labels = triangle_components(tris, kept)
     before = int(labels.max() + 1)
     if before == 0:
-        return Groups(labels, 0, 0, 0)
+        return Groups(labels, 0, 0, 0, np.full(len(pts), np.inf))
     # Size filter.
     order = np.argsort(labels, kind="stable")
     order = order[labels[order] >= 0]
@@ -151,6 +154,7 @@ def strand_groups(points: np.ndarray, triangles: np.ndarray, kept: np.ndarray, *
     after_size = int(keep_size.sum())
     # Width filter: one multi-source Dijkstra from every group boundary at once.
     sel = labels >= 0
+    dist = np.full(len(pts), np.inf)
     if sel.any():
         gtris = tris[sel]
         graph = edge_graph(pts, gtris)
@@ -170,4 +174,4 @@ def strand_groups(points: np.ndarray, triangles: np.ndarray, kept: np.ndarray, *
     if surv.any():
         labels[surv] = _relabel_by_first(labels[surv])
         count = int(labels.max() + 1)
-    return Groups(labels, count, before, after_size)
+    return Groups(labels, count, before, after_size, dist)

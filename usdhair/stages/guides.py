@@ -8,6 +8,13 @@ Shortest-path strategy: per group, the group vertex nearest each corner of the g
 oriented bounding box (≤ 8 vertices); the shortest paths along the mesh edges between them;
 the longest of those paths joins the group's extremities; an order-6 B-spline is fitted to the
 path's vertices (smoothing, not interpolation: the path zig-zags along triangle edges).
+
+Beyond the paper, the path between the two extremities is the shortest for a *centring*
+metric: each edge costs its length × c / (c + d), d the edge's distance to the group's
+boundary and c = ``centring`` mm. A plain shortest path between two corners of a groove hugs
+one of its sides (all paths of equal length on a grid are ties, and the straightest runs along
+the boundary), 3–4 mm off the groove's centre line; the centring metric follows the middle.
+``centring = 0`` gives the paper's plain shortest path.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+from scipy import sparse
 from scipy.sparse import csgraph
 
 from ..curves import Spline, fit_spline
@@ -41,7 +49,7 @@ class GuideCurve:
 
 
 def shortest_path_guides(points: np.ndarray, triangles: np.ndarray, groups: Groups, *,
-                         order: int = 6, smoothing: float = 0.5) -> list[GuideCurve]:
+                         order: int = 6, smoothing: float = 0.5, centring: float = 1.0) -> list[GuideCurve]:
     """One guide per group along the longest of the shortest paths between OBB-corner vertices.
 
     Parameters
@@ -51,6 +59,7 @@ def shortest_path_guides(points: np.ndarray, triangles: np.ndarray, groups: Grou
     groups : strand groups (:func:`usdhair.stages.groups.strand_groups`).
     order : B-spline order (paper: 6).
     smoothing : RMS distance (mm) allowed between the path vertices and the spline.
+    centring : mm, see the module docstring; 0 for the plain shortest path.
     """
     pts = np.asarray(points, dtype=np.float64)
     tris = np.asarray(triangles, dtype=np.int64)
@@ -78,7 +87,18 @@ def shortest_path_guides(points: np.ndarray, triangles: np.ndarray, groups: Grou
         a, b = np.unravel_index(int(np.argmax(sub)), sub.shape)
         if sub[a, b] <= 0:
             continue
-        path = _walk(pred[a], int(cand[a]), int(cand[b]))
+        if centring > 0 and groups.boundary_distance is not None:
+            d = groups.boundary_distance[verts]
+            d = np.where(np.isfinite(d), d, 0.0)
+            coo = graph.tocoo()
+            mid = 0.5 * (d[coo.row] + d[coo.col])
+            centred = sparse.csr_matrix((coo.data * centring / (centring + mid), (coo.row, coo.col)),
+                                        shape=graph.shape)
+            _, pred_c = csgraph.dijkstra(centred, directed=False, indices=int(cand[a]), return_predecessors=True)
+            path = _walk(pred_c, int(cand[a]), int(cand[b]))
+            path = _trim_to_middle(path, d)
+        else:
+            path = _walk(pred[a], int(cand[a]), int(cand[b]))
         poly = gp[path]
         try:
             spline = fit_spline(poly, order=order, smoothing=smoothing)
@@ -86,6 +106,24 @@ def shortest_path_guides(points: np.ndarray, triangles: np.ndarray, groups: Grou
             continue
         out.append(GuideCurve(spline, poly, g, "shortest"))
     return out
+
+
+def _trim_to_middle(path: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Drop the stretches at either end that run from the corner vertex to the middle.
+
+    The extremities are the vertices nearest the box's corners, at the side of the group's
+    end; the path's first and last few vertices run across to the middle line. They are the
+    ones less than half the path's median distance from the boundary; at most a sixth of the
+    path goes from each end.
+    """
+    dp = d[path]
+    inside = np.flatnonzero(dp >= 0.5 * np.median(dp))
+    if len(inside) < 2:
+        return path
+    cap = len(path) // 6
+    start = min(int(inside[0]), cap)
+    stop = max(int(inside[-1]), len(path) - 1 - cap)
+    return path[start:stop + 1]
 
 
 def _walk(pred: np.ndarray, source: int, target: int) -> np.ndarray:
@@ -106,6 +144,6 @@ STRATEGIES: dict[str, Strategy] = {"shortest": shortest_path_guides}
 
 
 def generate_guides(points: np.ndarray, triangles: np.ndarray, groups: Groups, *, strategy: str = "shortest",
-                    order: int = 6, smoothing: float = 0.5) -> list[GuideCurve]:
+                    order: int = 6, smoothing: float = 0.5, centring: float = 1.0) -> list[GuideCurve]:
     """Run the named strategy (see :data:`STRATEGIES`)."""
-    return STRATEGIES[strategy](points, triangles, groups, order=order, smoothing=smoothing)
+    return STRATEGIES[strategy](points, triangles, groups, order=order, smoothing=smoothing, centring=centring)

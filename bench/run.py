@@ -1,0 +1,132 @@
+#!/usr/bin/env python3
+"""Benchmarks: quality on every bundled sample and speed against sculpt size.
+
+    .venv/bin/python bench/run.py [--quality] [--speed] [--sizes 50000,200000,1000000]
+
+Quality: ``usdhair process`` on each sample, guides compared with the ground truth (coverage,
+precision, median direction error, reversed share, guide length percentiles). Speed: the
+short groove style generated at finer resolutions (no USD I/O), each size in its own process
+so that its peak memory is its own; wall time per stage and peak RSS. Prints Markdown tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def _generator():
+    spec = importlib.util.spec_from_file_location("usdhair_samples_generate", ROOT / "samples" / "generate.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def quality() -> list[dict]:
+    import tempfile
+
+    from usdhair.evaluate import guide_quality
+    from usdhair.pipeline import process
+
+    gen = _generator()
+    rows = []
+    for name in ("tiny_groove.usda", "short_groove.usdc", "long_groove.usdc"):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            res = process(ROOT / "samples" / name, output=Path(tmp) / "out.hair.usda")
+            wall = time.perf_counter() - t0
+        truth, _ = gen.load_truth(ROOT / "samples" / (name.split(".")[0] + ".truth.npz"))
+        q = guide_quality(res.result.curves, truth)
+        rows.append({"sample": name, "triangles": res.result.summary["hair_triangles"], **q, "wall_s": wall,
+                     "splits": res.result.summary["plausibility"]["splits"],
+                     "connections": res.result.summary["connection"]["connections"]})
+    return rows
+
+
+def _speed_one(triangles: int) -> dict:
+    """Runs in a child process: build a sculpt of about ``triangles`` triangles and time it."""
+    import numpy as np
+
+    from usdhair.pipeline import extract_guides
+
+    gen = _generator()
+    base = gen.SHORT
+    probe = gen.build_hair(base)
+    n0 = 2 * len(probe["quads"])
+    f = math.sqrt(n0 / triangles)
+    style = gen.Style(f"short_x{triangles}", base.grooves, base.psi_end, base.hang, base.along_step * f,
+                      base.across_step * f)
+    hair = gen.build_hair(style)
+    q = hair["quads"]
+    tris = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+    part = hair["points"][hair["parting"] > 0.5]
+    t0 = time.perf_counter()
+    res = extract_guides(hair["points"], tris, gravity=np.array([0.0, -1.0, 0.0]), parting_points=part)
+    total = time.perf_counter() - t0
+    peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return {"triangles": int(len(tris)), "guides": len(res.curves), "total_s": total,
+            "peak_rss_mib": peak_kib / 1024.0, **{f"{k}_s": v for k, v in res.timings.items()}}
+
+
+def speed(sizes: list[int]) -> list[dict]:
+    rows = []
+    for n in sizes:
+        out = subprocess.run([sys.executable, __file__, "--child", str(n)], capture_output=True, text=True,
+                             check=True)
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    return rows
+
+
+def _table(rows: list[dict], cols: list[tuple[str, str, str]]) -> str:
+    head = "| " + " | ".join(c[1] for c in cols) + " |"
+    sep = "|" + "|".join("---" for _ in cols) + "|"
+    lines = [head, sep]
+    for r in rows:
+        lines.append("| " + " | ".join(format(r[c[0]], c[2]) if c[2] else str(r[c[0]]) for c in cols) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quality", action="store_true")
+    ap.add_argument("--speed", action="store_true")
+    ap.add_argument("--sizes", default="50000,200000,1000000")
+    ap.add_argument("--child", type=int, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        print(json.dumps(_speed_one(args.child)))
+        return 0
+    both = not (args.quality or args.speed)
+    if args.quality or both:
+        rows = quality()
+        print("### Quality on the bundled samples (tolerance 4 mm)\n")
+        print(_table(rows, [("sample", "sample", ""), ("triangles", "triangles", "d"), ("guides", "guides", ".0f"),
+                            ("length_p10", "len p10 mm", ".0f"), ("length_p50", "p50", ".0f"),
+                            ("length_p90", "p90", ".0f"), ("coverage", "coverage", ".3f"),
+                            ("precision", "precision", ".3f"), ("direction_median_deg", "dir. err. median °", ".2f"),
+                            ("reversed_share", "reversed", ".3f"), ("splits", "splits", "d"),
+                            ("connections", "connections", "d"), ("wall_s", "wall s", ".2f")]))
+        print()
+    if args.speed or both:
+        rows = speed([int(s) for s in args.sizes.split(",")])
+        stages = ["curvature", "groups", "guides", "plausibility", "direction", "connection"]
+        print("### Speed of §3.1–3.5 against sculpt size (one process per size)\n")
+        print(_table(rows, [("triangles", "triangles", "d"), ("guides", "guides", "d")]
+                     + [(f"{s}_s", f"{s} s", ".3f") for s in stages]
+                     + [("total_s", "total s", ".2f"), ("peak_rss_mib", "peak RSS MiB", ".0f")]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
