@@ -112,8 +112,8 @@ def vertex_normals(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """(N, 3) unit area-weighted vertex normals (zero vectors on isolated vertices)."""
     p = points[triangles]
     fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    vn = np.zeros_like(points, dtype=np.float64)
-    for c in range(3):
-        np.add.at(vn, triangles[:, c], fn)
+    corners = np.asarray(triangles).T.ravel()
+    vn = np.stack([np.bincount(corners, weights=np.tile(fn[:, i], 3), minlength=len(points)) for i in range(3)],
+                  axis=1)
     norm = np.linalg.norm(vn, axis=1, keepdims=True)
     return np.divide(vn, norm, out=np.zeros_like(vn), where=norm > 0)

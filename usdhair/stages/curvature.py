@@ -59,41 +59,43 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, *, normals: np.n
     fn = np.divide(fn, area2[:, None], out=np.zeros_like(fn), where=ok[:, None])
     u = e[:, 2] / np.maximum(np.linalg.norm(e[:, 2], axis=1, keepdims=True), 1e-12)
     v = np.cross(fn, u)
-    eu, ev = np.einsum("mkj,mj->mk", e, u), np.einsum("mkj,mj->mk", e, v)
-    nu, nv = np.einsum("mkj,mj->mk", dn, u), np.einsum("mkj,mj->mk", dn, v)
-    # Least squares for II = [[a, b], [b, c]] with II (eu, ev) = (nu, nv) over the 3 edges.
-    A = np.zeros((len(tris), 6, 3))
-    A[:, 0::2, 0] = eu
-    A[:, 0::2, 1] = ev
-    A[:, 1::2, 1] = eu
-    A[:, 1::2, 2] = ev
-    rhs = np.zeros((len(tris), 6))
-    rhs[:, 0::2] = nu
-    rhs[:, 1::2] = nv
-    AtA = np.einsum("mki,mkj->mij", A, A)
-    Atb = np.einsum("mki,mk->mi", A, rhs)
+    eu, ev = (e * u[:, None, :]).sum(2), (e * v[:, None, :]).sum(2)
+    nu, nv = (dn * u[:, None, :]).sum(2), (dn * v[:, None, :]).sum(2)
+    # Least squares for II = [[a, b], [b, c]] with II (eu, ev) = (nu, nv) over the 3 edges;
+    # the 3x3 normal equations written out (they are sparse and symmetric).
+    suu, suv, svv = (eu * eu).sum(1), (eu * ev).sum(1), (ev * ev).sum(1)
+    AtA = np.zeros((len(tris), 3, 3))
+    AtA[:, 0, 0], AtA[:, 0, 1], AtA[:, 1, 0] = suu, suv, suv
+    AtA[:, 1, 1], AtA[:, 1, 2], AtA[:, 2, 1], AtA[:, 2, 2] = suu + svv, suv, suv, svv
+    Atb = np.stack([(eu * nu).sum(1), (ev * nu).sum(1) + (eu * nv).sum(1), (ev * nv).sum(1)], axis=1)
     AtA[~ok] = np.eye(3)
     Atb[~ok] = 0.0
     a, b, c = np.linalg.solve(AtA, Atb[..., None])[..., 0].T
     # Ambient tensor of each face: S = a uu^T + b (uv^T + vu^T) + c vv^T.
-    S = (a[:, None, None] * np.einsum("mi,mj->mij", u, u)
-         + b[:, None, None] * (np.einsum("mi,mj->mij", u, v) + np.einsum("mi,mj->mij", v, u))
-         + c[:, None, None] * np.einsum("mi,mj->mij", v, v))
+    uu = u[:, :, None] * u[:, None, :]
+    uv = u[:, :, None] * v[:, None, :]
+    S = a[:, None, None] * uu + b[:, None, None] * (uv + uv.transpose(0, 2, 1)) + c[:, None, None] * (
+        v[:, :, None] * v[:, None, :])
     w = 0.5 * area2 * ok
-    acc = np.zeros((len(pts), 3, 3))
-    wsum = np.zeros(len(pts))
-    for k in range(3):
-        np.add.at(acc, tris[:, k], S * w[:, None, None])
-        np.add.at(wsum, tris[:, k], w)
+    # Area-weighted sum over each vertex's faces; bincount is an order of magnitude faster
+    # than np.add.at on large meshes.
+    n_pts = len(pts)
+    corners = tris.T.ravel()
+    ws = (S * w[:, None, None]).reshape(len(tris), 9)
+    acc = np.stack([np.bincount(corners, weights=np.tile(ws[:, i], 3), minlength=n_pts) for i in range(9)],
+                   axis=1).reshape(n_pts, 3, 3)
+    wsum = np.bincount(corners, weights=np.tile(w, 3), minlength=n_pts)
     acc /= np.maximum(wsum, 1e-30)[:, None, None]
     # Tangent frame at each vertex, and the 2x2 map in it.
     ref = np.where(np.abs(nrm[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
     t1 = np.cross(nrm, ref)
     t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-30)
     t2 = np.cross(nrm, t1)
-    m11 = np.einsum("ni,nij,nj->n", t1, acc, t1)
-    m12 = 0.5 * (np.einsum("ni,nij,nj->n", t1, acc, t2) + np.einsum("ni,nij,nj->n", t2, acc, t1))
-    m22 = np.einsum("ni,nij,nj->n", t2, acc, t2)
+    a1 = np.matmul(acc, t1[:, :, None])[:, :, 0]
+    a2 = np.matmul(acc, t2[:, :, None])[:, :, 0]
+    m11 = (t1 * a1).sum(1)
+    m12 = 0.5 * ((t1 * a2).sum(1) + (t2 * a1).sum(1))
+    m22 = (t2 * a2).sum(1)
     K = m11 * m22 - m12 * m12
     H = 0.5 * (m11 + m22)
     disc = np.sqrt(np.maximum(H * H - K, 0.0))

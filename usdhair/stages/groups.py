@@ -100,14 +100,21 @@ def obb_corners(centre: np.ndarray, axes: np.ndarray, half: np.ndarray) -> np.nd
     return centre + (signs * half) @ axes
 
 
-def edge_graph(points: np.ndarray, triangles: np.ndarray) -> sparse.csr_matrix:
-    """Symmetric (N, N) sparse graph of the triangles' edges weighted by length (mm)."""
+def _edge_keys(triangles: np.ndarray, n: int) -> np.ndarray:
+    """Each triangle edge as one int64 key lo * n + hi (1-D keys sort far faster than rows)."""
     tris = np.asarray(triangles, dtype=np.int64)
     e = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
-    e = np.unique(np.sort(e, axis=1), axis=0)
+    e.sort(axis=1)
+    return e[:, 0] * n + e[:, 1]
+
+
+def edge_graph(points: np.ndarray, triangles: np.ndarray) -> sparse.csr_matrix:
+    """Symmetric (N, N) sparse graph of the triangles' edges weighted by length (mm)."""
+    n = len(points)
+    keys = np.unique(_edge_keys(triangles, n))
+    e = np.stack([keys // n, keys % n], axis=1)
     w = np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)
     w = np.maximum(w, 1e-9)  # csgraph treats explicit zeros as missing edges
-    n = len(points)
     g = sparse.coo_matrix((np.concatenate([w, w]), (np.concatenate([e[:, 0], e[:, 1]]),
                                                      np.concatenate([e[:, 1], e[:, 0]]))), shape=(n, n))
     return g.tocsr()
@@ -116,9 +123,10 @@ def edge_graph(points: np.ndarray, triangles: np.ndarray) -> sparse.csr_matrix:
 def boundary_vertices(triangles: np.ndarray) -> np.ndarray:
     """Vertex indices on edges used by exactly one of the given triangles."""
     tris = np.asarray(triangles, dtype=np.int64)
-    e = np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1)
-    uniq, counts = np.unique(e, axis=0, return_counts=True)
-    return np.unique(uniq[counts == 1].ravel())
+    n = int(tris.max()) + 1
+    uniq, counts = np.unique(_edge_keys(tris, n), return_counts=True)
+    once = uniq[counts == 1]
+    return np.unique(np.concatenate([once // n, once % n]))
 
 
 def strand_groups(points: np.ndarray, triangles: np.ndarray, kept: np.ndarray, *,
