@@ -132,38 +132,45 @@ class ConnectionParams:
 
 @dataclass(frozen=True)
 class RepulsionParams:
-    """§3.6 head SDF and repulsion (mm)."""
+    """§3.6 head SDF and repulsion: voxel (mm), narrow band half-width (voxels), push (mm)."""
 
     voxel_size: float = 1.0
+    half_width: float = 3.0
     push_offset: float = 0.2
 
     def __post_init__(self) -> None:
-        _positive("repulsion", self, "voxel_size", "push_offset")
+        _positive("repulsion", self, "voxel_size", "half_width", "push_offset")
 
 
 @dataclass(frozen=True)
 class FlowfieldParams:
-    """§3.7 hair-flow field: voxel size (mm), Shepard power, median radius (mm), angle (deg)."""
+    """§3.7 hair-flow field: voxel size (mm), Shepard power and neighbours (0 = all), median
+    radius (mm) and angle (degrees)."""
 
     voxel_size: float = 3.0
     shepard_power: float = 4.0
+    shepard_neighbours: int = 0
     median_radius: float = 30.0
     median_angle: float = 18.0
 
     def __post_init__(self) -> None:
         _positive("flowfield", self, "voxel_size", "shepard_power", "median_radius", "median_angle")
+        _require(self.shepard_neighbours >= 0, "flowfield", "shepard_neighbours",
+                 "must be >= 0 (0 = exact Shepard over all known voxels)", self.shepard_neighbours)
 
 
 @dataclass(frozen=True)
 class ScalpParams:
-    """§3.8 scalp connection: subdivision area (mm²), blend rate t, step δ (mm)."""
+    """§3.8 scalp connection: subdivision area (mm²), blend rate t, step δ (mm), longest growth
+    before steering to the scalp (mm)."""
 
     max_triangle_area: float = 8.0
     rate: float = 0.15
     step: float = 2.0
+    max_growth: float = 200.0
 
     def __post_init__(self) -> None:
-        _positive("scalp", self, "max_triangle_area", "rate", "step")
+        _positive("scalp", self, "max_triangle_area", "rate", "step", "max_growth")
         _require(self.rate <= 1.0, "scalp", "rate", "must be in ]0, 1]", self.rate)
 
 

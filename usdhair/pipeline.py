@@ -31,6 +31,7 @@ log = logging.getLogger(__name__)
 Progress = Callable[[str, int, int], None]
 
 STAGES = ("curvature", "groups", "guides", "plausibility", "direction", "connection")
+HEAD_STAGES = ("headsdf", "repulsion", "flowfield", "scalp", "clearance")
 
 
 @dataclass
@@ -44,6 +45,7 @@ class GuideResult:
     summary : counts per stage (deterministic).
     timings : seconds per stage.
     params : the parameters used (after per-sculpt attributes).
+    extracted : after :func:`process`, the guides as §3.5 left them, before the head stages.
     """
 
     curves: list[np.ndarray]
@@ -51,6 +53,7 @@ class GuideResult:
     summary: dict[str, Any]
     timings: dict[str, float] = field(default_factory=dict)
     params: PipelineParams = field(default_factory=PipelineParams)
+    extracted: list[np.ndarray] | None = None
 
 
 class _Timer:
@@ -143,6 +146,91 @@ def extract_guides(points: np.ndarray, triangles: np.ndarray, *, gravity: np.nda
     return GuideResult(curves, primvars, summary, timer.timings, p)
 
 
+@dataclass
+class HeadResult:
+    """Guides fitted to the head (§3.6–3.8).
+
+    Attributes
+    ----------
+    curves : (K_i, 3) polylines, mm, root on the scalp first.
+    primvars : per-guide ``rootOnScalp``, ``steered``, ``repelled``.
+    summary, timings : per stage.
+    grids : ``{"flow": Vec3SGrid, "headSdf": FloatGrid}`` in mm world space.
+    sdf, flow : the fields, for sampling.
+    """
+
+    curves: list[np.ndarray]
+    primvars: dict[str, np.ndarray]
+    summary: dict[str, Any]
+    timings: dict[str, float]
+    grids: dict[str, Any]
+    sdf: Any = None
+    flow: Any = None
+
+
+def attach_to_head(curves: list[np.ndarray], *, head_points: np.ndarray, head_triangles: np.ndarray,
+                   scalp_triangles: np.ndarray, hair_points: np.ndarray, hair_triangles: np.ndarray,
+                   params: PipelineParams | None = None, progress: Progress | None = None) -> HeadResult:
+    """Run §3.6–3.8: repulsion from the head SDF, the flow field, growth to the scalp.
+
+    Parameters
+    ----------
+    curves : (K_i, 3) guides in mm, root first (from :func:`extract_guides`).
+    head_points, head_triangles : the head mesh, mm (may be open).
+    scalp_triangles : (M,) bool over ``head_triangles``.
+    hair_points, hair_triangles : the sculpt (voxelised for the flow field).
+    """
+    from .stages.flowfield import flow_field
+    from .stages.groups import boundary_vertices
+    from .stages.headsdf import HeadSDF
+    from .stages.repulsion import repulse_guides
+    from .stages.scalp import connect_to_scalp, scalp_point_cloud
+
+    p = params or PipelineParams()
+    timer = _Timer(progress, len(HEAD_STAGES))
+    summary: dict[str, Any] = {}
+    with timer.stage("headsdf"):
+        sdf = HeadSDF(head_points, head_triangles, voxel_size=p.repulsion.voxel_size,
+                      half_width=p.repulsion.half_width)
+        # The patches that close the head's holes are never scalp.
+        scalp_closed = np.concatenate([np.asarray(scalp_triangles, dtype=bool),
+                                       np.zeros(len(sdf.triangles) - len(head_triangles), dtype=bool)])
+    summary["headsdf"] = {"holes_closed": sdf.holes_closed, "active_voxels": int(sdf.grid.activeVoxelCount())}
+    with timer.stage("repulsion"):
+        rep = repulse_guides(curves, sdf, push_offset=p.repulsion.push_offset,
+                             segment_length=p.plausibility.segment_length, order=p.guides.spline_order)
+    summary["repulsion"] = {"guides_moved": int(rep.moved.sum()), "control_points_moved": rep.control_points_moved,
+                            "points_projected": rep.points_projected,
+                            "max_penetration_mm": round(rep.max_penetration_before, 4)}
+    with timer.stage("flowfield"):
+        closed = len(boundary_vertices(hair_triangles)) == 0
+        flow = flow_field(hair_points, hair_triangles, rep.guides, closed=closed, voxel_size=p.flowfield.voxel_size,
+                          shepard_power=p.flowfield.shepard_power, shepard_neighbours=p.flowfield.shepard_neighbours,
+                          median_radius=p.flowfield.median_radius, median_angle=p.flowfield.median_angle)
+    summary["flowfield"] = {"voxels": int(len(flow.index)), "known_voxels": int(flow.known.sum()),
+                            "median_replaced": flow.median_replaced, "sculpt_closed": bool(closed)}
+    with timer.stage("scalp"):
+        cloud = scalp_point_cloud(sdf.points, sdf.triangles, scalp_closed, max_triangle_area=p.scalp.max_triangle_area)
+        sc = connect_to_scalp(rep.guides, sdf=sdf, flow=flow, scalp_points=cloud, scalp_triangle=scalp_closed,
+                              rate=p.scalp.rate, step=p.scalp.step, max_growth=p.scalp.max_growth,
+                              segment_length=p.plausibility.segment_length, push_offset=p.repulsion.push_offset)
+    with timer.stage("clearance"):
+        # Growth and steering may graze the head: push out whatever entered, roots excepted.
+        final = repulse_guides(sc.guides, sdf, push_offset=p.repulsion.push_offset,
+                               segment_length=p.plausibility.segment_length, order=p.guides.spline_order,
+                               keep_first=True)
+    n = len(final.guides)
+    summary["scalp"] = {"scalp_points": sc.scalp_points, "roots_on_scalp": int(sc.on_scalp.sum()),
+                        "roots_on_scalp_share": round(float(sc.on_scalp.mean()) if n else 0.0, 6),
+                        "steered": int(sc.steered.sum()),
+                        "growth_p50_mm": round(float(np.median(sc.grown_length)) if n else 0.0, 3)}
+    summary["clearance"] = {"guides_moved": int(final.moved.sum()), "points_inside_after": final.inside_after}
+    primvars = {"rootOnScalp": sc.on_scalp.astype(np.int64), "steered": sc.steered.astype(np.int64),
+                "repelled": (rep.moved | final.moved).astype(np.int64)}
+    grids = {"flow": flow.to_grid("flow"), "headSdf": sdf.grid}
+    return HeadResult(final.guides, primvars, summary, timer.timings, grids, sdf, flow)
+
+
 def _why_empty(summary: Mapping[str, Any], p: PipelineParams) -> str:
     c, g = summary["curvature"], summary["groups"]
     if c["kept_triangles"] == 0 or c["kept_share"] < 0.01:
@@ -169,13 +257,14 @@ class ProcessResult:
     guides_path: str
     result: GuideResult
     shot_summary: dict[str, Any]
+    head: HeadResult | None = None
 
 
 def process(shot_path: str | Path, *, output: str | Path | None = None, params: PipelineParams | None = None,
             sets: Mapping[str, Any] | None = None, hair: str | None = None, head: str | None = None,
             frame: float | None = None, guides_path: str | None = None, overlay_only: bool = False,
             progress: Progress | None = None) -> ProcessResult:
-    """Read a shot, extract guides, write the guides layer.
+    """Read a shot, extract guides, fit them to the head, write the layer and the VDB file.
 
     Parameters
     ----------
@@ -200,11 +289,19 @@ def process(shot_path: str | Path, *, output: str | Path | None = None, params: 
     parting_pts = shot.hair.points[shot.parting] if shot.parting is not None else None
     result = extract_guides(shot.hair.points, shot.hair.triangles, gravity=shot.gravity,
                             parting_points=parting_pts, params=p, progress=progress)
-    result.timings = {"read": read_time, **result.timings}
+    head = attach_to_head(result.curves, head_points=shot.head.points, head_triangles=shot.head.triangles,
+                          scalp_triangles=shot.head.face_mask_to_triangles(shot.scalp_faces),
+                          hair_points=shot.hair.points, hair_triangles=shot.hair.triangles, params=p,
+                          progress=progress)
+    result.extracted = result.curves
+    result.curves = head.curves
+    result.primvars = {**result.primvars, **head.primvars}
+    result.summary = {**result.summary, **head.summary}
+    result.timings = {"read": read_time, **result.timings, **head.timings}
     t1 = time.perf_counter()
-    written = write_output(shot, Guides(result.curves, result.primvars), output=out, grids=None,
+    written = write_output(shot, Guides(result.curves, result.primvars), output=out, grids=head.grids,
                            params=p.to_dict(), guides_path=guides_path, overlay_only=overlay_only,
                            summary=result.summary)
     result.timings["write"] = time.perf_counter() - t1
-    return ProcessResult(written.layer, written.vdb, written.guides_path, result, shot.summary())
+    return ProcessResult(written.layer, written.vdb, written.guides_path, result, shot.summary(), head)
 

@@ -1,0 +1,220 @@
+"""§3.7 Hair-flow vector field from the guides.
+
+1. The hair mesh is voxelised with OpenVDB at ``voxel_size`` (3 mm): voxels inside a closed
+   sculpt or crossing its surface (an open shell gives only the latter).
+2. Voxels that contain guide points take the direction of the guide point nearest their
+   centre (Eq. 1).
+3. Every other voxel is filled by Shepard's interpolation with power p (Eq. 2–3) from all
+   the known voxels (exact; ``shepard_neighbours`` = k > 0 sums only the k nearest, see
+   :func:`shepard` for its error).
+4. A median vector filter over the neighbours within ``median_radius`` (Eq. 4), used only
+   where it differs from the interpolated direction by more than ``median_angle`` (Eq. 5).
+   For unit vectors Σ_k ‖d(h) − d(h_k)‖² = 2n − 2 d(h)·s with s = Σ_k d(h_k), so the median is
+   the neighbour most aligned with the neighbourhood sum s, found in O(k). Moreover, if d'(h_i)
+   is within half the angle of s, the median (at least as aligned with s) is within the full
+   angle of d'(h_i) and Eq. 5 keeps d'(h_i): only the other voxels need the argmax at all.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import fft
+from scipy.spatial import cKDTree
+
+from .. import vdb
+
+
+@dataclass(eq=False)
+class FlowField:
+    """Unit hair directions on a voxel grid (voxel centres at ``index * voxel_size``, mm).
+
+    Attributes
+    ----------
+    voxel_size : mm.
+    index : (V, 3) int voxel indices of the field's voxels.
+    directions : (V, 3) unit directions, root to tip.
+    known : (V,) bool, voxels set from guide points (Eq. 1).
+    median_replaced : number of voxels Eq. 5 replaced by their median.
+    """
+
+    voxel_size: float
+    index: np.ndarray
+    directions: np.ndarray
+    known: np.ndarray
+    median_replaced: int = 0
+
+    def __post_init__(self) -> None:
+        self._tree = cKDTree(self.centres)
+
+    @property
+    def centres(self) -> np.ndarray:
+        return self.index * self.voxel_size
+
+    def sample(self, points: np.ndarray) -> np.ndarray:
+        """(P, 3) direction of the field voxel nearest each point (the paper's H(p))."""
+        _, i = self._tree.query(np.atleast_2d(points))
+        return self.directions[i]
+
+    def to_grid(self, name: str = "flow"):
+        """An OpenVDB Vec3SGrid of the directions, mm world space."""
+        lo = self.index.min(axis=0)
+        shape = tuple(int(v) for v in self.index.max(axis=0) - lo + 1) + (3,)
+        dense = np.zeros(shape, dtype=np.float32)
+        rel = self.index - lo
+        dense[rel[:, 0], rel[:, 1], rel[:, 2]] = self.directions
+        return vdb.grid_from_dense(dense, index_origin=lo, index_to_world=vdb.index_to_world_matrix(self.voxel_size),
+                                   name=name)
+
+
+def hair_voxels(points: np.ndarray, triangles: np.ndarray, *, voxel_size: float, closed: bool) -> np.ndarray:
+    """(V, 3) int indices of the voxels of the hair: inside a closed sculpt or on its surface."""
+    grid = vdb.level_set_from_mesh(points, triangles, voxel_size=voxel_size, half_width=2.0, name="hair")
+    dense, lo = vdb.grid_to_dense(grid)
+    # A voxel crosses the surface when the distance at its centre is within half its diagonal.
+    near = 0.5 * np.sqrt(3.0) * voxel_size
+    mask = (dense < near) if closed else (np.abs(dense) < near)
+    return np.argwhere(mask) + lo
+
+
+def known_directions(index: np.ndarray, voxel_size: float, guides: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 1: (K, 3) voxel indices containing guide points and the direction of the guide
+    point nearest each centre."""
+    pts = np.concatenate(guides)
+    tan = np.concatenate([_tangents(g) for g in guides])
+    ijk = np.round(pts / voxel_size).astype(np.int64)
+    d2 = ((pts - ijk * voxel_size) ** 2).sum(axis=1)
+    order = np.lexsort((d2, ijk[:, 2], ijk[:, 1], ijk[:, 0]))
+    ijk, tan = ijk[order], tan[order]
+    first = np.concatenate([[True], np.any(np.diff(ijk, axis=0) != 0, axis=1)])
+    return ijk[first], tan[first]
+
+
+def _tangents(g: np.ndarray) -> np.ndarray:
+    t = np.gradient(np.asarray(g, dtype=np.float64), axis=0)
+    return t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
+
+
+def shepard(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, *, power: float = 4.0,
+            neighbours: int = 0, chunk: int = 2048) -> np.ndarray:
+    """Shepard interpolation (Eq. 2–3) of ``values`` (S, 3) at ``sources`` onto ``targets``.
+
+    ``neighbours = 0`` (the default) is the exact sum over all sources. With ``neighbours`` =
+    k > 0 only the k nearest are summed: each neglected weight is at most 1/r_k^p (r_k the
+    distance of the k-th nearest source), so the neglected share of the weight is at most
+    (S − k)(r_1 / r_k)^p. That is small near the guides but not far from them: on the bundled
+    short sample, k = 64 is off the exact direction by up to 8° (3° at the 99th percentile),
+    which is why the exact sum is the default.
+
+    Returns unit (T, 3) directions.
+    """
+    t = np.atleast_2d(targets).astype(np.float64)
+    s = np.asarray(sources, dtype=np.float64)
+    v = np.asarray(values, dtype=np.float64)
+    out = np.zeros((len(t), 3))
+    if neighbours and neighbours < len(s):
+        d, idx = cKDTree(s).query(t, k=neighbours)
+        w = 1.0 / np.maximum(d, 1e-9) ** power
+        out = np.einsum("tk,tkj->tj", w, v[idx])
+    else:
+        # Squared distances by the expansion |t|² + |s|² − 2 t·s (a BLAS product), and
+        # w = (d²)^(−p/2): no square roots, a few seconds for a million voxel-source pairs.
+        s2 = (s * s).sum(axis=1)
+        for lo in range(0, len(t), chunk):
+            tc = t[lo:lo + chunk]
+            d2 = (tc * tc).sum(axis=1)[:, None] + s2[None, :] - 2.0 * (tc @ s.T)
+            np.maximum(d2, 1e-18, out=d2)
+            if power == 4.0:
+                np.multiply(d2, d2, out=d2)
+                np.reciprocal(d2, out=d2)
+                w = d2
+            else:
+                w = d2 ** (-0.5 * power)
+            out[lo:lo + chunk] = w @ v
+    n = np.linalg.norm(out, axis=1, keepdims=True)
+    return np.divide(out, n, out=np.zeros_like(out), where=n > 0)
+
+
+def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: float, radius: float,
+                  angle: float) -> tuple[np.ndarray, int]:
+    """Eq. 4–5 on a sparse voxel field; returns the filtered directions and how many changed."""
+    lo = index.min(axis=0)
+    shape = tuple(int(v) for v in index.max(axis=0) - lo + 1)
+    rel = index - lo
+    r = int(np.floor(radius / voxel_size))
+    ax = np.arange(-r, r + 1)
+    X, Y, Z = np.meshgrid(ax, ax, ax, indexing="ij")
+    ball = ((X ** 2 + Y ** 2 + Z ** 2) * voxel_size ** 2 < radius ** 2).astype(np.float64)
+    # Neighbourhood sums by FFT convolution with the ball (zero padding: no wrap-around).
+    full = tuple(fft.next_fast_len(n + 2 * r, real=True) for n in shape)
+    kernel = np.zeros(full)
+    kernel[: 2 * r + 1, : 2 * r + 1, : 2 * r + 1] = ball
+    k_hat = fft.rfftn(kernel)
+    s = np.zeros((len(index), 3))
+    for c in range(3):
+        dense = np.zeros(full)
+        dense[rel[:, 0] + r, rel[:, 1] + r, rel[:, 2] + r] = directions[:, c]
+        conv = fft.irfftn(fft.rfftn(dense) * k_hat, s=full)
+        # the ball is centred at (r, r, r): output (x + 2r) holds the sum around input x + r
+        s[:, c] = conv[rel[:, 0] + 2 * r, rel[:, 1] + 2 * r, rel[:, 2] + 2 * r]
+    sn = s / np.maximum(np.linalg.norm(s, axis=1, keepdims=True), 1e-12)
+    cos_half = np.cos(np.radians(angle / 2))
+    cand = np.flatnonzero((directions * sn).sum(axis=1) < cos_half)
+    out = directions.copy()
+    if len(cand) == 0:
+        return out, 0
+    # Argmax over the ball for the candidates only, one ball offset at a time on a padded dense
+    # copy of the field (vectorised over candidates; no per-voxel neighbour lists).
+    pad = np.array(shape) + 2 * r
+    dense = np.zeros(tuple(pad) + (3,), dtype=np.float32)  # float32 halves the memory traffic
+    present = np.zeros(tuple(pad), dtype=bool)
+    dense[rel[:, 0] + r, rel[:, 1] + r, rel[:, 2] + r] = directions
+    present[rel[:, 0] + r, rel[:, 1] + r, rel[:, 2] + r] = True
+    c = rel[cand] + r
+    sc = s[cand].astype(np.float32)
+    best_score = np.full(len(cand), -np.inf)
+    best_dir = directions[cand].copy()
+    offsets = np.argwhere(ball > 0) - r
+    for lo_o in range(0, len(offsets), 128):
+        o = offsets[lo_o:lo_o + 128]
+        q = (c[:, None, 0] + o[None, :, 0], c[:, None, 1] + o[None, :, 1], c[:, None, 2] + o[None, :, 2])
+        vals = dense[q]                                            # (C, B, 3)
+        score = np.where(present[q], np.einsum("cbj,cj->cb", vals, sc), -np.inf)
+        j = np.argmax(score, axis=1)
+        top = score[np.arange(len(cand)), j]
+        better = top > best_score
+        best_score[better] = top[better]
+        best_dir[better] = vals[np.flatnonzero(better), j[better]]
+    cos_full = np.cos(np.radians(angle))
+    replace = np.einsum("ij,ij->i", best_dir, directions[cand]) < cos_full
+    out[cand[replace]] = best_dir[replace]
+    changed = int(replace.sum())
+    return out, changed
+
+
+def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list[np.ndarray], *,
+               closed: bool, voxel_size: float = 3.0, shepard_power: float = 4.0, shepard_neighbours: int = 0,
+               median_radius: float = 30.0, median_angle: float = 18.0) -> FlowField:
+    """The hair-flow field H of a sculpt and its guides (mm, world space).
+
+    Parameters
+    ----------
+    hair_points, hair_triangles : the sculpt.
+    guides : (K_i, 3) polylines, root first.
+    closed : whether the sculpt is a closed volume (then its inside counts too).
+    """
+    vox = hair_voxels(hair_points, hair_triangles, voxel_size=voxel_size, closed=closed)
+    k_idx, k_dir = known_directions(vox, voxel_size, guides)
+    allv, inv = np.unique(np.concatenate([k_idx, vox]), axis=0, return_inverse=True)
+    inv = inv.ravel()
+    known = np.zeros(len(allv), dtype=bool)
+    known[inv[:len(k_idx)]] = True
+    dirs = np.zeros((len(allv), 3))
+    dirs[inv[:len(k_idx)]] = k_dir
+    unknown = ~known
+    if unknown.any():
+        dirs[unknown] = shepard(allv[unknown] * voxel_size, k_idx * voxel_size, k_dir, power=shepard_power,
+                                neighbours=shepard_neighbours)
+    filtered, changed = median_filter(allv, dirs, voxel_size=voxel_size, radius=median_radius, angle=median_angle)
+    return FlowField(voxel_size, allv, filtered, known, changed)
