@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+HEAD_UV_COUNT = 160  # UV-sphere head of 160 x 160 segments: about 51k triangles, as the target names
 sys.path.insert(0, str(ROOT))
 
 
@@ -47,18 +48,43 @@ def quality() -> list[dict]:
             res = process(ROOT / "samples" / name, output=Path(tmp) / "out.hair.usda")
             wall = time.perf_counter() - t0
         truth, _ = gen.load_truth(ROOT / "samples" / (name.split(".")[0] + ".truth.npz"))
-        q = guide_quality(res.result.curves, truth)
+        q = guide_quality(res.result.extracted, truth)
         rows.append({"sample": name, "triangles": res.result.summary["hair_triangles"], **q, "wall_s": wall,
                      "splits": res.result.summary["plausibility"]["splits"],
-                     "connections": res.result.summary["connection"]["connections"]})
+                     "connections": res.result.summary["connection"]["connections"],
+                     **_head_quality(res, truth), **{f"{k}_s": v for k, v in res.result.timings.items()}})
     return rows
+
+
+def _head_quality(res, truth) -> dict:
+    """Roots on the scalp, penetration, and the flow field against the true strands."""
+    import numpy as np
+
+    from usdhair.curves import resample
+    from usdhair.usd.reader import read_shot
+
+    shot = read_shot(res.shot_summary["stage"])
+    sdf, flow = res.head.sdf, res.head.flow
+    scalp = np.concatenate([shot.head.face_mask_to_triangles(shot.scalp_faces),
+                            np.zeros(len(sdf.triangles) - len(shot.head.triangles), dtype=bool)])
+    roots = np.array([c[0] for c in res.result.curves])
+    _, d, tri = sdf.proximity.query(roots)
+    body = np.concatenate([c[1:] for c in res.result.curves])
+    f = sdf.distance(body)
+    pts = np.concatenate([resample(t, 1.0) for t in truth])
+    tan = np.concatenate([np.gradient(resample(t, 1.0), axis=0) for t in truth])
+    tan /= np.linalg.norm(tan, axis=1, keepdims=True)
+    ang = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", flow.sample(pts), tan), -1, 1)))
+    return {"roots_on_scalp": float(np.mean((d <= 1.0) & scalp[tri])), "points_inside": int((f < 0).sum()),
+            "max_penetration_mm": float(max(0.0, -f.min())), "flow_angle_median_deg": float(np.median(ang)),
+            "steered": int(res.result.primvars["steered"].sum())}
 
 
 def _speed_one(triangles: int) -> dict:
     """Runs in a child process: build a sculpt of about ``triangles`` triangles and time it."""
     import numpy as np
 
-    from usdhair.pipeline import extract_guides
+    from usdhair.pipeline import attach_to_head, extract_guides
 
     gen = _generator()
     base = gen.SHORT
@@ -74,9 +100,19 @@ def _speed_one(triangles: int) -> dict:
     t0 = time.perf_counter()
     res = extract_guides(hair["points"], tris, gravity=np.array([0.0, -1.0, 0.0]), parting_points=part)
     total = time.perf_counter() - t0
+    import trimesh
+
+    uv = trimesh.creation.uv_sphere(radius=gen.HEAD_RADIUS, count=[HEAD_UV_COUNT, HEAD_UV_COUNT])
+    head_pts, head_tris = np.asarray(uv.vertices, dtype=np.float64), np.asarray(uv.faces, dtype=np.int64)
+    scalp = gen.scalp_faces(head_pts, head_tris, style)
+    t1 = time.perf_counter()
+    head = attach_to_head(res.curves, head_points=head_pts, head_triangles=head_tris, scalp_triangles=scalp,
+                          hair_points=hair["points"], hair_triangles=tris)
+    head_total = time.perf_counter() - t1
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return {"triangles": int(len(tris)), "guides": len(res.curves), "total_s": total,
-            "peak_rss_mib": peak_kib / 1024.0, **{f"{k}_s": v for k, v in res.timings.items()}}
+    return {"triangles": int(len(tris)), "head_triangles": int(len(head_tris)), "guides": len(res.curves),
+            "total_s": total, "head_total_s": head_total, "peak_rss_mib": peak_kib / 1024.0,
+            **{f"{k}_s": v for k, v in res.timings.items()}, **{f"{k}_s": v for k, v in head.timings.items()}}
 
 
 def speed(sizes: list[int]) -> list[dict]:
@@ -117,6 +153,14 @@ def main(argv: list[str] | None = None) -> int:
                             ("precision", "precision", ".3f"), ("direction_median_deg", "dir. err. median °", ".2f"),
                             ("reversed_share", "reversed", ".3f"), ("splits", "splits", "d"),
                             ("connections", "connections", "d"), ("wall_s", "wall s", ".2f")]))
+        print("\n### Fitting to the head on the bundled samples (§3.6–3.8)\n")
+        print(_table(rows, [("sample", "sample", ""), ("roots_on_scalp", "roots on scalp (≤ 1 mm)", ".3f"),
+                            ("steered", "steered", "d"), ("points_inside", "points inside head", "d"),
+                            ("max_penetration_mm", "max penetration mm", ".3f"),
+                            ("flow_angle_median_deg", "flow vs truth median °", ".2f"),
+                            ("headsdf_s", "headsdf s", ".2f"), ("repulsion_s", "repulsion s", ".2f"),
+                            ("flowfield_s", "flowfield s", ".2f"), ("scalp_s", "scalp s", ".2f"),
+                            ("clearance_s", "clearance s", ".2f"), ("write_s", "write s", ".2f")]))
         print()
     if args.speed or both:
         rows = speed([int(s) for s in args.sizes.split(",")])
@@ -125,6 +169,10 @@ def main(argv: list[str] | None = None) -> int:
         print(_table(rows, [("triangles", "triangles", "d"), ("guides", "guides", "d")]
                      + [(f"{s}_s", f"{s} s", ".3f") for s in stages]
                      + [("total_s", "total s", ".2f"), ("peak_rss_mib", "peak RSS MiB", ".0f")]))
+        head_stages = ["headsdf", "repulsion", "flowfield", "scalp", "clearance"]
+        print("\n### Speed of §3.6–3.8 (head of %d triangles)\n" % rows[0]["head_triangles"])
+        print(_table(rows, [("triangles", "sculpt triangles", "d")]
+                     + [(f"{s}_s", f"{s} s", ".3f") for s in head_stages] + [("head_total_s", "total s", ".2f")]))
     return 0
 
 

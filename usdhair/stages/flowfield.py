@@ -70,7 +70,8 @@ class FlowField:
 
 def hair_voxels(points: np.ndarray, triangles: np.ndarray, *, voxel_size: float, closed: bool) -> np.ndarray:
     """(V, 3) int indices of the voxels of the hair: inside a closed sculpt or on its surface."""
-    grid = vdb.level_set_from_mesh(points, triangles, voxel_size=voxel_size, half_width=2.0, name="hair")
+    # A band of 1.5 voxels covers every voxel within half a diagonal (0.87 voxel) of the surface.
+    grid = vdb.level_set_from_mesh(points, triangles, voxel_size=voxel_size, half_width=1.5, name="hair")
     dense, lo = vdb.grid_to_dense(grid)
     # A voxel crosses the surface when the distance at its centre is within half its diagonal.
     near = 0.5 * np.sqrt(3.0) * voxel_size
@@ -173,19 +174,25 @@ def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: floa
     present[rel[:, 0] + r, rel[:, 1] + r, rel[:, 2] + r] = True
     c = rel[cand] + r
     sc = s[cand].astype(np.float32)
-    best_score = np.full(len(cand), -np.inf)
-    best_dir = directions[cand].copy()
-    offsets = np.argwhere(ball > 0) - r
-    for lo_o in range(0, len(offsets), 128):
-        o = offsets[lo_o:lo_o + 128]
-        q = (c[:, None, 0] + o[None, :, 0], c[:, None, 1] + o[None, :, 1], c[:, None, 2] + o[None, :, 2])
-        vals = dense[q]                                            # (C, B, 3)
-        score = np.where(present[q], np.einsum("cbj,cj->cb", vals, sc), -np.inf)
+    best_score = np.full(len(cand), -np.inf, dtype=np.float32)
+    best_dir = directions[cand].astype(np.float32)
+    # Flat indices: one gather per block of offsets instead of three-array fancy indexing.
+    strides = np.array([pad[1] * pad[2], pad[2], 1])
+    base = c @ strides
+    offsets = (np.argwhere(ball > 0) - r) @ strides
+    flat_dirs = dense.reshape(-1, 3)
+    flat_present = present.ravel()
+    rows = np.arange(len(cand))
+    for lo_o in range(0, len(offsets), 256):
+        q = base[:, None] + offsets[None, lo_o:lo_o + 256]      # (C, B)
+        vals = flat_dirs[q]                                        # (C, B, 3)
+        score = np.einsum("cbj,cj->cb", vals, sc)
+        score[~flat_present[q]] = -np.inf
         j = np.argmax(score, axis=1)
-        top = score[np.arange(len(cand)), j]
+        top = score[rows, j]
         better = top > best_score
         best_score[better] = top[better]
-        best_dir[better] = vals[np.flatnonzero(better), j[better]]
+        best_dir[better] = vals[rows[better], j[better]]
     cos_full = np.cos(np.radians(angle))
     replace = np.einsum("ij,ij->i", best_dir, directions[cand]) < cos_full
     out[cand[replace]] = best_dir[replace]
