@@ -43,7 +43,8 @@ class HeadSDF:
                  half_width: float = 3.0) -> None:
         self.points, self.triangles, self.holes_closed = close_holes(points, triangles)
         if self.holes_closed:
-            log.info("head: closed %d hole(s) before building its distance field", self.holes_closed)
+            log.info("note: the head mesh is open; closed %d hole(s) before building its distance field",
+                     self.holes_closed)
         self.voxel_size = float(voxel_size)
         self.grid = vdb.level_set_from_mesh(self.points, self.triangles, voxel_size=voxel_size,
                                             half_width=half_width, name="headSdf")

@@ -125,6 +125,9 @@ def open_stage(path: str | Path) -> Usd.Stage:
         raise StageError(f"{path}: not a readable USD file: {_first_line(exc)}") from None
     if stage is None:
         raise StageError(f"{path}: not a readable USD file")
+    errors = stage.GetCompositionErrors() if hasattr(stage, "GetCompositionErrors") else []
+    for err in errors[:5]:
+        log.warning("%s: composition error: %s", path, err.GetMessage() if hasattr(err, "GetMessage") else err)
     return stage
 
 
@@ -306,23 +309,41 @@ def _first_line(exc: BaseException) -> str:
     return lines[-1] if lines else type(exc).__name__
 
 
+def _get_array(attr: Usd.Attribute, tc: Usd.TimeCode, dtype: type, width: int | None) -> np.ndarray | None:
+    """An attribute's value as a NumPy array of ``dtype`` (rows of ``width``), None when unset.
+
+    Raises :class:`MeshError` naming the attribute when the authored value has another type
+    (a damaged file can declare ``float`` where ``point3f[]`` belongs, or an unknown type).
+    """
+    value = attr.Get(tc)
+    if value is None:
+        return None
+    try:
+        arr = np.asarray(value, dtype=dtype)
+    except (TypeError, ValueError):
+        arr = None
+    expected = (1,) if width is None else (2,)
+    if arr is None or arr.ndim != expected[0] or (width is not None and arr.shape[1] != width):
+        raise MeshError(f"{attr.GetPath()}: holds a {attr.GetTypeName() or type(value).__name__} value, not "
+                        f"{'an int array' if width is None else 'an array of 3-vectors'}; the file is damaged")
+    return arr
+
+
 def _read_mesh(prim: Usd.Prim, tc: Usd.TimeCode, mm_per_unit: float) -> tuple[TriangleMesh, np.ndarray]:
     """Triangulated mesh in mm, world space, and the source faceVertexCounts."""
     name = str(prim.GetPath())
     mesh = UsdGeom.Mesh(prim)
-    pts = mesh.GetPointsAttr().Get(tc)
-    counts = mesh.GetFaceVertexCountsAttr().Get(tc)
-    indices = mesh.GetFaceVertexIndicesAttr().Get(tc)
+    pts = _get_array(mesh.GetPointsAttr(), tc, np.float64, 3)
+    counts = _get_array(mesh.GetFaceVertexCountsAttr(), tc, np.int64, None)
+    indices = _get_array(mesh.GetFaceVertexIndicesAttr(), tc, np.int64, None)
     if pts is None or len(pts) == 0:
         raise MeshError(f"{name}: the mesh has no points")
     if counts is None or indices is None or len(counts) == 0:
         raise MeshError(f"{name}: the mesh has no faces (faceVertexCounts/faceVertexIndices empty)")
-    holes = mesh.GetHoleIndicesAttr().Get(tc)
+    holes = _get_array(mesh.GetHoleIndicesAttr(), tc, np.int64, None)
     if holes is not None and len(holes):
         raise MeshError(f"{name}: holeIndices are authored ({len(holes)} faces); remove the holes "
                         f"(delete those faces) before processing")
-    pts = np.asarray(pts, dtype=np.float64)
-    counts = np.asarray(counts, dtype=np.int64)
     left = mesh.GetOrientationAttr().Get(tc) == UsdGeom.Tokens.leftHanded
     xf = np.asarray(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(tc), dtype=np.float64)
     # A mirroring transform flips the winding just as leftHanded does.
@@ -332,7 +353,14 @@ def _read_mesh(prim: Usd.Prim, tc: Usd.TimeCode, mm_per_unit: float) -> tuple[Tr
         raise MeshError(f"{name}: {bad} point(s) are NaN or infinite; fix the points attribute")
     tris, tri_face = triangulate(counts, np.asarray(indices), len(pts), left_handed=flip, name=name)
     world = pts @ xf[:3, :3] + xf[3, :3]
-    return TriangleMesh(world * mm_per_unit, tris, tri_face, len(counts), name), counts
+    mesh = TriangleMesh(world * mm_per_unit, tris, tri_face, len(counts), name)
+    degenerate = mesh.triangle_areas() <= 1e-12
+    if degenerate.all():
+        raise MeshError(f"{name}: every face has zero area; the mesh is flat or collapsed")
+    if degenerate.any():
+        log.warning("%s: %d zero-area triangle(s) (of %d) are ignored by the curvature estimate",
+                    name, int(degenerate.sum()), len(tris))
+    return mesh, counts
 
 
 def _subset(prim: Usd.Prim, name: str) -> UsdGeom.Subset | None:
@@ -347,8 +375,8 @@ def _subset_faces(subset: UsdGeom.Subset, face_count: int, tc: Usd.TimeCode, wha
     etype = subset.GetElementTypeAttr().Get()
     if etype != UsdGeom.Tokens.face:
         raise StageError(f"{path}: the {what} GeomSubset has elementType '{etype}'; it must be 'face'")
-    idx = subset.GetIndicesAttr().Get(tc)
-    idx = np.asarray(idx if idx is not None else [], dtype=np.int64)
+    idx = _get_array(subset.GetIndicesAttr(), tc, np.int64, None)
+    idx = idx if idx is not None else np.zeros(0, dtype=np.int64)
     if len(idx) == 0:
         raise StageError(f"{path}: the {what} GeomSubset is empty; add the {what} faces' indices")
     if idx.min() < 0 or idx.max() >= face_count:
@@ -366,7 +394,11 @@ def _primvar_values(prim: Usd.Prim, name: str, tc: Usd.TimeCode) -> tuple[np.nda
     values = pv.ComputeFlattened(tc)
     if values is None:
         return None
-    arr = np.asarray(values, dtype=np.float64)
+    try:
+        arr = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise StageError(f"{prim.GetPath()}: primvar {name} has type {pv.GetTypeName()}; it must be float[] "
+                         f"(or int[]/bool[]) with one value per element") from None
     if arr.ndim != 1:
         raise StageError(f"{prim.GetPath()}: primvar {name} must hold one number per element, got shape {arr.shape}")
     return arr, str(pv.GetInterpolation())
@@ -376,12 +408,17 @@ def _read_scalp(prim: Usd.Prim, mesh: TriangleMesh, tc: Usd.TimeCode) -> tuple[n
     hint = (f"mark the scalp faces of {prim.GetPath()} with a GeomSubset named 'scalp' (elementType face) "
             f"or a primvar usdhair:scalp (uniform or vertex, 1 on the scalp)")
     subset = _subset(prim, "scalp")
+    if subset is not None and not subset.GetPrim().GetParent() == prim:
+        subset = None
     if subset is not None:
         faces, source = _subset_faces(subset, mesh.face_count, tc, "scalp"), "GeomSubset scalp"
     else:
         got = _primvar_values(prim, "usdhair:scalp", tc)
         if got is None:
-            raise StageError(f"{prim.GetPath()}: no scalp found; {hint}")
+            elsewhere = [str(p.GetPath()) for p in prim.GetStage().Traverse()
+                         if p.GetName() == "scalp" and p.IsA(UsdGeom.Subset) and p.GetParent() != prim]
+            where = f" (there is a scalp subset at {', '.join(elsewhere)}: it belongs on the head)" if elsewhere else ""
+            raise StageError(f"{prim.GetPath()}: no scalp found{where}; {hint}")
         values, interp = got
         faces = _per_face(values, interp, mesh, str(prim.GetPath()), "usdhair:scalp")
         source = f"primvar usdhair:scalp ({interp})"
