@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-HEAD_UV_COUNT = 160  # UV-sphere head of 160 x 160 segments: about 51k triangles, as the target names
+HEAD_UV_COUNT = 113  # UV-sphere head of 113 x 113 segments: about 50k triangles, as the target names
 sys.path.insert(0, str(ROOT))
 
 
@@ -87,12 +87,7 @@ def _speed_one(triangles: int) -> dict:
     from usdhair.pipeline import attach_to_head, extract_guides
 
     gen = _generator()
-    base = gen.SHORT
-    probe = gen.build_hair(base)
-    n0 = 2 * len(probe["quads"])
-    f = math.sqrt(n0 / triangles)
-    style = gen.Style(f"short_x{triangles}", base.grooves, base.psi_end, base.hang, base.along_step * f,
-                      base.across_step * f)
+    style = _style_for(gen, triangles)
     hair = gen.build_hair(style)
     q = hair["quads"]
     tris = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
@@ -113,6 +108,38 @@ def _speed_one(triangles: int) -> dict:
     return {"triangles": int(len(tris)), "head_triangles": int(len(head_tris)), "guides": len(res.curves),
             "total_s": total, "head_total_s": head_total, "peak_rss_mib": peak_kib / 1024.0,
             **{f"{k}_s": v for k, v in res.timings.items()}, **{f"{k}_s": v for k, v in head.timings.items()}}
+
+
+def _style_for(gen, triangles: int):
+    """The short groove style at a resolution giving about ``triangles`` triangles."""
+    base = gen.SHORT
+    f = 1.0
+    for _ in range(3):  # the fold's rings do not scale with the grid: correct twice
+        style = gen.Style(f"short_{triangles}", base.grooves, base.psi_end, base.hang, base.along_step * f,
+                          base.across_step * f)
+        n = 2 * len(gen.build_hair(style)["quads"])
+        f *= math.sqrt(n / triangles)
+    return gen.Style(f"short_{triangles}", base.grooves, base.psi_end, base.hang, base.along_step * f,
+                     base.across_step * f)
+
+
+def large(triangles: int) -> dict:
+    """Write a shot of about ``triangles`` triangles and run ``usdhair process`` on it in a child
+    process; its wall time and peak memory (RSS of the child)."""
+    import tempfile
+
+    gen = _generator()
+    with tempfile.TemporaryDirectory() as tmp:
+        style = _style_for(gen, triangles)
+        path = gen.write_yup(style, Path(tmp), ".usdc")
+        cmd = [sys.executable, "-m", "usdhair", "process", str(path), "--json"]
+        t0 = time.perf_counter()
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        wall = time.perf_counter() - t0
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+        data = json.loads(out.stdout)
+    return {"triangles": data["summary"]["hair_triangles"], "guides": data["guides"], "wall_s": wall,
+            "peak_rss_mib": peak}
 
 
 def speed(sizes: list[int]) -> list[dict]:
@@ -138,10 +165,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quality", action="store_true")
     ap.add_argument("--speed", action="store_true")
     ap.add_argument("--sizes", default="50000,200000,1000000")
+    ap.add_argument("--large", type=int, metavar="TRIANGLES",
+                    help="only: write a shot this large and time `usdhair process` on it, with peak memory")
     ap.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
         print(json.dumps(_speed_one(args.child)))
+        return 0
+    if args.large:
+        r = large(args.large)
+        print("### A large sculpt through `usdhair process` (USD read and write included)\n")
+        print(_table([r], [("triangles", "triangles", "d"), ("guides", "guides", "d"), ("wall_s", "wall s", ".1f"),
+                           ("peak_rss_mib", "peak RSS MiB", ".0f")]))
         return 0
     both = not (args.quality or args.speed)
     if args.quality or both:

@@ -42,6 +42,8 @@ from pathlib import Path
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
+import usdhair  # noqa: F401  (registers HairSculptAPI, which the shots apply)
+
 HEAD_RADIUS = 90.0      # mm
 INNER_GAP = 3.0         # inner shell above the scalp, mm
 THICKNESS = 6.0         # hair volume thickness (inner shell to outer base), mm
@@ -498,7 +500,6 @@ def main(argv: list[str] | None = None) -> int:
     real.add_argument("--out", type=Path, required=True)
     real.add_argument("--name", choices=sorted(REAL_PAIRS), action="append")
     args = parser.parse_args(argv)
-    import usdhair  # noqa: F401  (registers HairSculptAPI)
 
     if args.cmd == "synthetic":
         args.out.mkdir(parents=True, exist_ok=True)
