@@ -65,6 +65,21 @@ def _parser() -> argparse.ArgumentParser:
                       help="write only the new opinions, without sublayering the input")
     insp = sub.add_parser("inspect", help="show what usdhair finds in a shot and what it would do")
     common(insp)
+    bat = sub.add_parser("batch", help="process many shots, locally or on a Dask cluster")
+    bat.add_argument("patterns", nargs="+", metavar="PATTERN", help="glob of shots, e.g. 'assets/**/*.usda'")
+    bat.add_argument("--out-dir", metavar="DIR", help="write outputs here (default: beside each shot)")
+    bat.add_argument("--jobs", type=int, metavar="N", help="shots at a time (default: the cores)")
+    bat.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler, tcp://host:8786 or dask://host:8786")
+    bat.add_argument("--config", metavar="FILE.toml", help="parameters as [stage] tables")
+    bat.add_argument("--set", dest="sets", action="append", default=[], metavar="STAGE.KEY=VALUE")
+    bat.add_argument("--force", action="store_true", help="process shots whose output is up to date too")
+    bat.add_argument("--timeout", type=float, metavar="S", help="seconds per shot before it is killed")
+    bat.add_argument("--memory-limit", type=float, metavar="MIB", help="address-space limit per shot (MiB)")
+    bat.add_argument("--manifest", metavar="FILE.jsonl", help="where the manifest goes "
+                     "(default: usdhair-batch.jsonl in --out-dir or here)")
+    bat.add_argument("--json", action="store_true", help="print the manifest lines on stdout too")
+    bat.add_argument("-v", "--verbose", action="count", default=0)
+    bat.add_argument("-q", "--quiet", action="store_true")
     return parser
 
 
@@ -98,6 +113,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "process":
             return _process(args)
+        if args.command == "batch":
+            return _batch(args)
         return _inspect(args)
     except UsdhairError as exc:
         log.debug("details", exc_info=True)
@@ -129,13 +146,45 @@ def _process(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - t0
     n = len(res.result.curves)
     if args.json:
+        import resource
+
         _print_json({"output": str(res.output), "vdb": str(res.vdb) if res.vdb else None,
                      "guides_path": res.guides_path, "guides": n, "summary": res.result.summary,
                      "timings_s": {k: round(v, 4) for k, v in res.result.timings.items()},
-                     "seconds": round(elapsed, 3)})
+                     "seconds": round(elapsed, 3),
+                     "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)})
     elif not args.quiet:
         print(f"wrote {res.output} ({n} guides at {res.guides_path}) in {elapsed:.2f} s")
     return 0
+
+
+def _batch(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
+    from .batch import batch
+
+    if args.jobs is not None and args.jobs < 1:
+        sys.stderr.write("usdhair: error: --jobs must be at least 1\n")
+        return 2
+    parse_sets = __import__("usdhair.params", fromlist=["parse_set_options"]).parse_set_options
+    parse_sets(args.sets)  # a bad --set fails before anything runs
+    t0 = time.perf_counter()
+    results, manifest = batch(args.patterns, out_dir=args.out_dir, jobs=args.jobs, scheduler=args.scheduler,
+                              config=args.config, sets=args.sets, force=args.force, timeout=args.timeout,
+                              memory_limit_mib=args.memory_limit, manifest=args.manifest)
+    counts: dict[str, int] = {}
+    for r in results:
+        counts[r.status] = counts.get(r.status, 0) + 1
+    if args.json:
+        for r in results:
+            print(json.dumps(asdict(r), sort_keys=True))
+    elif not args.quiet:
+        parts = ", ".join(f"{n} {s}" for s, n in sorted(counts.items()))
+        print(f"{len(results)} shots in {time.perf_counter() - t0:.1f} s: {parts}; manifest {manifest}")
+        for r in results:
+            if r.status not in ("ok", "skipped"):
+                print(f"  {r.status}: {r.input}: {r.message}")
+    return 0 if all(r.status in ("ok", "skipped") for r in results) else 1
 
 
 def _inspect(args: argparse.Namespace) -> int:

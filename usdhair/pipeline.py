@@ -248,6 +248,23 @@ def _why_empty(summary: Mapping[str, Any], p: PipelineParams) -> str:
             f"{p.plausibility.min_guide_length:g} mm after splitting; try a smaller plausibility.min_guide_length")
 
 
+def request_signature(shot_path: str | Path, params: PipelineParams, **options: Any) -> dict[str, str]:
+    """Hashes that say whether an output is up to date: of the input layer's bytes, and of the
+    request (parameters before per-sculpt attributes, flags, usdhair version). Recorded in the
+    output's customLayerData; ``usdhair batch`` skips a shot whose output has the same ones.
+    Only the input's root layer is hashed: an edit to a layer it references is not seen."""
+    import hashlib
+    import json
+
+    from . import __version__
+
+    data = Path(shot_path).read_bytes()
+    request = json.dumps({"params": params.to_dict(), "options": {k: options[k] for k in sorted(options)},
+                          "version": __version__}, sort_keys=True, default=str)
+    return {"input_sha256": hashlib.sha256(data).hexdigest(),
+            "request_sha256": hashlib.sha256(request.encode()).hexdigest()}
+
+
 @dataclass
 class ProcessResult:
     """What :func:`process` did: the output paths and the extraction result."""
@@ -281,6 +298,8 @@ def process(shot_path: str | Path, *, output: str | Path | None = None, params: 
     explicit = dict(sets or {})
     if explicit:
         base = base.replace(explicit)
+    provenance = request_signature(shot_path, base, hair=hair, head=head, frame=frame, guides_path=guides_path,
+                                   overlay_only=overlay_only)
     t0 = time.perf_counter()
     shot = read_shot(shot_path, hair=hair, head=head, frame=frame)
     out = check_output_path(output or default_output(shot.path), shot.path)
@@ -301,7 +320,7 @@ def process(shot_path: str | Path, *, output: str | Path | None = None, params: 
     t1 = time.perf_counter()
     written = write_output(shot, Guides(result.curves, result.primvars), output=out, grids=head.grids,
                            params=p.to_dict(), guides_path=guides_path, overlay_only=overlay_only,
-                           summary=result.summary)
+                           summary=result.summary, provenance=provenance)
     result.timings["write"] = time.perf_counter() - t1
     return ProcessResult(written.layer, written.vdb, written.guides_path, result, shot.summary(), head)
 

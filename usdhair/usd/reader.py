@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -304,9 +305,20 @@ def _choose_time(stage: Usd.Stage, prims: list[Usd.Prim], frame: float | None, f
 
 
 # ---------------------------------------------------------------------------- geometry
+_TF_ERROR = re.compile(r"Error in '[^']*' at line \d+ in file [^:]* : '(.*?)'?\s*$", re.S)
+
+
 def _first_line(exc: BaseException) -> str:
-    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-    return lines[-1] if lines else type(exc).__name__
+    """The messages of a Tf.ErrorException without USD's source locations, first (most
+    specific, e.g. the parser's file:line:column) first."""
+    parts = [p.strip() for p in re.split(r"\n\s*(?=Error in ')", str(exc)) if p.strip()]
+    msgs = []
+    for p in parts:
+        m = _TF_ERROR.match(p)
+        text = (m.group(1) if m else p).strip().strip("'").strip()
+        if text:
+            msgs.append(" ".join(text.split()))
+    return msgs[0] if msgs else type(exc).__name__
 
 
 def _get_array(attr: Usd.Attribute, tc: Usd.TimeCode, dtype: type, width: int | None) -> np.ndarray | None:

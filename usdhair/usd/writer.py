@@ -127,7 +127,7 @@ def mm_world_to_local(shot: Shot, parent_to_world: np.ndarray) -> np.ndarray:
 def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None,
                  grids: Mapping[str, Any] | None = None, params: Mapping[str, Any] | None = None,
                  guides_path: str | None = None, overlay_only: bool = False,
-                 summary: Mapping[str, Any] | None = None) -> OutputPaths:
+                 summary: Mapping[str, Any] | None = None, provenance: Mapping[str, Any] | None = None) -> OutputPaths:
     """Write the guides layer and, with ``grids``, the VDB file beside it.
 
     Parameters
@@ -139,6 +139,7 @@ def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None
     params : ``{stage: {key: value}}`` recorded in customLayerData.
     overlay_only : do not sublayer the input; write only the new opinions.
     summary : small deterministic facts (counts) recorded in customLayerData.
+    provenance : more keys for customLayerData['usdhair'] (e.g. hashes of the input and the request).
     """
     out = check_output_path(output or default_output(shot.path), shot.path)
     if not guides.curves:
@@ -178,6 +179,8 @@ def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None
             data["params"] = _plain(params)
         if summary is not None:
             data["summary"] = _plain(summary)
+        for key, value in (provenance or {}).items():
+            data[key] = _plain(value)
         layer.customLayerData = {"usdhair": data}
         if not overlay_only:
             layer.subLayerPaths.append(_relative_asset(shot.path, out))
