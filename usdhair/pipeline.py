@@ -298,11 +298,11 @@ def process(shot_path: str | Path, *, output: str | Path | None = None, params: 
     explicit = dict(sets or {})
     if explicit:
         base = base.replace(explicit)
-    provenance = request_signature(shot_path, base, hair=hair, head=head, frame=frame, guides_path=guides_path,
-                                   overlay_only=overlay_only)
     t0 = time.perf_counter()
     shot = read_shot(shot_path, hair=hair, head=head, frame=frame)
     out = check_output_path(output or default_output(shot.path), shot.path)
+    provenance = request_signature(shot_path, base, hair=hair, head=head, frame=frame, guides_path=guides_path,
+                                   overlay_only=overlay_only)
     read_time = time.perf_counter() - t0
     p = sculpt_params(base, flow=shot.flow, parting_influence=shot.parting_influence, explicit=explicit)
     parting_pts = shot.hair.points[shot.parting] if shot.parting is not None else None
