@@ -63,8 +63,17 @@ def _parser() -> argparse.ArgumentParser:
     proc.add_argument("--guides-path", metavar="PATH", help="prim path of the guides (default: sibling Guides)")
     proc.add_argument("--overlay-only", action="store_true",
                       help="write only the new opinions, without sublayering the input")
+    proc.add_argument("--preview", action="store_true", help="also write <output stem>.png, a picture of the guides")
+    proc.add_argument("--report", metavar="FILE", help="also write a report (.html, or .json for data only)")
     insp = sub.add_parser("inspect", help="show what usdhair finds in a shot and what it would do")
     common(insp)
+    prev = sub.add_parser("preview", help="a picture of the guides of a written layer")
+    prev.add_argument("layer", help="a layer written by usdhair process")
+    prev.add_argument("-o", "--output", metavar="PNG", help="picture to write (default: <layer stem>.png)")
+    prev.add_argument("--colour-by", default="rootOnScalp", metavar="PRIMVAR",
+                      help="colour guides by usdhair:rootOnScalp (default), strategy, region, steered, ...")
+    prev.add_argument("-v", "--verbose", action="count", default=0)
+    prev.add_argument("-q", "--quiet", action="store_true")
     bat = sub.add_parser("batch", help="process many shots, locally or on a Dask cluster")
     bat.add_argument("patterns", nargs="+", metavar="PATTERN", help="glob of shots, e.g. 'assets/**/*.usda'")
     bat.add_argument("--out-dir", metavar="DIR", help="write outputs here (default: beside each shot)")
@@ -115,6 +124,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _process(args)
         if args.command == "batch":
             return _batch(args)
+        if args.command == "preview":
+            return _preview(args)
         return _inspect(args)
     except UsdhairError as exc:
         log.debug("details", exc_info=True)
@@ -145,6 +156,22 @@ def _process(args: argparse.Namespace) -> int:
         progress.done()
     elapsed = time.perf_counter() - t0
     n = len(res.result.curves)
+    extra = []
+    if args.preview or args.report:
+        from .report import preview_png, report_data, write_report
+
+        png = preview_png(curves=res.result.curves, colour_values=res.result.primvars["rootOnScalp"],
+                          colour_label="rootOnScalp", up_axis=res.shot_summary["upAxis"],
+                          title=f"{res.output.name}: {n} guides")
+        if args.preview:
+            pic = res.output.with_suffix(".png")
+            pic.write_bytes(png)
+            extra.append(str(pic))
+        if args.report:
+            data = report_data(shot_summary=res.shot_summary, summary=res.result.summary,
+                               timings=res.result.timings, params=res.result.params.to_dict(),
+                               primvars=res.result.primvars, output=str(res.output))
+            extra.append(str(write_report(args.report, data, png)))
     if args.json:
         import resource
 
@@ -154,7 +181,17 @@ def _process(args: argparse.Namespace) -> int:
                      "seconds": round(elapsed, 3),
                      "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)})
     elif not args.quiet:
-        print(f"wrote {res.output} ({n} guides at {res.guides_path}) in {elapsed:.2f} s")
+        also = f" and {', '.join(extra)}" if extra else ""
+        print(f"wrote {res.output} ({n} guides at {res.guides_path}){also} in {elapsed:.2f} s")
+    return 0
+
+
+def _preview(args: argparse.Namespace) -> int:
+    from .report import preview_layer
+
+    out = preview_layer(args.layer, args.output or Path(args.layer).with_suffix(".png"), colour_by=args.colour_by)
+    if not args.quiet:
+        print(f"wrote {out}")
     return 0
 
 

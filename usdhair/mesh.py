@@ -26,6 +26,8 @@ class TriangleMesh:
     tri_face : (M,) int64, index of the source polygon of each triangle.
     face_count : number of source polygons.
     name : where the mesh came from (a prim path), for messages.
+    face_counts, face_indices : the source ``faceVertexCounts`` / ``faceVertexIndices`` (for
+        parametric coordinates on the source polygons), when known.
     """
 
     points: np.ndarray
@@ -33,6 +35,8 @@ class TriangleMesh:
     tri_face: np.ndarray
     face_count: int
     name: str = "mesh"
+    face_counts: np.ndarray | None = None
+    face_indices: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         pts = self.points

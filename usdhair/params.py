@@ -176,12 +176,30 @@ class ScalpParams:
 
 @dataclass(frozen=True)
 class OutputParams:
-    """What the output layer holds: guide width (mm) at the root."""
+    """How the guides are written.
+
+    width : curve width at the root (mm).
+    tip_width : width at the tip as a share of ``width`` (1 = constant).
+    curve_type : ``linear`` polylines, cubic ``bspline`` or ``catmullRom`` BasisCurves with
+        pinned ends, or ``nurbs`` (order-6 NurbsCurves, knots and all).
+    point_count : 0 keeps the spacing of ``plausibility.segment_length``; N > 1 resamples every
+        guide to N points (groom tools often want a fixed count of CVs).
+    purpose : ``default`` or ``guide`` (hidden from renders, shown in viewports as guides).
+    """
 
     width: float = 0.5
+    tip_width: float = 0.2
+    curve_type: str = "linear"
+    point_count: int = 0
+    purpose: str = "default"
 
     def __post_init__(self) -> None:
         _positive("output", self, "width")
+        _require(0 < self.tip_width <= 1, "output", "tip_width", "must be in ]0, 1]", self.tip_width)
+        _choice("output", "curve_type", self.curve_type, ("linear", "bspline", "catmullRom", "nurbs"))
+        _require(self.point_count == 0 or self.point_count >= 4, "output", "point_count",
+                 "must be 0 (keep the spacing) or at least 4", self.point_count)
+        _choice("output", "purpose", self.purpose, ("default", "guide"))
 
 
 @dataclass(frozen=True)

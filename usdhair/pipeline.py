@@ -170,7 +170,8 @@ class HeadResult:
 
 def attach_to_head(curves: list[np.ndarray], *, head_points: np.ndarray, head_triangles: np.ndarray,
                    scalp_triangles: np.ndarray, hair_points: np.ndarray, hair_triangles: np.ndarray,
-                   params: PipelineParams | None = None, progress: Progress | None = None) -> HeadResult:
+                   params: PipelineParams | None = None, progress: Progress | None = None,
+                   parting_points: np.ndarray | None = None, gravity: np.ndarray | None = None) -> HeadResult:
     """Run §3.6–3.8: repulsion from the head SDF, the flow field, growth to the scalp.
 
     Parameters
@@ -179,6 +180,7 @@ def attach_to_head(curves: list[np.ndarray], *, head_points: np.ndarray, head_tr
     head_points, head_triangles : the head mesh, mm (may be open).
     scalp_triangles : (M,) bool over ``head_triangles``.
     hair_points, hair_triangles : the sculpt (voxelised for the flow field).
+    parting_points, gravity : with both, growth keeps each guide on its side of the part.
     """
     from .stages.flowfield import flow_field
     from .stages.groups import boundary_vertices
@@ -210,10 +212,14 @@ def attach_to_head(curves: list[np.ndarray], *, head_points: np.ndarray, head_tr
     summary["flowfield"] = {"voxels": int(len(flow.index)), "known_voxels": int(flow.known.sum()),
                             "median_replaced": flow.median_replaced, "sculpt_closed": bool(closed)}
     with timer.stage("scalp"):
+        from .interop import parting_plane
+
         cloud = scalp_point_cloud(sdf.points, sdf.triangles, scalp_closed, max_triangle_area=p.scalp.max_triangle_area)
+        plane = parting_plane(parting_points, gravity) if (gravity is not None and p.direction.flow == "falling") else None
         sc = connect_to_scalp(rep.guides, sdf=sdf, flow=flow, scalp_points=cloud, scalp_triangle=scalp_closed,
                               rate=p.scalp.rate, step=p.scalp.step, max_growth=p.scalp.max_growth,
-                              segment_length=p.plausibility.segment_length, push_offset=p.repulsion.push_offset)
+                              segment_length=p.plausibility.segment_length, push_offset=p.repulsion.push_offset,
+                              parting_plane=plane)
     with timer.stage("clearance"):
         # Growth and steering may graze the head: push out whatever entered, roots excepted.
         final = repulse_guides(sc.guides, sdf, push_offset=p.repulsion.push_offset,
@@ -311,14 +317,24 @@ def process(shot_path: str | Path, *, output: str | Path | None = None, params: 
     head = attach_to_head(result.curves, head_points=shot.head.points, head_triangles=shot.head.triangles,
                           scalp_triangles=shot.head.face_mask_to_triangles(shot.scalp_faces),
                           hair_points=shot.hair.points, hair_triangles=shot.hair.triangles, params=p,
-                          progress=progress)
+                          progress=progress, parting_points=parting_pts, gravity=shot.gravity)
     result.extracted = result.curves
     result.curves = head.curves
     result.primvars = {**result.primvars, **head.primvars}
     result.summary = {**result.summary, **head.summary}
     result.timings = {"read": read_time, **result.timings, **head.timings}
+    from .interop import parting_side, skin_binding
+
+    roots = np.array([c[0] for c in result.curves])
+    skin = skin_binding(roots, shot.head, head.sdf.proximity, shot.head_st)
+    dcc = {"skinprim": skin.face, "skinprimuv": skin.uv}
+    if skin.st is not None:
+        dcc["surface_uv_coordinate"] = skin.st
+    # a guide's side is where most of it lies: its root may sit just across the part
+    result.primvars["region"] = parting_side(np.array([c.mean(axis=0) for c in result.curves]), parting_pts,
+                                             shot.gravity)
     t1 = time.perf_counter()
-    written = write_output(shot, Guides(result.curves, result.primvars), output=out, grids=head.grids,
+    written = write_output(shot, Guides(result.curves, result.primvars, dcc), output=out, grids=head.grids,
                            params=p.to_dict(), guides_path=guides_path, overlay_only=overlay_only,
                            summary=result.summary, provenance=provenance)
     result.timings["write"] = time.perf_counter() - t1

@@ -60,11 +60,14 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 def _grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | None, scalp_tree: cKDTree,
           scalp_pts: np.ndarray, rate: float, step: float, max_steps: int, scalp_triangle: np.ndarray | None = None,
-          offset: float = 0.2) -> tuple[list[list[np.ndarray]], np.ndarray]:
+          offset: float = 0.2, barrier: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+          ) -> tuple[list[list[np.ndarray]], np.ndarray]:
     """Grow all guides at once; returns each path (outside points) and the entry index flags.
 
     With ``scalp_triangle`` (steering), a step that enters the head off the scalp is pushed
     back onto the surface and growth goes on, so the guide slides over the head to the scalp.
+    With ``barrier`` = (point, unit normal, (n,) side ±1) a guide may not cross that plane (the
+    parting): a step that would is put back 0.5 mm on its side and loses its crossing component.
 
     Returns
     -------
@@ -88,6 +91,14 @@ def _grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField |
         target = S - 0.5 * flow.sample(pa) if (flow is not None and rate < 1.0) else S
         d[idx] = _unit(rate * target + (1.0 - rate) * d[idx])
         q = pa + step * d[idx]
+        if barrier is not None:
+            c0, nrm, side = barrier
+            h = (q - c0) @ nrm
+            cross = np.sign(h) != side[idx]
+            if cross.any():
+                q[cross] -= (h[cross] - 0.5 * side[idx][cross])[:, None] * nrm
+                dd = d[idx][cross]
+                d[idx[cross]] = _unit(dd - np.outer(dd @ nrm, nrm))
         f = sdf.distance(q)
         hit = f < 0
         for j, i in enumerate(idx):
@@ -123,7 +134,8 @@ def _crossing(sdf: HeadSDF, outside: np.ndarray, inside: np.ndarray, iters: int 
 def connect_to_scalp(guides: list[np.ndarray], *, sdf: HeadSDF, flow: FlowField | None,
                      scalp_points: np.ndarray, scalp_triangle: np.ndarray, rate: float = 0.15, step: float = 2.0,
                      max_growth: float = 200.0, segment_length: float = 2.0, push_offset: float = 0.2,
-                     attach_distance: float = 1.0) -> ScalpConnection:
+                     attach_distance: float = 1.0,
+                     parting_plane: tuple[np.ndarray, np.ndarray] | None = None) -> ScalpConnection:
     """Grow guides backwards to the scalp.
 
     Parameters
@@ -136,6 +148,8 @@ def connect_to_scalp(guides: list[np.ndarray], *, sdf: HeadSDF, flow: FlowField 
     rate, step : t and δ of Eq. 6–7.
     max_growth : longest growth before steering (mm).
     attach_distance : a root already this close to the scalp is attached where it is (mm).
+    parting_plane : (point, unit normal) of the part; beyond the paper, growth keeps each guide
+        on the side of it where the guide lies (the paper's growth carries roots across it).
     """
     n = len(guides)
     tree = cKDTree(scalp_points)
@@ -150,9 +164,17 @@ def connect_to_scalp(guides: list[np.ndarray], *, sdf: HeadSDF, flow: FlowField 
     attached = (dist <= attach_distance) & scalp_triangle[tri]
     on_scalp[attached] = True
     todo = np.flatnonzero(~attached)
+    sides = None
+    if parting_plane is not None and n:
+        c0, nrm = parting_plane
+        centroids = np.array([np.asarray(g).mean(axis=0) for g in guides])
+        sides = np.where((centroids - c0) @ nrm >= 0, 1.0, -1.0)
+
+    def barrier(sel: np.ndarray):
+        return None if sides is None else (parting_plane[0], parting_plane[1], sides[sel])
     if len(todo):
         paths, entered = _grow(roots[todo], d0[todo], sdf=sdf, flow=flow, scalp_tree=tree, scalp_pts=scalp_points,
-                               rate=rate, step=step, max_steps=max_steps)
+                               rate=rate, step=step, max_steps=max_steps, barrier=barrier(todo))
         retry = []
         for k, i in enumerate(todo):
             if entered[k] and _on_scalp(sdf, paths[k][-1], scalp_triangle):
@@ -165,7 +187,7 @@ def connect_to_scalp(guides: list[np.ndarray], *, sdf: HeadSDF, flow: FlowField 
             steered[retry] = True
             paths, entered = _grow(roots[retry], d0[retry], sdf=sdf, flow=None, scalp_tree=tree,
                                    scalp_pts=scalp_points, rate=1.0, step=step, max_steps=2 * max_steps,
-                                   scalp_triangle=scalp_triangle, offset=push_offset)
+                                   scalp_triangle=scalp_triangle, offset=push_offset, barrier=barrier(retry))
             for k, i in enumerate(retry):
                 if entered[k] and _on_scalp(sdf, paths[k][-1], scalp_triangle):
                     grown[i] = np.array(paths[k])

@@ -73,6 +73,7 @@ class Shot:
     hair_parent_to_world: np.ndarray
     default_prim: str | None
     stage: Usd.Stage | None = None
+    head_st: tuple[np.ndarray, str] | None = None
     warnings: list[str] = field(default_factory=list)
 
     @property
@@ -182,6 +183,7 @@ def read_shot(path: str | Path, *, hair: str | None = None, head: str | None = N
                          f"overlap (bounding boxes apart); are they in the same frame and units?")
 
     flow, influence = _read_sculpt_settings(hair_prim)
+    head_st = _read_st(head_prim, head_mesh, tc)
     parent = hair_prim.GetParent()
     parent_xf = (np.asarray(UsdGeom.Xformable(parent).ComputeLocalToWorldTransform(tc), dtype=np.float64)
                  if parent.IsA(UsdGeom.Xformable) else np.eye(4))
@@ -198,6 +200,7 @@ def read_shot(path: str | Path, *, hair: str | None = None, head: str | None = N
         hair_parent_to_world=parent_xf,
         default_prim=default_prim.GetName() if default_prim else None,
         stage=stage,
+        head_st=head_st,
         warnings=warnings,
     )
 
@@ -365,7 +368,7 @@ def _read_mesh(prim: Usd.Prim, tc: Usd.TimeCode, mm_per_unit: float) -> tuple[Tr
         raise MeshError(f"{name}: {bad} point(s) are NaN or infinite; fix the points attribute")
     tris, tri_face = triangulate(counts, np.asarray(indices), len(pts), left_handed=flip, name=name)
     world = pts @ xf[:3, :3] + xf[3, :3]
-    mesh = TriangleMesh(world * mm_per_unit, tris, tri_face, len(counts), name)
+    mesh = TriangleMesh(world * mm_per_unit, tris, tri_face, len(counts), name, counts, indices)
     degenerate = mesh.triangle_areas() <= 1e-12
     if degenerate.all():
         raise MeshError(f"{name}: every face has zero area; the mesh is flat or collapsed")
@@ -491,6 +494,25 @@ def _face_vertices(face_mask: np.ndarray, mesh: TriangleMesh) -> np.ndarray:
     verts = np.zeros(mesh.vertex_count, dtype=bool)
     verts[mesh.triangles[mesh.face_mask_to_triangles(face_mask)].ravel()] = True
     return verts
+
+
+def _read_st(prim: Usd.Prim, mesh: TriangleMesh, tc: Usd.TimeCode) -> tuple[np.ndarray, str] | None:
+    """The head's texture coordinates (primvar ``st``) as (values, interpolation), if usable."""
+    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar("st")
+    if not pv or not pv.HasValue():
+        return None
+    values = pv.ComputeFlattened(tc)
+    try:
+        st = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        st = None
+    interp = str(pv.GetInterpolation())
+    want = {"vertex": mesh.vertex_count, "varying": mesh.vertex_count, "faceVarying": len(mesh.face_indices)}
+    if st is None or st.ndim != 2 or st.shape[1] != 2 or want.get(interp) != len(st):
+        log.warning("%s: primvar st is not usable (%s, %s values); guides get no surface UVs", prim.GetPath(),
+                    interp, "?" if st is None else len(st))
+        return None
+    return st, interp
 
 
 def _read_sculpt_settings(prim: Usd.Prim) -> tuple[str | None, float | None]:

@@ -44,10 +44,13 @@ class Guides:
     curves : list of (K_i, 3) float arrays, K_i >= 2, root first.
     primvars : per-curve (uniform) values, name -> (len(curves),) array of int, float or str.
         Names are authored as ``primvars:usdhair:<name>``.
+    dcc_primvars : per-curve values under the names groom tools look for, authored as given
+        (``skinprim``, ``skinprimuv``, ``surface_uv_coordinate``); (n, 2) arrays become float2.
     """
 
     curves: list[np.ndarray]
     primvars: dict[str, np.ndarray] = field(default_factory=dict)
+    dcc_primvars: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -233,43 +236,82 @@ def _plain(value: Any) -> Any:
 
 def _author_curves(stage: Usd.Stage, path: Sdf.Path, shot: Shot, guides: Guides,
                    to_local: np.ndarray, params: Mapping[str, Any] | None) -> None:
-    _define(stage, path, "BasisCurves")
-    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(path))
-    pts_mm = np.concatenate([np.asarray(c, dtype=np.float64) for c in guides.curves])
-    counts = np.array([len(c) for c in guides.curves], dtype=np.int32)
-    if counts.min() < 2:
+    from ..interop import nurbs_form, tapered_widths, with_point_count
+
+    out = dict((params or {}).get("output", {}))
+    curve_type = out.get("curve_type", "linear")
+    width_mm = float(out.get("width", 0.5))
+    tip = float(out.get("tip_width", 1.0))
+    count = int(out.get("point_count", 0))
+    polylines = [np.asarray(c, dtype=np.float64) for c in guides.curves]
+    if min(len(c) for c in polylines) < 2:
         raise OutputError("every guide needs at least 2 points")
-    local = pts_mm @ to_local[:3, :3] + to_local[3, :3]
-    curves.CreateTypeAttr(UsdGeom.Tokens.linear)
-    curves.CreateWrapAttr(UsdGeom.Tokens.nonperiodic)
+    if count:
+        polylines = with_point_count(polylines, count)
+    to_units = 1.0 / shot.mm_per_unit
+    if curve_type == "nurbs":
+        form = nurbs_form(polylines, order=6)
+        cvs = form.points
+        _define(stage, path, "NurbsCurves")
+        curves = UsdGeom.NurbsCurves(stage.GetPrimAtPath(path))
+        curves.CreateOrderAttr(Vt.IntArray([form.order] * len(cvs)))
+        curves.CreateKnotsAttr(Vt.DoubleArray([float(k) for kn in form.knots for k in kn]))
+        curves.CreateRangesAttr(Vt.Vec2dArray([Gf.Vec2d(float(kn[form.order - 1]), float(kn[-form.order]))
+                                               for kn in form.knots]))
+    else:
+        cvs = polylines
+        _define(stage, path, "BasisCurves")
+        curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(path))
+        if curve_type == "linear":
+            curves.CreateTypeAttr(UsdGeom.Tokens.linear)
+            curves.CreateWrapAttr(UsdGeom.Tokens.nonperiodic)
+        else:
+            # cubic curves through the guide's points as control points; pinned: they start at
+            # the root and end at the tip
+            curves.CreateTypeAttr(UsdGeom.Tokens.cubic)
+            curves.CreateBasisAttr(UsdGeom.Tokens.bspline if curve_type == "bspline" else UsdGeom.Tokens.catmullRom)
+            curves.CreateWrapAttr(UsdGeom.Tokens.pinned)
+    counts = np.array([len(c) for c in cvs], dtype=np.int32)
+    local = np.concatenate(cvs) @ to_local[:3, :3] + to_local[3, :3]
     curves.CreateCurveVertexCountsAttr(Vt.IntArray.FromNumpy(counts))
     curves.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(local.astype(np.float32)))
-    width_mm = float((params or {}).get("output", {}).get("width", 0.5))
-    widths = curves.CreateWidthsAttr(Vt.FloatArray([width_mm / shot.mm_per_unit]))
-    curves.SetWidthsInterpolation(UsdGeom.Tokens.constant)
-    del widths
-    lo = local.min(axis=0) - 0.5 * width_mm / shot.mm_per_unit
-    hi = local.max(axis=0) + 0.5 * width_mm / shot.mm_per_unit
+    widths = tapered_widths(cvs, width_mm, tip) * to_units
+    curves.CreateWidthsAttr(Vt.FloatArray.FromNumpy(widths.astype(np.float32)))
+    curves.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+    if out.get("purpose", "default") == "guide":
+        curves.CreatePurposeAttr(UsdGeom.Tokens.guide)
+    lo = local.min(axis=0) - 0.5 * width_mm * to_units
+    hi = local.max(axis=0) + 0.5 * width_mm * to_units
     curves.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]))
     pv_api = UsdGeom.PrimvarsAPI(curves)
-    n = len(guides.curves)
+    n = len(cvs)
     for name in sorted(guides.primvars):
-        values = np.asarray(guides.primvars[name])
-        if values.shape != (n,):
-            raise OutputError(f"primvar {name}: expected {n} values (one per guide), got shape {values.shape}")
-        if values.dtype.kind in "iub":
-            tname, vt = Sdf.ValueTypeNames.IntArray, Vt.IntArray([int(v) for v in values])
-        elif values.dtype.kind == "f":
-            tname, vt = Sdf.ValueTypeNames.FloatArray, Vt.FloatArray([float(v) for v in values])
-        else:
-            tname, vt = Sdf.ValueTypeNames.StringArray, Vt.StringArray([str(v) for v in values])
-        pv_api.CreatePrimvar(f"usdhair:{name}", tname, UsdGeom.Tokens.uniform).Set(vt)
+        _author_uniform(pv_api, f"usdhair:{name}", np.asarray(guides.primvars[name]), n)
+    for name in sorted(guides.dcc_primvars):
+        _author_uniform(pv_api, name, np.asarray(guides.dcc_primvars[name]), n)
     prim = curves.GetPrim()
     prim.ApplyAPI(HAIR_GUIDES_API)
     prim.CreateRelationship("usdhair:sculpt", custom=False).SetTargets([Sdf.Path(shot.hair_path)])
     prim.CreateRelationship("usdhair:head", custom=False).SetTargets([Sdf.Path(shot.head_path)])
     prim.CreateAttribute("usdhair:version", Sdf.ValueTypeNames.String, custom=False,
                          variability=Sdf.VariabilityUniform).Set(__version__)
+
+
+def _author_uniform(pv_api: UsdGeom.PrimvarsAPI, name: str, values: np.ndarray, n: int) -> None:
+    """One value per curve: int, float, float2 or string."""
+    if len(values) != n:
+        raise OutputError(f"primvar {name}: expected {n} values (one per guide), got {len(values)}")
+    if values.ndim == 2 and values.shape[1] == 2:
+        tname, vt = Sdf.ValueTypeNames.Float2Array, Vt.Vec2fArray.FromNumpy(values.astype(np.float32))
+    elif values.ndim != 1:
+        raise OutputError(f"primvar {name}: values of shape {values.shape} are not supported")
+    elif values.dtype.kind in "iub":
+        tname, vt = Sdf.ValueTypeNames.IntArray, Vt.IntArray([int(v) for v in values])
+    elif values.dtype.kind == "f":
+        tname, vt = Sdf.ValueTypeNames.FloatArray, Vt.FloatArray([float(v) for v in values])
+    else:
+        tname, vt = Sdf.ValueTypeNames.StringArray, Vt.StringArray([str(v) for v in values])
+    pv_api.CreatePrimvar(name, tname, UsdGeom.Tokens.uniform).Set(vt)
 
 
 def _define(stage: Usd.Stage, path: Sdf.Path, type_name: str) -> None:
@@ -328,15 +370,24 @@ def read_guides(path: str | Path, guides_path: str | None = None) -> dict[str, A
         prim = found[0]
     else:
         prim = stage.GetPrimAtPath(guides_path)
-    curves = UsdGeom.BasisCurves(prim)
+    curves = UsdGeom.Curves(prim)
     pts = np.asarray(curves.GetPointsAttr().Get(), dtype=np.float64)
     counts = np.asarray(curves.GetCurveVertexCountsAttr().Get(), dtype=np.int64)
     splits = np.cumsum(counts)[:-1]
-    primvars = {}
+    primvars, dcc = {}, {}
     for pv in UsdGeom.PrimvarsAPI(prim).GetPrimvars():
         name = pv.GetPrimvarName()
+        value = pv.Get()
+        arr = np.asarray(value) if pv.GetTypeName() != Sdf.ValueTypeNames.StringArray else np.asarray(list(value))
         if name.startswith("usdhair:"):
-            primvars[name[len("usdhair:"):]] = np.asarray(list(pv.Get()))
+            primvars[name[len("usdhair:"):]] = arr
+        else:
+            dcc[str(name)] = arr
+    basis = UsdGeom.BasisCurves(prim) if prim.IsA(UsdGeom.BasisCurves) else None
     return {"path": str(prim.GetPath()), "points": pts, "counts": counts, "curves": np.split(pts, splits),
-            "primvars": primvars, "type": curves.GetTypeAttr().Get(), "wrap": curves.GetWrapAttr().Get(),
+            "primvars": primvars, "dcc_primvars": dcc, "prim": prim.GetTypeName(),
+            "type": basis.GetTypeAttr().Get() if basis else None, "wrap": basis.GetWrapAttr().Get() if basis else None,
+            "basis": basis.GetBasisAttr().Get() if basis else None,
+            "widths": np.asarray(curves.GetWidthsAttr().Get()),
+            "purpose": UsdGeom.Imageable(prim).GetPurposeAttr().Get(),
             "custom": dict(stage.GetRootLayer().customLayerData).get("usdhair", {})}

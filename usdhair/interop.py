@@ -1,0 +1,179 @@
+"""What groom tools expect on guide curves, computed from the head and the guides.
+
+* Houdini's skin binding: ``skinprim`` (the head polygon a root lies on, in the head's own
+  face numbering) and ``skinprimuv`` (the root's parametric coordinates on it: barycentric
+  (u, v) on triangles, bilinear (u, v) on quads; on larger polygons the barycentric coordinates
+  within the fan triangle, which is what Houdini reports for them too only when they are
+  triangulated the same way).
+* Blender's hair curves: ``surface_uv_coordinate`` (the root's ``st`` on the head).
+* A parting side (``region``: -1, +1, or 0 without a parting), so that interpolation between
+  guides does not cross the part.
+* Curve forms: polylines resampled to a fixed count, control points for cubic B-splines and
+  Catmull-Rom curves, and order-6 NURBS (the paper's fit).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .curves import fit_spline, length, resample
+from .geometry import MeshProximity
+from .mesh import TriangleMesh
+
+
+@dataclass(frozen=True, eq=False)
+class SkinBinding:
+    """Where each root lies on the head (arrays over guides)."""
+
+    face: np.ndarray        # (n,) int, source polygon index, -1 on a patch that closes a hole
+    uv: np.ndarray          # (n, 2) parametric coordinates on that polygon
+    st: np.ndarray | None   # (n, 2) texture coordinates, or None without st
+
+
+def _barycentric(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(n, 3) barycentric weights of points p in triangles (a, b, c)."""
+    v0, v1, v2 = b - a, c - a, p - a
+    d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
+    d20, d21 = (v2 * v0).sum(1), (v2 * v1).sum(1)
+    den = np.where(np.abs(d00 * d11 - d01 * d01) > 1e-30, d00 * d11 - d01 * d01, 1.0)
+    v = (d11 * d20 - d01 * d21) / den
+    w = (d00 * d21 - d01 * d20) / den
+    return np.stack([1 - v - w, v, w], axis=1)
+
+
+def _inverse_bilinear(p: np.ndarray, q: np.ndarray, iters: int = 12) -> np.ndarray:
+    """(u, v) with p = (1-u)(1-v) q0 + u(1-v) q1 + u v q2 + (1-u) v q3, by Gauss-Newton."""
+    uv = np.full((len(p), 2), 0.5)
+    for _ in range(iters):
+        u, v = uv[:, :1], uv[:, 1:]
+        f = (1 - u) * (1 - v) * q[:, 0] + u * (1 - v) * q[:, 1] + u * v * q[:, 2] + (1 - u) * v * q[:, 3] - p
+        du = (1 - v) * (q[:, 1] - q[:, 0]) + v * (q[:, 2] - q[:, 3])
+        dv = (1 - u) * (q[:, 3] - q[:, 0]) + u * (q[:, 2] - q[:, 1])
+        J = np.stack([du, dv], axis=2)                       # (n, 3, 2)
+        JtJ = np.einsum("nki,nkj->nij", J, J) + 1e-12 * np.eye(2)
+        step = np.linalg.solve(JtJ, np.einsum("nki,nk->ni", J, f)[..., None])[..., 0]
+        uv = uv - step
+    return uv
+
+
+def skin_binding(roots: np.ndarray, head: TriangleMesh, proximity: MeshProximity,
+                 st: tuple[np.ndarray, str] | None = None) -> SkinBinding:
+    """Polygon and parametric coordinates of each root on the head (mm, world space).
+
+    ``proximity`` may be built on the head closed by hole patches: triangles past the head's
+    own get face -1.
+    """
+    roots = np.atleast_2d(roots)
+    _, _, tri = proximity.query(roots)
+    n = len(roots)
+    own = tri < len(head.triangles)
+    face = np.where(own, head.tri_face[np.minimum(tri, len(head.triangles) - 1)], -1)
+    uv = np.zeros((n, 2))
+    st_out = np.zeros((n, 2)) if st is not None else None
+    counts, idx = head.face_counts, head.face_indices
+    if counts is None or idx is None:
+        return SkinBinding(face, uv, st_out)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    pts = head.points
+    for i in np.flatnonzero(own):
+        f = face[i]
+        corners = idx[starts[f]:starts[f] + counts[f]]
+        if len(corners) == 4:
+            uv[i] = _inverse_bilinear(roots[i:i + 1], pts[corners][None])[0]
+            u, v = uv[i]
+            wts = np.array([(1 - u) * (1 - v), u * (1 - v), u * v, (1 - u) * v])
+            pos = np.arange(4)
+        else:
+            t = head.triangles[tri[i]]
+            w = _barycentric(roots[i:i + 1], *(pts[t][None, k] for k in range(3)))[0]
+            pos = np.array([int(np.flatnonzero(corners == t[k])[0]) for k in range(3)])
+            wts = w
+            if len(corners) == 3:
+                # order the weights by the polygon's own corners: (u, v) weigh corners 1 and 2
+                full = np.zeros(3)
+                full[pos] = w
+                uv[i] = full[1:]
+            else:
+                uv[i] = w[1:]
+        if st is not None:
+            values, interp = st
+            src = corners[pos] if interp in ("vertex", "varying") else starts[f] + pos
+            st_out[i] = (wts[:, None] * values[src]).sum(axis=0)
+    return SkinBinding(face, uv, st_out)
+
+
+def parting_plane(parting_points: np.ndarray | None, gravity: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(point, unit normal) of the part: the plane through the parting points that contains
+    the up direction and their main horizontal direction; None without a parting."""
+    if parting_points is None or len(parting_points) < 2:
+        return None
+    c = parting_points.mean(axis=0)
+    up = -np.asarray(gravity, dtype=np.float64)
+    d = parting_points - c
+    d = d - np.outer(d @ up, up)
+    _, _, vt = np.linalg.svd(d, full_matrices=False)
+    normal = np.cross(up, vt[0])
+    normal /= np.linalg.norm(normal)
+    k = int(np.argmax(np.abs(normal)))  # a deterministic sign: the largest component positive
+    return c, (-normal if normal[k] < 0 else normal)
+
+
+def parting_side(points: np.ndarray, parting_points: np.ndarray | None, gravity: np.ndarray) -> np.ndarray:
+    """(n,) -1/+1: the side of the parting each point (e.g. a guide's centroid) is on; 0 for
+    all without a parting.
+
+    The part is :func:`parting_plane`.
+    """
+    n = len(points)
+    plane = parting_plane(parting_points, gravity)
+    if plane is None:
+        return np.zeros(n, dtype=np.int64)
+    c, normal = plane
+    side = np.sign((np.atleast_2d(points) - c) @ normal).astype(np.int64)
+    return np.where(side == 0, 1, side)
+
+
+def tapered_widths(curves: list[np.ndarray], root_width: float, tip_share: float) -> np.ndarray:
+    """Per-point widths falling linearly with arc length from the root to ``tip_share`` of it."""
+    out = []
+    for c in curves:
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c, axis=0), axis=1))])
+        t = s / s[-1] if s[-1] > 0 else np.zeros_like(s)
+        out.append(root_width * (1.0 - (1.0 - tip_share) * t))
+    return np.concatenate(out)
+
+
+def with_point_count(curves: list[np.ndarray], count: int) -> list[np.ndarray]:
+    """Every curve resampled to exactly ``count`` points, equally spaced along it."""
+    out = []
+    for c in curves:
+        total = length(c)
+        out.append(resample(c, total / (count - 1) * (1 + 1e-12)) if total > 0 else np.repeat(c[:1], count, 0))
+        if len(out[-1]) != count:  # guard rounding: interpolate directly
+            s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c, axis=0), axis=1))])
+            t = np.linspace(0, s[-1], count)
+            out[-1] = np.stack([np.interp(t, s, c[:, i]) for i in range(3)], axis=1)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class NurbsForm:
+    """Order, knots and control points of each guide (all curves share the order)."""
+
+    order: int
+    knots: list[np.ndarray]
+    points: list[np.ndarray]
+
+
+def nurbs_form(curves: list[np.ndarray], order: int = 6) -> NurbsForm:
+    """Order-``order`` B-splines through each polyline (unit weights: NURBS), clamped ends."""
+    knots, pts = [], []
+    for c in curves:
+        sp = fit_spline(c, order=order, smoothing=0.0)
+        if sp.degree + 1 != order:  # too few points for this order: raise by padding with samples
+            sp = fit_spline(resample(c, length(c) / (order + 1)), order=order, smoothing=0.0)
+        knots.append(sp.knots)
+        pts.append(sp.control_points)
+    return NurbsForm(order, knots, pts)

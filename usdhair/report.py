@@ -1,0 +1,156 @@
+"""What a supervisor looks at: a preview picture and a report of a run.
+
+``preview``: sculpt, head and guides from three sides (front, side, top), headless with
+matplotlib's Agg backend; guides coloured by whether their root is on the scalp, by strategy,
+or by parting side. ``write_report``: per-stage counts and timings, the parameters, the
+warnings (roots off the scalp, steered guides) and the preview, as HTML or JSON.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import logging
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+VIEWS = (("front", (0, 1)), ("side", (2, 1)), ("top", (0, 2)))
+
+
+def _axes_for(up_axis: str) -> tuple[tuple[str, tuple[int, int]], ...]:
+    """Screen axes per view for a Y-up or Z-up world (x right; up vertical)."""
+    if up_axis == "Z":
+        return (("front", (0, 2)), ("side", (1, 2)), ("top", (0, 1)))
+    return VIEWS
+
+
+def preview_png(*, curves: list[np.ndarray], colour_values: np.ndarray, colour_label: str,
+                hair_points: np.ndarray | None = None, head_points: np.ndarray | None = None,
+                up_axis: str = "Y", title: str = "", size: float = 4.0) -> bytes:
+    """A PNG (bytes) of the guides over the sculpt and the head from three sides (mm)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    from matplotlib import pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    values = np.asarray(colour_values)
+    cats = sorted(set(values.tolist()))
+    cmap = plt.get_cmap("tab10")
+    colour = {c: cmap(i % 10) for i, c in enumerate(cats)}
+    fig, axes = plt.subplots(1, 3, figsize=(3 * size, size), dpi=100)
+    rng = np.random.default_rng(0)
+    for ax, (name, (i, j)) in zip(axes, _axes_for(up_axis)):
+        for pts, tone, n in ((head_points, "0.75", 4000), (hair_points, "0.88", 6000)):
+            if pts is not None and len(pts):
+                sel = pts[rng.choice(len(pts), size=min(n, len(pts)), replace=False)]
+                ax.scatter(sel[:, i], sel[:, j], s=0.3, c=tone, linewidths=0)
+        segs = [c[:, [i, j]] for c in curves]
+        ax.add_collection(LineCollection(segs, colors=[colour[v] for v in values.tolist()], linewidths=0.8))
+        roots = np.array([c[0] for c in curves])
+        ax.scatter(roots[:, i], roots[:, j], s=4, c="k", linewidths=0)
+        ax.set_aspect("equal")
+        ax.autoscale()
+        ax.set_title(name)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    handles = [plt.Line2D([], [], color=colour[c], label=f"{colour_label} = {c}") for c in cats]
+    fig.legend(handles=handles, loc="lower center", ncol=max(1, len(cats)), frameon=False)
+    fig.suptitle(title)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", bbox_inches="tight", metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def preview_layer(layer: str | Path, output: str | Path, *, colour_by: str = "rootOnScalp") -> Path:
+    """``usdhair preview``: a picture of the guides of a written layer and the meshes it names."""
+    from .usd.reader import read_shot
+    from .usd.writer import read_guides
+
+    from .errors import UsdhairError
+
+    layer = Path(layer)
+    g = read_guides(layer)
+    custom = g["custom"]
+    try:
+        shot = read_shot(layer, hair=custom.get("hair"), head=custom.get("head"))
+    except UsdhairError:
+        # an --overlay-only layer holds no meshes: read them from the input it records
+        shot = read_shot(layer.parent / custom.get("input", ""), hair=custom.get("hair"), head=custom.get("head"))
+    # guides back to mm world through their parent's transform
+    from pxr import Usd, UsdGeom
+
+    stage = Usd.Stage.Open(str(layer))
+    parent = stage.GetPrimAtPath(g["path"]).GetParent()
+    xf = np.asarray(UsdGeom.XformCache().GetLocalToWorldTransform(parent)) if parent else np.eye(4)
+    curves = [(c @ xf[:3, :3] + xf[3, :3]) * shot.mm_per_unit for c in g["curves"]]
+    values = g["primvars"].get(colour_by)
+    if values is None:
+        raise_unknown = sorted(g["primvars"])
+        from .errors import InputError
+
+        raise InputError(f"{layer}: the guides have no primvar usdhair:{colour_by}; colour by one of {raise_unknown}")
+    png = preview_png(curves=curves, colour_values=values, colour_label=colour_by, hair_points=shot.hair.points,
+                      head_points=shot.head.points, up_axis=shot.up_axis, title=f"{layer.name}: {len(curves)} guides")
+    out = Path(output)
+    out.write_bytes(png)
+    return out
+
+
+def report_data(*, shot_summary: Mapping[str, Any], summary: Mapping[str, Any], timings: Mapping[str, float],
+                params: Mapping[str, Any], primvars: Mapping[str, np.ndarray], output: str) -> dict[str, Any]:
+    """The report's content as plain data."""
+    warnings = []
+    n = len(next(iter(primvars.values()))) if primvars else 0
+    off = int(n - np.sum(primvars.get("rootOnScalp", np.ones(n))))
+    if off:
+        warnings.append(f"{off} of {n} guide roots are not on the scalp")
+    steered = int(np.sum(primvars.get("steered", np.zeros(n))))
+    if steered:
+        warnings.append(f"{steered} guide(s) needed steering to reach the scalp (flagged usdhair:steered)")
+    warnings += list(shot_summary.get("warnings", []))
+    return {"output": output, "shot": dict(shot_summary), "guides": n, "summary": dict(summary),
+            "timings_s": {k: round(float(v), 4) for k, v in timings.items()}, "params": dict(params),
+            "warnings": warnings}
+
+
+def write_report(path: str | Path, data: Mapping[str, Any], png: bytes | None = None) -> Path:
+    """Write the report as JSON (``.json``) or self-contained HTML (anything else)."""
+    path = Path(path)
+    if path.suffix.lower() == ".json":
+        path.write_text(json.dumps(data, indent=2, sort_keys=True, default=str) + "\n", encoding="utf-8")
+        return path
+    esc = html.escape
+
+    def table(rows: Mapping[str, Any]) -> str:
+        body = "".join(f"<tr><th>{esc(str(k))}</th><td>{esc(json.dumps(v, default=str) if isinstance(v, (dict, list)) else str(v))}</td></tr>"
+                       for k, v in rows.items())
+        return f"<table>{body}</table>"
+
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>usdhair report: {esc(data['output'])}</title>",
+             "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin:1em 0}"
+             "th,td{border:1px solid #ccc;padding:2px 8px;text-align:left;vertical-align:top}"
+             ".warn{color:#a40}</style></head><body>",
+             f"<h1>usdhair: {esc(data['output'])}</h1>",
+             f"<p>{data['guides']} guides from {esc(str(data['shot'].get('stage')))}</p>"]
+    if data["warnings"]:
+        parts.append("<h2>Warnings</h2><ul>" + "".join(f"<li class='warn'>{esc(w)}</li>" for w in data["warnings"])
+                     + "</ul>")
+    else:
+        parts.append("<p>No warnings.</p>")
+    if png:
+        parts.append(f"<img alt='preview' src='data:image/png;base64,{base64.b64encode(png).decode()}'>")
+    parts.append("<h2>Stages</h2>" + table(data["summary"]))
+    parts.append("<h2>Timings (s)</h2>" + table(data["timings_s"]))
+    parts.append("<h2>Parameters</h2>" + table(data["params"]))
+    parts.append("<h2>Shot</h2>" + table(data["shot"]))
+    parts.append("</body></html>\n")
+    path.write_text("".join(parts), encoding="utf-8")
+    return path
