@@ -33,7 +33,7 @@ def _check(results, manifest, out, assets):
     assert bad["status"] == "failed" and bad["exit_code"] == 2 and "not a readable USD file" in bad["message"]
     for key in ("charA/tiny_groove.usda", "charB/tiny_groove.usda"):
         ok = m[key]
-        assert ok["status"] == "ok" and ok["exit_code"] == 0 and ok["guides"] == 8
+        assert ok["status"] == "ok" and ok["exit_code"] == 0 and ok["guides"] > 8  # 8 extracted + traced
         assert ok["seconds"] > 0 and ok["peak_rss_mib"] > 0
     # the same bytes as `usdhair process` writes to a place as far from the input
     ref_out = out.parent / "ref" / "charA" / "tiny_groove.hair.usda"

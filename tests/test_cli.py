@@ -31,7 +31,8 @@ def test_process_writes_beside_the_input(tiny, capsys):
 def test_process_json_summary(tiny, tmp_path, capsys):
     assert main(["process", str(tiny), "-o", str(tmp_path / "o.usda"), "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["output"].endswith("o.usda") and data["guides"] == data["summary"]["guides_out"] > 0
+    assert data["output"].endswith("o.usda") and data["summary"]["guides_out"] > 0
+    assert data["guides"] == data["summary"]["guides_out"] + data["summary"]["completion"]["traced"]
     for stage in ("curvature", "groups", "guides", "plausibility", "direction", "connection"):
         assert stage in data["summary"] and stage in data["timings_s"]
 
@@ -60,7 +61,8 @@ def test_inspect_json(samples_dir, capsys):
     (["process", "{tiny}", "--hair", "/Nope"], 2, "/Nope does not exist"),
     (["process", "{tiny}", "-o", "{tiny}"], 2, "is the input file"),
     (["process", "{tiny}", "--config", "missing.toml"], 2, "does not exist"),
-    (["process", "{tiny}", "--set", "curvature.threshold=-5"], 1, "no guides: curvature kept"),
+    (["process", "{tiny}", "--set", "curvature.threshold=-5", "--set", "guides.complete=false"], 1,
+     "no guides: curvature kept"),
     (["bogus"], 2, "invalid choice"),
     ([], 2, "choose a command"),
 ])
@@ -73,7 +75,8 @@ def test_errors_are_one_line_with_exit_codes(tiny, capsys, argv, code, message):
 
 
 def test_verbose_shows_details(tiny, capsys):
-    assert main(["process", str(tiny), "--set", "curvature.threshold=-5", "-vv"]) == 1
+    assert main(["process", str(tiny), "--set", "curvature.threshold=-5", "--set", "guides.complete=false",
+                 "-vv"]) == 1
     err = capsys.readouterr().err
     assert "Traceback" in err and "no guides" in err
 

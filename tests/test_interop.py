@@ -77,7 +77,7 @@ def test_houdini_and_blender_primvars(tiny_copy):
         a, b, c = shot.head.points[t]
         p = a + uv[k, 0] * (b - a) + uv[k, 1] * (c - a)
         assert np.linalg.norm(p - res.result.curves[k][0]) < 0.05
-    region = g["primvars"]["region"]
+    region = g["primvars"]["region"][g["primvars"]["strategy"] == "shortest"]
     assert sorted(set(region.tolist())) == [-1, 1] and (region == 1).sum() == (region == -1).sum()
     assert g["widths"][0] > g["widths"][-1]  # tapering to the tip
     assert "surface_uv_coordinate" not in g["dcc_primvars"]  # the sample head has no st
@@ -125,7 +125,8 @@ def test_preview_and_report(tiny_copy, tmp_path):
     assert "data:image/png;base64," in text and "curvature" in text and "Parameters" in text
     assert main(["process", str(tiny_copy), "-o", str(out), "--report", str(tmp_path / "r.json"), "-q"]) == 0
     data = json.loads((tmp_path / "r.json").read_text())
-    assert data["guides"] == 8 and "scalp" in data["summary"]
+    assert data["guides"] == data["summary"]["guides_out"] + data["summary"]["completion"]["traced"]
+    assert "scalp" in data["summary"]
     assert not any("not on the scalp" in w for w in data["warnings"])
     steered = data["summary"]["scalp"]["steered"]
     assert any(f"{steered} guide(s) needed steering" in w for w in data["warnings"]) == (steered > 0)
@@ -137,7 +138,8 @@ def test_preview_and_report(tiny_copy, tmp_path):
 def test_python_api_takes_a_stage(tiny_copy):
     stage = Usd.Stage.Open(str(tiny_copy))
     res = usdhair.process(stage, output=tiny_copy.with_name("api.usda"))
-    assert len(res.result.curves) == 8 and res.result.summary["guides_out"] == 8
+    assert res.result.summary["guides_out"] == 8  # from curvature analysis
+    assert len(res.result.curves) == 8 + res.result.summary["completion"]["traced"]
     with pytest.raises(InputError, match="in-memory stage"):
         usdhair.process(Usd.Stage.CreateInMemory())
     stage.GetPrimAtPath("/Character").SetMetadata("comment", "unsaved")

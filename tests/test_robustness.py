@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import os
 import random
 import re
@@ -126,9 +127,19 @@ def test_time_sampled_points_need_a_frame(shot):
 def test_zero_guides_exit_1_explains_and_writes_nothing(shot):
     path, _ = shot  # a smooth cap: curvature analysis finds no strands
     before = sorted(os.listdir(path.parent))
-    code, _, err = run(["process", path])
+    code, _, err = run(["process", path, "--set", "guides.complete=false"])
     assert code == 1 and "no guides:" in err and "try --set" in err
     assert sorted(os.listdir(path.parent)) == before
+
+
+def test_smooth_cap_is_covered_by_traced_guides(shot):
+    path, _ = shot  # no curvature guides, but completion traces the combing field from the scalp
+    code, out, err = run(["process", path, "--json"])
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["summary"]["flowfield"]["source"] == "combing (no guides)"
+    assert data["guides"] == data["summary"]["completion"]["traced"] > 20
+    assert "tracing guides from the scalp instead" in err
 
 
 def test_existing_output_survives_a_failed_run(samples_dir, tmp_path):
@@ -138,7 +149,7 @@ def test_existing_output_survives_a_failed_run(samples_dir, tmp_path):
     layer, vdbf = tmp_path / "tiny.hair.usda", tmp_path / "tiny.hair.vdb"
     good = (layer.read_bytes(), vdbf.read_bytes())
     src_bytes, src_mtime = src.read_bytes(), os.stat(src).st_mtime_ns
-    code, _, _ = run(["process", src, "--set", "curvature.threshold=-1"])
+    code, _, _ = run(["process", src, "--set", "curvature.threshold=-1", "--set", "guides.complete=false"])
     assert code == 1
     assert (layer.read_bytes(), vdbf.read_bytes()) == good
     assert (src.read_bytes(), os.stat(src).st_mtime_ns) == (src_bytes, src_mtime)

@@ -77,12 +77,23 @@ class GuidesParams:
     smoothing : RMS distance (mm) the fitted spline may keep from the noisy path vertices.
     centring : mm; > 0 makes the path between the extremities follow the middle of its group
         (beyond the paper, see :mod:`usdhair.stages.guides`); 0 is the paper's shortest path.
+    complete : add guides traced from the scalp through the flow field where no root lies
+        within ``complete_radius`` mm (beyond the paper: it mends uneven coverage and works when
+        curvature analysis finds nothing).
+    field_spacing : blue-noise spacing of the scalp seeds for traced guides (mm).
+    field_max_length, field_min_length : traced guides stop at the first, are dropped under the
+        second (mm).
     """
 
     strategy: str = "shortest"
     spline_order: int = 6
     smoothing: float = 0.5
     centring: float = 1.0
+    complete: bool = True
+    complete_radius: float = 10.0
+    field_spacing: float = 6.0
+    field_max_length: float = 400.0
+    field_min_length: float = 20.0
 
     def __post_init__(self) -> None:
         _choice("guides", "strategy", self.strategy, ("shortest",))
@@ -91,6 +102,7 @@ class GuidesParams:
                  "must be >= 0 (mm)", self.smoothing)
         _require(math.isfinite(self.centring) and self.centring >= 0, "guides", "centring",
                  "must be >= 0 (mm)", self.centring)
+        _positive("guides", self, "complete_radius", "field_spacing", "field_max_length", "field_min_length")
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 Progress = Callable[[str, int, int], None]
 
 STAGES = ("curvature", "groups", "guides", "plausibility", "direction", "connection")
-HEAD_STAGES = ("headsdf", "repulsion", "flowfield", "scalp", "clearance")
+HEAD_STAGES = ("headsdf", "repulsion", "flowfield", "scalp", "clearance", "completion")
 
 
 @dataclass
@@ -157,6 +157,7 @@ class HeadResult:
     summary, timings : per stage.
     grids : ``{"flow": Vec3SGrid, "headSdf": FloatGrid}`` in mm world space.
     sdf, flow : the fields, for sampling.
+    traced : guides added at the end by coverage completion (the last ``traced`` curves).
     """
 
     curves: list[np.ndarray]
@@ -166,6 +167,7 @@ class HeadResult:
     grids: dict[str, Any]
     sdf: Any = None
     flow: Any = None
+    traced: int = 0
 
 
 def attach_to_head(curves: list[np.ndarray], *, head_points: np.ndarray, head_triangles: np.ndarray,
@@ -206,11 +208,20 @@ def attach_to_head(curves: list[np.ndarray], *, head_points: np.ndarray, head_tr
                             "max_penetration_mm": round(rep.max_penetration_before, 4)}
     with timer.stage("flowfield"):
         closed = len(boundary_vertices(hair_triangles)) == 0
-        flow = flow_field(hair_points, hair_triangles, rep.guides, closed=closed, voxel_size=p.flowfield.voxel_size,
-                          shepard_power=p.flowfield.shepard_power, shepard_neighbours=p.flowfield.shepard_neighbours,
-                          median_radius=p.flowfield.median_radius, median_angle=p.flowfield.median_angle)
+        if rep.guides:
+            flow = flow_field(hair_points, hair_triangles, rep.guides, closed=closed,
+                              voxel_size=p.flowfield.voxel_size, shepard_power=p.flowfield.shepard_power,
+                              shepard_neighbours=p.flowfield.shepard_neighbours,
+                              median_radius=p.flowfield.median_radius, median_angle=p.flowfield.median_angle)
+        else:
+            # no guide to interpolate: comb the sculpt along gravity instead
+            from .stages.tracing import combing_field
+
+            flow = combing_field(hair_points, hair_triangles, gravity if gravity is not None else np.array([0, -1.0, 0]),
+                                 closed=closed, voxel_size=p.flowfield.voxel_size, flow=p.direction.flow)
     summary["flowfield"] = {"voxels": int(len(flow.index)), "known_voxels": int(flow.known.sum()),
-                            "median_replaced": flow.median_replaced, "sculpt_closed": bool(closed)}
+                            "median_replaced": flow.median_replaced, "sculpt_closed": bool(closed),
+                            "source": "guides" if rep.guides else "combing (no guides)"}
     with timer.stage("scalp"):
         from .interop import parting_plane
 
@@ -225,16 +236,46 @@ def attach_to_head(curves: list[np.ndarray], *, head_points: np.ndarray, head_tr
         final = repulse_guides(sc.guides, sdf, push_offset=p.repulsion.push_offset,
                                segment_length=p.plausibility.segment_length, order=p.guides.spline_order,
                                keep_first=True)
-    n = len(final.guides)
-    summary["scalp"] = {"scalp_points": sc.scalp_points, "roots_on_scalp": int(sc.on_scalp.sum()),
-                        "roots_on_scalp_share": round(float(sc.on_scalp.mean()) if n else 0.0, 6),
-                        "steered": int(sc.steered.sum()),
-                        "growth_p50_mm": round(float(np.median(sc.grown_length)) if n else 0.0, 3)}
+    guides_out = list(final.guides)
+    on_scalp, steered, repelled = sc.on_scalp, sc.steered, rep.moved | final.moved
+    added = 0
+    with timer.stage("completion"):
+        if p.guides.complete:
+            from .stages.tracing import bare_seeds, trace_from_scalp
+
+            seeds = bare_seeds(cloud, np.array([g[0] for g in guides_out]).reshape(-1, 3),
+                               spacing=p.guides.field_spacing, radius=p.guides.complete_radius)
+            traced = trace_from_scalp(seeds, flow=flow, sdf=sdf, step=p.scalp.step,
+                                      max_length=p.guides.field_max_length, min_length=p.guides.field_min_length,
+                                      push_offset=p.repulsion.push_offset, segment_length=p.plausibility.segment_length)
+            added = len(traced.guides)
+            if added:
+                guides_out += traced.guides
+                on_scalp = np.concatenate([on_scalp, np.ones(added, dtype=bool)])
+                steered = np.concatenate([steered, np.zeros(added, dtype=bool)])
+                repelled = np.concatenate([repelled, np.zeros(added, dtype=bool)])
+            summary["completion"] = {"bare_seeds": int(len(seeds)), "traced": added,
+                                     "dropped_short": traced.dropped_short}
+        else:
+            summary["completion"] = {"bare_seeds": 0, "traced": 0, "dropped_short": 0}
+    # A root is on the scalp when it is within 1 mm of a scalp triangle (a root on the scalp's
+    # border may be nearer the triangle beside it).
+    if n_out := len(guides_out):
+        from .geometry import MeshProximity
+
+        scalp_prox = MeshProximity(sdf.points, sdf.triangles[scalp_closed])
+        _, d_scalp, _ = scalp_prox.query(np.array([g[0] for g in guides_out]))
+        on_scalp = d_scalp <= 1.0
+    n = n_out
+    summary["scalp"] = {"scalp_points": sc.scalp_points, "roots_on_scalp": int(on_scalp.sum()),
+                        "roots_on_scalp_share": round(float(on_scalp.mean()) if n else 0.0, 6),
+                        "steered": int(steered.sum()),
+                        "growth_p50_mm": round(float(np.median(sc.grown_length)) if len(sc.grown_length) else 0.0, 3)}
     summary["clearance"] = {"guides_moved": int(final.moved.sum()), "points_inside_after": final.inside_after}
-    primvars = {"rootOnScalp": sc.on_scalp.astype(np.int64), "steered": sc.steered.astype(np.int64),
-                "repelled": (rep.moved | final.moved).astype(np.int64)}
+    primvars = {"rootOnScalp": on_scalp.astype(np.int64), "steered": steered.astype(np.int64),
+                "repelled": repelled.astype(np.int64)}
     grids = {"flow": flow.to_grid("flow"), "headSdf": sdf.grid}
-    return HeadResult(final.guides, primvars, summary, timer.timings, grids, sdf, flow)
+    return HeadResult(guides_out, primvars, summary, timer.timings, grids, sdf, flow, added)
 
 
 def _why_empty(summary: Mapping[str, Any], p: PipelineParams) -> str:
@@ -312,15 +353,37 @@ def process(shot_path: str | Path, *, output: str | Path | None = None, params: 
     read_time = time.perf_counter() - t0
     p = sculpt_params(base, flow=shot.flow, parting_influence=shot.parting_influence, explicit=explicit)
     parting_pts = shot.hair.points[shot.parting] if shot.parting is not None else None
-    result = extract_guides(shot.hair.points, shot.hair.triangles, gravity=shot.gravity,
-                            parting_points=parting_pts, params=p, progress=progress)
+    try:
+        result = extract_guides(shot.hair.points, shot.hair.triangles, gravity=shot.gravity,
+                                parting_points=parting_pts, params=p, progress=progress)
+        empty_reason = None
+    except ProcessingError as exc:
+        if not p.guides.complete:
+            raise
+        # nothing from curvature analysis: the scalp is covered by traced guides alone
+        log.warning("%s; tracing guides from the scalp instead", exc)
+        empty_reason = str(exc)
+        result = GuideResult([], {"guideId": np.zeros(0, dtype=np.int64), "strategy": np.zeros(0, dtype="<U8"),
+                                  "connected": np.zeros(0, dtype=np.int64), "byParting": np.zeros(0, dtype=np.int64)},
+                             {"hair_triangles": int(len(shot.hair.triangles)), "curvature_guides": empty_reason},
+                             {}, p)
     head = attach_to_head(result.curves, head_points=shot.head.points, head_triangles=shot.head.triangles,
                           scalp_triangles=shot.head.face_mask_to_triangles(shot.scalp_faces),
                           hair_points=shot.hair.points, hair_triangles=shot.hair.triangles, params=p,
                           progress=progress, parting_points=parting_pts, gravity=shot.gravity)
+    if not head.curves:
+        raise ProcessingError((empty_reason or "no guides survived fitting to the head")
+                              + "; tracing from the scalp through the flow field found no guide either")
     result.extracted = result.curves
+    base_pv = result.primvars
+    if head.traced:
+        k = head.traced
+        base_pv = {"strategy": np.concatenate([base_pv["strategy"].astype(object), np.array(["field"] * k, dtype=object)]),
+                   "connected": np.concatenate([base_pv["connected"], np.zeros(k, dtype=np.int64)]),
+                   "byParting": np.concatenate([base_pv["byParting"], np.zeros(k, dtype=np.int64)])}
+    base_pv["guideId"] = np.arange(len(head.curves), dtype=np.int64)
     result.curves = head.curves
-    result.primvars = {**result.primvars, **head.primvars}
+    result.primvars = {**base_pv, **head.primvars}
     result.summary = {**result.summary, **head.summary}
     result.timings = {"read": read_time, **result.timings, **head.timings}
     from .interop import parting_side, skin_binding

@@ -68,6 +68,13 @@ class HeadSDF:
             f[far] = np.where(inside, -d, d)
         return f
 
+    def is_inside(self, points: np.ndarray) -> np.ndarray:
+        """(P,) bool, cheaply: the sign of the level set (correct deep inside too, where its
+        value is clamped), no exact distances."""
+        p = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        f = vdb.sample_trilinear(self._dense, self._origin, self._w2i, p, outside=np.inf)
+        return f < 0
+
     def gradient(self, points: np.ndarray) -> np.ndarray:
         """(P, 3) unit gradient of the distance (pointing outwards), central differences."""
         p = np.atleast_2d(np.asarray(points, dtype=np.float64))

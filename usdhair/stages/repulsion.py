@@ -47,11 +47,10 @@ def push_out(points: np.ndarray, sdf: HeadSDF, *, offset: float) -> tuple[np.nda
     Returns the new (P, 3) points and the (P,) mask of those that moved.
     """
     p = np.array(points, dtype=np.float64)
-    f = sdf.distance(p)
-    inside = f < 0
+    inside = sdf.is_inside(p)
     if inside.any():
         q = p[inside]
-        q = q - f[inside, None] * sdf.gradient(q)
+        q = q - sdf.distance(q)[:, None] * sdf.gradient(q)
         q = q + offset * sdf.surface_normal_near(q)
         # The gradient step is first order: finish any point still inside with the exact
         # closest point on the mesh.
