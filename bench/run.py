@@ -67,15 +67,18 @@ def _head_quality(res, truth) -> dict:
     sdf, flow = res.head.sdf, res.head.flow
     scalp = np.concatenate([shot.head.face_mask_to_triangles(shot.scalp_faces),
                             np.zeros(len(sdf.triangles) - len(shot.head.triangles), dtype=bool)])
+    from usdhair.geometry import MeshProximity
+
     roots = np.array([c[0] for c in res.result.curves])
-    _, d, tri = sdf.proximity.query(roots)
+    _, d, _ = MeshProximity(sdf.points, sdf.triangles[scalp]).query(roots)
     body = np.concatenate([c[1:] for c in res.result.curves])
     f = sdf.distance(body)
     pts = np.concatenate([resample(t, 1.0) for t in truth])
     tan = np.concatenate([np.gradient(resample(t, 1.0), axis=0) for t in truth])
     tan /= np.linalg.norm(tan, axis=1, keepdims=True)
     ang = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", flow.sample(pts), tan), -1, 1)))
-    return {"roots_on_scalp": float(np.mean((d <= 1.0) & scalp[tri])), "points_inside": int((f < 0).sum()),
+    return {"roots_on_scalp": float(np.mean(d <= 1.0)), "points_inside": int((f < 0).sum()),
+            "final_guides": len(res.result.curves), "traced": int(res.result.summary["completion"]["traced"]),
             "max_penetration_mm": float(max(0.0, -f.min())), "flow_angle_median_deg": float(np.median(ang)),
             "steered": int(res.result.primvars["steered"].sum())}
 
@@ -104,9 +107,11 @@ def _speed_one(triangles: int) -> dict:
     head = attach_to_head(res.curves, head_points=head_pts, head_triangles=head_tris, scalp_triangles=scalp,
                           hair_points=hair["points"], hair_triangles=tris)
     head_total = time.perf_counter() - t1
+    paper_total = head_total - head.timings.get("completion", 0.0)
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return {"triangles": int(len(tris)), "head_triangles": int(len(head_tris)), "guides": len(res.curves),
-            "total_s": total, "head_total_s": head_total, "peak_rss_mib": peak_kib / 1024.0,
+            "total_s": total, "head_total_s": head_total, "paper_head_s": paper_total,
+            "peak_rss_mib": peak_kib / 1024.0,
             **{f"{k}_s": v for k, v in res.timings.items()}, **{f"{k}_s": v for k, v in head.timings.items()}}
 
 
@@ -189,13 +194,16 @@ def main(argv: list[str] | None = None) -> int:
                             ("reversed_share", "reversed", ".3f"), ("splits", "splits", "d"),
                             ("connections", "connections", "d"), ("wall_s", "wall s", ".2f")]))
         print("\n### Fitting to the head on the bundled samples (§3.6–3.8)\n")
-        print(_table(rows, [("sample", "sample", ""), ("roots_on_scalp", "roots on scalp (≤ 1 mm)", ".3f"),
+        print(_table(rows, [("sample", "sample", ""), ("final_guides", "guides written", "d"),
+                            ("traced", "of which traced (completion)", "d"),
+                            ("roots_on_scalp", "roots on scalp (≤ 1 mm)", ".3f"),
                             ("steered", "steered", "d"), ("points_inside", "points inside head", "d"),
                             ("max_penetration_mm", "max penetration mm", ".3f"),
                             ("flow_angle_median_deg", "flow vs truth median °", ".2f"),
                             ("headsdf_s", "headsdf s", ".2f"), ("repulsion_s", "repulsion s", ".2f"),
                             ("flowfield_s", "flowfield s", ".2f"), ("scalp_s", "scalp s", ".2f"),
-                            ("clearance_s", "clearance s", ".2f"), ("write_s", "write s", ".2f")]))
+                            ("clearance_s", "clearance s", ".2f"), ("completion_s", "completion s", ".2f"),
+                            ("write_s", "write s", ".2f")]))
         print()
     if args.speed or both:
         rows = speed([int(s) for s in args.sizes.split(",")])
@@ -205,9 +213,11 @@ def main(argv: list[str] | None = None) -> int:
                      + [(f"{s}_s", f"{s} s", ".3f") for s in stages]
                      + [("total_s", "total s", ".2f"), ("peak_rss_mib", "peak RSS MiB", ".0f")]))
         head_stages = ["headsdf", "repulsion", "flowfield", "scalp", "clearance"]
-        print("\n### Speed of §3.6–3.8 (head of %d triangles)\n" % rows[0]["head_triangles"])
+        print("\n### Speed of §3.6–3.8 (head of %d triangles), and the completion beyond the paper\n"
+              % rows[0]["head_triangles"])
         print(_table(rows, [("triangles", "sculpt triangles", "d")]
-                     + [(f"{s}_s", f"{s} s", ".3f") for s in head_stages] + [("head_total_s", "total s", ".2f")]))
+                     + [(f"{s}_s", f"{s} s", ".3f") for s in head_stages]
+                     + [("paper_head_s", "§3.6–3.8 total s", ".2f"), ("completion_s", "completion s", ".2f")]))
     return 0
 
 
