@@ -90,16 +90,9 @@ def up_to_date(shot: Path, output: Path, params: PipelineParams, options: dict[s
     if not output.exists():
         return False
     from .pipeline import request_signature
-    from .usd import writer  # noqa: F401  (pxr)
-    from pxr import Sdf
+    from .usd.writer import recorded_provenance
 
-    try:
-        layer = Sdf.Layer.OpenAsAnonymous(str(output))
-    except Exception:  # a damaged output is simply out of date
-        return False
-    if layer is None:
-        return False
-    recorded = dict(layer.customLayerData).get("usdhair", {})
+    recorded = recorded_provenance(output)
     want = request_signature(shot, params, **options)
     vdb = output.with_suffix(".vdb")
     return all(recorded.get(k) == v for k, v in want.items()) and vdb.exists()

@@ -203,8 +203,6 @@ def _batch(args: argparse.Namespace) -> int:
     if args.jobs is not None and args.jobs < 1:
         sys.stderr.write("usdhair: error: --jobs must be at least 1\n")
         return 2
-    parse_sets = __import__("usdhair.params", fromlist=["parse_set_options"]).parse_set_options
-    parse_sets(args.sets)  # a bad --set fails before anything runs
     t0 = time.perf_counter()
     results, manifest = batch(args.patterns, out_dir=args.out_dir, jobs=args.jobs, scheduler=args.scheduler,
                               config=args.config, sets=args.sets, force=args.force, timeout=args.timeout,

@@ -84,19 +84,14 @@ def preview_layer(layer: str | Path, output: str | Path, *, colour_by: str = "ro
     except UsdhairError:
         # an --overlay-only layer holds no meshes: read them from the input it records
         shot = read_shot(layer.parent / custom.get("input", ""), hair=custom.get("hair"), head=custom.get("head"))
-    # guides back to mm world through their parent's transform
-    from pxr import Usd, UsdGeom
-
-    stage = Usd.Stage.Open(str(layer))
-    parent = stage.GetPrimAtPath(g["path"]).GetParent()
-    xf = np.asarray(UsdGeom.XformCache().GetLocalToWorldTransform(parent)) if parent else np.eye(4)
+    xf = g["parent_to_world"]  # guides back to mm world through their parent's transform
     curves = [(c @ xf[:3, :3] + xf[3, :3]) * shot.mm_per_unit for c in g["curves"]]
     values = g["primvars"].get(colour_by)
     if values is None:
-        raise_unknown = sorted(g["primvars"])
         from .errors import InputError
 
-        raise InputError(f"{layer}: the guides have no primvar usdhair:{colour_by}; colour by one of {raise_unknown}")
+        raise InputError(f"{layer}: the guides have no primvar usdhair:{colour_by}; colour by one of "
+                         f"{', '.join(sorted(g['primvars']))}")
     png = preview_png(curves=curves, colour_values=values, colour_label=colour_by, hair_points=shot.hair.points,
                       head_points=shot.head.points, up_axis=shot.up_axis, title=f"{layer.name}: {len(curves)} guides")
     out = Path(output)

@@ -353,11 +353,22 @@ def _author_volume(stage: Usd.Stage, path: Sdf.Path, vdb_path: Path, grids: Mapp
                                            Gf.Vec3f(*map(float, local.max(axis=0)))]))
 
 
+def recorded_provenance(path: str | Path) -> dict[str, Any]:
+    """customLayerData['usdhair'] of a layer written by usdhair ({} when absent or unreadable)."""
+    try:
+        layer = Sdf.Layer.OpenAsAnonymous(str(path))
+    except Exception:  # Tf.ErrorException on a damaged file: it is simply not an up-to-date output
+        return {}
+    return dict(layer.customLayerData).get("usdhair", {}) if layer is not None else {}
+
+
 def read_guides(path: str | Path, guides_path: str | None = None) -> dict[str, Any]:
     """Read guides back from a layer: points (stage units, parent space), counts, primvars.
 
-    Returns ``{"path", "points" (P,3), "counts" (C,), "curves" [list of (K,3)], "primvars"
-    {name: array}, "type", "wrap", "custom" (customLayerData['usdhair'])}``.
+    Returns ``{"path", "points" (P,3), "counts" (C,), "curves" [list of (K,3)],
+    "parent_to_world" (4,4) stage units, "primvars" {name: array} (the usdhair: ones),
+    "dcc_primvars", "prim", "type", "wrap", "basis", "widths", "purpose", "custom"
+    (customLayerData['usdhair'])}``.
     """
     stage = Usd.Stage.Open(str(path))
     if guides_path is None:
@@ -384,7 +395,11 @@ def read_guides(path: str | Path, guides_path: str | None = None) -> dict[str, A
         else:
             dcc[str(name)] = arr
     basis = UsdGeom.BasisCurves(prim) if prim.IsA(UsdGeom.BasisCurves) else None
+    parent = prim.GetParent()
+    parent_xf = (np.asarray(UsdGeom.XformCache().GetLocalToWorldTransform(parent), dtype=np.float64)
+                 if parent and parent.GetPath() != Sdf.Path.absoluteRootPath else np.eye(4))
     return {"path": str(prim.GetPath()), "points": pts, "counts": counts, "curves": np.split(pts, splits),
+            "parent_to_world": parent_xf,
             "primvars": primvars, "dcc_primvars": dcc, "prim": prim.GetTypeName(),
             "type": basis.GetTypeAttr().Get() if basis else None, "wrap": basis.GetWrapAttr().Get() if basis else None,
             "basis": basis.GetBasisAttr().Get() if basis else None,
