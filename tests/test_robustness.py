@@ -109,6 +109,30 @@ def test_degenerate_faces_and_several_shells_are_tolerated(shot, caplog):
     assert "zero-area triangle" in err
 
 
+def test_non_manifold_edges_are_tolerated(shot):
+    path, _ = shot
+
+    def fin(s):
+        # a fin: a third and fourth triangle on one edge of the hair (an edge with four faces)
+        hair = UsdGeom.Mesh(s.GetPrimAtPath("/Char/Hair"))
+        pts = list(hair.GetPointsAttr().Get())
+        counts = list(hair.GetFaceVertexCountsAttr().Get())
+        idx = list(hair.GetFaceVertexIndicesAttr().Get())
+        a, b = idx[0], idx[1]
+        n = len(pts)
+        pts += [pts[a] + Gf.Vec3f(0, 0.5, 0), pts[b] + Gf.Vec3f(0, -0.5, 0)]
+        counts += [3, 3]
+        idx += [a, b, n, b, a, n + 1]
+        hair.GetPointsAttr().Set(Vt.Vec3fArray(pts))
+        hair.GetFaceVertexCountsAttr().Set(Vt.IntArray(counts))
+        hair.GetFaceVertexIndicesAttr().Set(Vt.IntArray(idx))
+        UsdGeom.PrimvarsAPI(hair).GetPrimvar("usdhair:parting").Set(Vt.FloatArray([0.0] * len(pts)))
+    edit(path, fin)
+    code, out, err = run(["process", path, "-q"])
+    assert code == 0, err
+    assert (path.parent / "s.hair.usda").exists()
+
+
 def test_time_sampled_points_need_a_frame(shot):
     path, _ = shot
 
