@@ -56,6 +56,61 @@ def quality() -> list[dict]:
     return rows
 
 
+def scalp_coverage(res, radius: float = 10.0) -> float:
+    """Share of the scalp's area within ``radius`` mm of a guide root."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    from usdhair.usd.reader import read_shot
+
+    shot = read_shot(res.shot_summary["stage"])
+    tri = shot.head.triangles[shot.head.face_mask_to_triangles(shot.scalp_faces)]
+    p = shot.head.points[tri]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    d, _ = cKDTree(np.array([c[0] for c in res.result.curves])).query(p.mean(axis=1))
+    return float(area[d <= radius].sum() / area.sum())
+
+
+def strategies() -> tuple[list[dict], list[dict]]:
+    """Every strategy on every groove sample; the default (auto) on the real shells."""
+    import tempfile
+
+    import numpy as np
+
+    from usdhair.evaluate import guide_quality
+    from usdhair.pipeline import process
+
+    gen = _generator()
+    rows = []
+    for name in ("tiny_groove.usda", "short_groove.usdc", "long_groove.usdc"):
+        truth, _ = gen.load_truth(ROOT / "samples" / (name.split(".")[0] + ".truth.npz"))
+        for strategy in ("shortest", "skeleton", "auto"):
+            with tempfile.TemporaryDirectory() as tmp:
+                res = process(ROOT / "samples" / name, output=Path(tmp) / "o.hair.usda",
+                              sets={"guides.strategy": strategy})
+            q = guide_quality(res.result.extracted, truth)
+            qa = guide_quality(res.result.curves, truth)
+            rows.append({"sample": name, "strategy": strategy, "chosen": res.result.summary["guides"]["chosen"],
+                         "guides": len(res.result.extracted), "coverage": q["coverage"], "precision": q["precision"],
+                         "dir": q["direction_median_deg"], "coverage_all": qa["coverage"],
+                         "roots": res.result.summary["scalp"]["roots_on_scalp_share"],
+                         "guides_s": res.result.timings["guides"], "total_s": sum(res.result.timings.values())})
+    real = []
+    data = ROOT.parent / "shared" / "data"
+    if data.is_dir():
+        with tempfile.TemporaryDirectory() as tmp:
+            for name in sorted(gen.REAL_PAIRS):
+                path = gen.write_real(data, Path(tmp), name)
+                res = process(path, sets={"guides.strategy": "auto"})
+                body = np.concatenate([c[1:] for c in res.result.curves])
+                real.append({"shot": name, "curvature_guides": len(res.result.extracted),
+                             "guides": len(res.result.curves), "scalp_cov": scalp_coverage(res),
+                             "roots": res.result.summary["scalp"]["roots_on_scalp_share"],
+                             "inside": int((res.head.sdf.distance(body) < 0).sum()),
+                             "total_s": sum(res.result.timings.values())})
+    return rows, real
+
+
 def _head_quality(res, truth) -> dict:
     """Roots on the scalp, penetration, and the flow field against the true strands."""
     import numpy as np
@@ -170,12 +225,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quality", action="store_true")
     ap.add_argument("--speed", action="store_true")
     ap.add_argument("--sizes", default="50000,200000,1000000")
+    ap.add_argument("--strategies", action="store_true", help="only: every strategy on every sample")
     ap.add_argument("--large", type=int, metavar="TRIANGLES",
                     help="only: write a shot this large and time `usdhair process` on it, with peak memory")
     ap.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
         print(json.dumps(_speed_one(args.child)))
+        return 0
+    if args.strategies:
+        rows, real = strategies()
+        print("### Strategies on the groove samples (guides from curvature analysis; coverage also with completion)\n")
+        print(_table(rows, [("sample", "sample", ""), ("strategy", "strategy", ""), ("chosen", "chosen", ""),
+                            ("guides", "guides", "d"), ("coverage", "coverage", ".3f"),
+                            ("precision", "precision", ".3f"), ("dir", "dir. err. median °", ".2f"),
+                            ("coverage_all", "coverage with completion", ".3f"), ("roots", "roots on scalp", ".3f"),
+                            ("guides_s", "guide stage s", ".2f"), ("total_s", "total s", ".2f")]))
+        if real:
+            print("\n### The real shells of ../shared/data (auto, completion on)\n")
+            print(_table(real, [("shot", "shot", ""), ("curvature_guides", "curvature guides", "d"),
+                                ("guides", "guides written", "d"), ("scalp_cov", "scalp area within 10 mm of a root", ".3f"),
+                                ("roots", "roots on scalp", ".3f"), ("inside", "points inside head", "d"),
+                                ("total_s", "total s", ".2f")]))
         return 0
     if args.large:
         r = large(args.large)

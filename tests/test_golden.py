@@ -12,13 +12,16 @@ from .conftest import GOLDEN
 from .golden import check_golden, layer_differences
 
 
-@pytest.mark.parametrize("sample", ["tiny_groove.usda"])
-def test_golden_layer(sample, samples_dir, tmp_path, update_golden):
+@pytest.mark.parametrize("strategy", ["shortest", "skeleton"])
+def test_golden_layer(strategy, samples_dir, tmp_path, update_golden):
+    """One golden layer per strategy (both with the field-traced completion)."""
+    sample = "tiny_groove.usda"
     src = tmp_path / sample
     shutil.copy(samples_dir / sample, src)
-    res = process(src)
+    res = process(src, sets={"guides.strategy": strategy})
     name = sample.split(".")[0]
-    check_golden(res.output, GOLDEN / name / f"{name}.hair.usda", update=update_golden, atol=1e-3)
+    suffix = "" if strategy == "shortest" else f".{strategy}"
+    check_golden(res.output, GOLDEN / name / f"{name}{suffix}.hair.usda", update=update_golden, atol=1e-3)
 
 
 def test_golden_comparison_can_fail(samples_dir, tmp_path):

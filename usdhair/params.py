@@ -72,7 +72,9 @@ class GroupsParams:
 class GuidesParams:
     """§3.2 guide generation.
 
-    strategy : ``shortest`` (shortest path between group extremities).
+    strategy : ``shortest`` (shortest path between group extremities), ``skeleton`` (bones of
+        each group's curve skeleton by mesh contraction) or ``auto`` (both; the one with more
+        guides wins, the paper's rule).
     spline_order : order of the fitted NURBS (paper: 6, i.e. degree 5).
     smoothing : RMS distance (mm) the fitted spline may keep from the noisy path vertices.
     centring : mm; > 0 makes the path between the extremities follow the middle of its group
@@ -96,7 +98,7 @@ class GuidesParams:
     field_min_length: float = 20.0
 
     def __post_init__(self) -> None:
-        _choice("guides", "strategy", self.strategy, ("shortest",))
+        _choice("guides", "strategy", self.strategy, ("shortest", "skeleton", "auto"))
         _require(2 <= self.spline_order <= 6, "guides", "spline_order", "must be 2..6", self.spline_order)
         _require(math.isfinite(self.smoothing) and self.smoothing >= 0, "guides", "smoothing",
                  "must be >= 0 (mm)", self.smoothing)

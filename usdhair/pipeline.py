@@ -113,7 +113,8 @@ def extract_guides(points: np.ndarray, triangles: np.ndarray, *, gravity: np.nda
                               order=p.guides.spline_order, smoothing=p.guides.smoothing,
                               centring=p.guides.centring)
         dense = [g.spline.evaluate(np.linspace(0, 1, max(16, int(g.spline.length_estimate() * 2)))) for g in raw]
-    summary["guides"] = {"strategy": p.guides.strategy, "count": len(raw)}
+    summary["guides"] = {"strategy": p.guides.strategy, "count": len(raw),
+                         "chosen": raw[0].strategy if raw else "none"}
     with timer.stage("plausibility"):
         pieces, source, splits = plausible_guides(
             dense, gravity, segment_length=p.plausibility.segment_length,
@@ -248,16 +249,25 @@ def attach_to_head(curves: list[np.ndarray], *, head_points: np.ndarray, head_tr
             traced = trace_from_scalp(seeds, flow=flow, sdf=sdf, step=p.scalp.step,
                                       max_length=p.guides.field_max_length, min_length=p.guides.field_min_length,
                                       push_offset=p.repulsion.push_offset, segment_length=p.plausibility.segment_length)
-            added = len(traced.guides)
+            # the same clearance as for grown guides: every point outside the head's field
+            cleared = repulse_guides(traced.guides, sdf, push_offset=p.repulsion.push_offset,
+                                     segment_length=p.plausibility.segment_length, order=p.guides.spline_order,
+                                     keep_first=True).guides if traced.guides else []
+            # a seed where the 1 mm field cannot resolve the scalp (an ear's thin rim) can leave
+            # a stub inside: traced guides are extra coverage, such ones are dropped
+            ok = [bool(np.all(sdf.distance(g[1:]) >= 0)) for g in cleared]
+            dropped_inside = int(len(ok) - sum(ok))
+            cleared = [g for g, keep in zip(cleared, ok) if keep]
+            added = len(cleared)
             if added:
-                guides_out += traced.guides
+                guides_out += cleared
                 on_scalp = np.concatenate([on_scalp, np.ones(added, dtype=bool)])
                 steered = np.concatenate([steered, np.zeros(added, dtype=bool)])
                 repelled = np.concatenate([repelled, np.zeros(added, dtype=bool)])
             summary["completion"] = {"bare_seeds": int(len(seeds)), "traced": added,
-                                     "dropped_short": traced.dropped_short}
+                                     "dropped_short": traced.dropped_short, "dropped_inside": dropped_inside}
         else:
-            summary["completion"] = {"bare_seeds": 0, "traced": 0, "dropped_short": 0}
+            summary["completion"] = {"bare_seeds": 0, "traced": 0, "dropped_short": 0, "dropped_inside": 0}
     # A root is on the scalp when it is within 1 mm of a scalp triangle (a root on the scalp's
     # border may be nearer the triangle beside it).
     if n_out := len(guides_out):
@@ -271,7 +281,8 @@ def attach_to_head(curves: list[np.ndarray], *, head_points: np.ndarray, head_tr
                         "roots_on_scalp_share": round(float(on_scalp.mean()) if n else 0.0, 6),
                         "steered": int(steered.sum()),
                         "growth_p50_mm": round(float(np.median(sc.grown_length)) if len(sc.grown_length) else 0.0, 3)}
-    summary["clearance"] = {"guides_moved": int(final.moved.sum()), "points_inside_after": final.inside_after}
+    summary["clearance"] = {"guides_moved": int(final.moved.sum()), "points_inside_after": final.inside_after,
+                            "guides_truncated": final.truncated}
     primvars = {"rootOnScalp": on_scalp.astype(np.int64), "steered": steered.astype(np.int64),
                 "repelled": repelled.astype(np.int64)}
     grids = {"flow": flow.to_grid("flow"), "headSdf": sdf.grid}

@@ -139,11 +139,27 @@ def _walk(pred: np.ndarray, source: int, target: int) -> np.ndarray:
 
 Strategy = Callable[..., list[GuideCurve]]
 
+
+def _skeleton(*args, **kwargs) -> list[GuideCurve]:
+    from .skeleton import skeleton_guides  # imported late: skeleton imports this module
+
+    return skeleton_guides(*args, **kwargs)
+
+
 #: Guide strategies by the name used in ``guides.strategy``.
-STRATEGIES: dict[str, Strategy] = {"shortest": shortest_path_guides}
+STRATEGIES: dict[str, Strategy] = {"shortest": shortest_path_guides, "skeleton": _skeleton}
 
 
 def generate_guides(points: np.ndarray, triangles: np.ndarray, groups: Groups, *, strategy: str = "shortest",
                     order: int = 6, smoothing: float = 0.5, centring: float = 1.0) -> list[GuideCurve]:
-    """Run the named strategy (see :data:`STRATEGIES`)."""
-    return STRATEGIES[strategy](points, triangles, groups, order=order, smoothing=smoothing, centring=centring)
+    """Run the named strategy (see :data:`STRATEGIES`); ``auto`` runs them all and keeps the one
+    that made the most guides (the paper's rule); on a tie, the one whose guides are longer
+    in total (they cover more of the strands)."""
+    kw = dict(order=order, smoothing=smoothing, centring=centring)
+    if strategy != "auto":
+        return STRATEGIES[strategy](points, triangles, groups, **kw)
+
+    def score(guides: list[GuideCurve]) -> tuple[int, float]:
+        return len(guides), sum(g.spline.length_estimate() for g in guides)
+    results = [STRATEGIES[name](points, triangles, groups, **kw) for name in STRATEGIES]
+    return max(results, key=score)

@@ -5,7 +5,8 @@ control point moves the curve only over a few segments around it); each control 
 to the surface along the distance gradient (with f < 0 inside, p ← p − f(p)∇f(p)), then
 ``push_offset`` mm further along the normal of the nearest head vertex; the spline is sampled
 back into a polyline. Beyond the paper, this is repeated while a polyline point is still
-inside, and the few points a spline cannot clear are projected out one by one, so that **no**
+inside, and the few points a spline cannot clear are projected out one by one (a guide whose
+points keep sagging back in over a coarse head's crease ends before them), so that **no**
 guide point ends inside the head.
 """
 
@@ -30,7 +31,8 @@ class Repulsion:
     control_points_moved : control points pushed out, all rounds together.
     points_projected : polyline points projected out one by one at the end.
     max_penetration_before : deepest guide point inside the head before repulsion, mm (0 if none).
-    inside_after : guide points still inside (0 unless ``keep`` protected them).
+    inside_after : guide points still inside (0 unless ``keep_first`` protected them).
+    truncated : guides cut short before a point that rounds of pushing could not clear.
     """
 
     guides: list[np.ndarray]
@@ -39,6 +41,7 @@ class Repulsion:
     points_projected: int
     max_penetration_before: float
     inside_after: int
+    truncated: int = 0
 
 
 def push_out(points: np.ndarray, sdf: HeadSDF, *, offset: float) -> tuple[np.ndarray, np.ndarray]:
@@ -58,6 +61,14 @@ def push_out(points: np.ndarray, sdf: HeadSDF, *, offset: float) -> tuple[np.nda
         if still.any():
             c, _, tri = sdf.proximity.query(q[still])
             q[still] = c + offset * sdf.proximity.face_normals[tri]
+        # The field is what "inside" means downstream (the headSdf grid): where its trilinear
+        # value still disagrees with the exact mesh by a fraction of a voxel, step along it.
+        for _ in range(3):
+            f = sdf.distance(q)
+            still = f < 0
+            if not still.any():
+                break
+            q[still] += (offset - f[still])[:, None] * sdf.gradient(q[still])
         p[inside] = q
     return p, inside
 
@@ -105,19 +116,34 @@ def repulse_guides(guides: list[np.ndarray], sdf: HeadSDF, *, push_offset: float
         splits = np.cumsum(sizes)[:-1]
         inside_per = [np.any(f[1:] < 0) if keep_first else np.any(f < 0) for f in np.split(f_all, splits)]
     projected = 0
-    for i, flag in enumerate(inside_per):
-        if not flag:
-            continue
+    truncated = 0
+    start = 1 if keep_first else 0
+    for _ in range(6):
+        todo = [i for i, flag in enumerate(inside_per) if flag]
+        if not todo:
+            break
+        for i in todo:
+            g = out[i].copy()
+            g[start:], hit = push_out(g[start:], sdf, offset=push_offset)
+            # Points pushed one by one leave uneven steps; resampling restores them, and the
+            # chords may sag back in over a coarse head's creases: hence the rounds.
+            out[i] = resample(g, segment_length)
+            projected += int(hit.sum())
+            moved[i] = True
+        inside_per = [bool(np.any(sdf.distance(g[start:]) < 0)) if i in todo else False
+                      for i, g in enumerate(out)]
+    for i in [i for i, flag in enumerate(inside_per) if flag]:
+        # the last few (a stretch that crosses a crease of a coarse head again and again):
+        # the guide ends before its first point still inside
         g = out[i]
-        start = 1 if keep_first else 0
-        g[start:], hit = push_out(g[start:], sdf, offset=push_offset)
-        # Points pushed one by one leave uneven steps; chords 2 mm long over a head's curvature
-        # stay outside by far more than they sag (L²/8R is a few µm), so resampling is safe.
-        out[i] = resample(g, segment_length)
-        projected += int(hit.sum())
-        moved[i] = True
+        first = start + int(np.flatnonzero(sdf.distance(g[start:]) < 0)[0])
+        g = g[:max(first, 2)].copy()
+        if first < 2:  # nothing usable beyond the root: a 2 mm stub along the head's normal
+            g[1] = g[0] + segment_length * sdf.gradient(g[:1])[0]
+        out[i] = g
+        truncated += 1
     f_all = sdf.distance(np.concatenate(out))
     if keep_first:
         firsts = np.cumsum([0] + [len(g) for g in out[:-1]])
         f_all[firsts] = 0.0
-    return Repulsion(out, moved, cp_moved, projected, max_pen, int((f_all < 0).sum()))
+    return Repulsion(out, moved, cp_moved, projected, max_pen, int((f_all < 0).sum()), truncated)
