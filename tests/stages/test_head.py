@@ -164,3 +164,28 @@ def test_close_holes_keeps_orientation():
     P, T, holes = close_holes(pts, tris[keep])
     m = trimesh.Trimesh(P, T, process=False)
     assert holes == 1 and m.is_watertight and m.is_winding_consistent and m.volume > 0
+
+
+def test_tracing_in_a_uniform_field_gives_straight_guides_of_the_expected_length(ball):
+    from usdhair.stages.tracing import blue_noise, trace_from_scalp
+
+    _, _, sdf = ball
+    # a slab of voxels 120 mm long in x, well away from the sphere, flowing along +x
+    ijk = np.argwhere(np.ones((41, 3, 3), dtype=bool)) + np.array([0, 50, -1])
+    flow = FlowField(3.0, ijk, np.tile([1.0, 0.0, 0.0], (len(ijk), 1)), np.zeros(len(ijk), dtype=bool))
+    seeds = np.array([[0.0, 150.0, 0.0], [0.0, 153.0, 0.0]])
+    tr = trace_from_scalp(seeds, flow=flow, sdf=sdf, step=2.0, max_length=400.0, min_length=20.0)
+    assert len(tr.guides) == 2 and tr.dropped_short == 0
+    for g in tr.guides:
+        d = np.diff(g, axis=0)
+        assert np.allclose(d[:, 1:], 0.0, atol=1e-9) and np.all(d[:, 0] > 0)       # straight, along +x
+        # the slab ends at x = 120; a trace stops once it is more than 2 voxels (6 mm) beyond
+        assert 120.0 <= g[-1, 0] <= 128.0 + 1e-9
+    short = trace_from_scalp(seeds[:1], flow=flow, sdf=sdf, step=2.0, max_length=30.0)
+    assert np.linalg.norm(short.guides[0][-1] - short.guides[0][0]) == pytest.approx(30.0, abs=1e-6)
+    # blue noise keeps points apart and is deterministic
+    pts = np.random.default_rng(0).uniform(0, 50, size=(2000, 3))
+    idx = blue_noise(pts, 6.0)
+    from scipy.spatial import cKDTree
+    d, _ = cKDTree(pts[idx]).query(pts[idx], k=2)
+    assert d[:, 1].min() >= 6.0 and np.array_equal(idx, blue_noise(pts, 6.0))

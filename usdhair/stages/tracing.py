@@ -86,8 +86,9 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, step: 
                      segment_length: float = 2.0) -> Traces:
     """Trace every root through ``flow`` (all at once, a fixed ``step`` mm per iteration).
 
-    A trace is pulled towards the nearest voxel of the field when it is more than half a voxel
-    from it, stops once it has been inside and then strays more than two voxels out, or after
+    A trace is pulled (across the flow) towards the nearest voxel of the field when it is more
+    than half a voxel from it, stops once it has been inside and then strays more than two
+    voxels out, or after
     ``max_length`` mm; traces shorter than ``min_length`` are dropped.
     """
     roots = np.atleast_2d(np.asarray(roots, dtype=np.float64))
@@ -107,7 +108,12 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, step: 
             break
         pa = p[idx]
         dist, j = tree.query(pa)
-        d = flow.directions[j] + np.where(dist[:, None] > 0.5 * vs, (flow.centres[j] - pa) / vs, 0.0)
+        h = flow.directions[j]
+        # pulled towards the volume sideways only: pulled back it would bounce at the end of
+        # the hair instead of leaving it
+        pull = (flow.centres[j] - pa) / vs
+        pull -= (pull * h).sum(axis=1, keepdims=True) * h
+        d = h + np.where(dist[:, None] > 0.5 * vs, pull, 0.0)
         d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
         q = pa + step * d
         q, _ = push_out(q, sdf, offset=push_offset)
