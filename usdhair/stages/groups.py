@@ -35,6 +35,19 @@ class Groups:
     def triangles_of(self, g: int) -> np.ndarray:
         return np.flatnonzero(self.labels == g)
 
+    def submeshes(self, triangles: np.ndarray):
+        """Yield ``(group, vertices, local_triangles)`` for every group in label order:
+        ``vertices`` (V,) indices into the mesh's points, ``local_triangles`` (T, 3) into them."""
+        tris = np.asarray(triangles, dtype=np.int64)
+        order = np.argsort(self.labels, kind="stable")
+        order = order[self.labels[order] >= 0]
+        if len(order) == 0:
+            return
+        for chunk in np.split(order, np.flatnonzero(np.diff(self.labels[order])) + 1):
+            gtris = tris[chunk]
+            verts = np.unique(gtris.ravel())
+            yield int(self.labels[chunk[0]]), verts, np.searchsorted(verts, gtris)
+
 
 def triangle_components(triangles: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """(M,) label of the edge-connected component of each masked triangle, -1 elsewhere."""

@@ -62,18 +62,8 @@ def shortest_path_guides(points: np.ndarray, triangles: np.ndarray, groups: Grou
     centring : mm, see the module docstring; 0 for the plain shortest path.
     """
     pts = np.asarray(points, dtype=np.float64)
-    tris = np.asarray(triangles, dtype=np.int64)
     out: list[GuideCurve] = []
-    if groups.count == 0:
-        return out
-    order_idx = np.argsort(groups.labels, kind="stable")
-    order_idx = order_idx[groups.labels[order_idx] >= 0]
-    splits = np.flatnonzero(np.diff(groups.labels[order_idx])) + 1
-    for chunk in np.split(order_idx, splits):
-        g = int(groups.labels[chunk[0]])
-        gtris = tris[chunk]
-        verts = np.unique(gtris.ravel())
-        local = np.searchsorted(verts, gtris)
+    for g, verts, local in groups.submeshes(triangles):
         gp = pts[verts]
         graph = edge_graph(gp, local)
         corners = obb_corners(*obb(gp))

@@ -167,18 +167,8 @@ def skeleton_guides(points: np.ndarray, triangles: np.ndarray, groups: Groups, *
     """Guides along the bones of each group's skeleton (the signature every strategy shares;
     ``centring`` does not apply here)."""
     pts = np.asarray(points, dtype=np.float64)
-    tris = np.asarray(triangles, dtype=np.int64)
     out: list[GuideCurve] = []
-    order_idx = np.argsort(groups.labels, kind="stable")
-    order_idx = order_idx[groups.labels[order_idx] >= 0]
-    if len(order_idx) == 0:
-        return out
-    splits = np.flatnonzero(np.diff(groups.labels[order_idx])) + 1
-    for chunk in np.split(order_idx, splits):
-        g = int(groups.labels[chunk[0]])
-        gt = tris[chunk]
-        verts = np.unique(gt.ravel())
-        local = np.searchsorted(verts, gt)
+    for g, verts, local in groups.submeshes(triangles):
         shell_pts, shell_tris = thicken(pts[verts], local, half_thickness=half_thickness)
         contracted = contract(shell_pts, shell_tris)
         for bone in skeleton_bones(contracted, cluster_size=cluster_size):
