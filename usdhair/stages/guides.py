@@ -89,13 +89,20 @@ def shortest_path_guides(points: np.ndarray, triangles: np.ndarray, groups: Grou
             path = _trim_to_middle(path, d)
         else:
             path = _walk(pred[a], int(cand[a]), int(cand[b]))
-        poly = gp[path]
-        try:
-            spline = fit_spline(poly, order=order, smoothing=smoothing)
-        except ValueError:
-            continue
-        out.append(GuideCurve(spline, poly, g, "shortest"))
+        guide = fitted_guide(gp[path], g, "shortest", order=order, smoothing=smoothing)
+        if guide is not None:
+            out.append(guide)
     return out
+
+
+def fitted_guide(path: np.ndarray, group: int, strategy: str, *, order: int, smoothing: float) -> GuideCurve | None:
+    """The guide of a (K, 3) vertex path: its order-``order`` smoothing spline, or None when the
+    path is too short to fit (fewer than two distinct points)."""
+    try:
+        spline = fit_spline(path, order=order, smoothing=smoothing)
+    except ValueError:
+        return None
+    return GuideCurve(spline, path, group, strategy)
 
 
 def _trim_to_middle(path: np.ndarray, d: np.ndarray) -> np.ndarray:

@@ -27,11 +27,11 @@ from scipy.sparse import csgraph
 from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
-from ..curves import fit_spline, length
+from ..curves import length
 from ..geometry import boundary_loops
 from ..mesh import vertex_normals
 from .groups import Groups
-from .guides import GuideCurve
+from .guides import GuideCurve, fitted_guide
 from .tracing import blue_noise
 
 
@@ -172,11 +172,8 @@ def skeleton_guides(points: np.ndarray, triangles: np.ndarray, groups: Groups, *
         shell_pts, shell_tris = thicken(pts[verts], local, half_thickness=half_thickness)
         contracted = contract(shell_pts, shell_tris)
         for bone in skeleton_bones(contracted, cluster_size=cluster_size):
-            if length(bone) < min_bone_length:
-                continue
-            try:
-                spline = fit_spline(bone, order=order, smoothing=smoothing)
-            except ValueError:
-                continue
-            out.append(GuideCurve(spline, bone, g, "skeleton"))
+            guide = fitted_guide(bone, g, "skeleton", order=order, smoothing=smoothing) \
+                if length(bone) >= min_bone_length else None
+            if guide is not None:
+                out.append(guide)
     return out
