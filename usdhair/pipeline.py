@@ -261,6 +261,7 @@ def attach_to_head(curves: list[np.ndarray], *, head_points: np.ndarray, head_tr
             added = len(cleared)
             if added:
                 guides_out += cleared
+                # seeded on the subdivided scalp, kept where they are by the clearance
                 on_scalp = np.concatenate([on_scalp, np.ones(added, dtype=bool)])
                 steered = np.concatenate([steered, np.zeros(added, dtype=bool)])
                 repelled = np.concatenate([repelled, np.zeros(added, dtype=bool)])
@@ -268,15 +269,7 @@ def attach_to_head(curves: list[np.ndarray], *, head_points: np.ndarray, head_tr
                                      "dropped_short": traced.dropped_short, "dropped_inside": dropped_inside}
         else:
             summary["completion"] = {"bare_seeds": 0, "traced": 0, "dropped_short": 0, "dropped_inside": 0}
-    # A root is on the scalp when it is within 1 mm of a scalp triangle (a root on the scalp's
-    # border may be nearer the triangle beside it).
-    if n_out := len(guides_out):
-        from .geometry import MeshProximity
-
-        scalp_prox = MeshProximity(sdf.points, sdf.triangles[scalp_closed])
-        _, d_scalp, _ = scalp_prox.query(np.array([g[0] for g in guides_out]))
-        on_scalp = d_scalp <= 1.0
-    n = n_out
+    n = len(guides_out)
     summary["scalp"] = {"scalp_points": sc.scalp_points, "roots_on_scalp": int(on_scalp.sum()),
                         "roots_on_scalp_share": round(float(on_scalp.mean()) if n else 0.0, 6),
                         "steered": int(steered.sum()),

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..curves import resample
-from ..geometry import sample_triangles
+from ..geometry import MeshProximity, sample_triangles
 from .flowfield import FlowField
 from .headsdf import HeadSDF
 from .repulsion import push_out
@@ -160,8 +160,11 @@ def connect_to_scalp(guides: list[np.ndarray], *, sdf: HeadSDF, flow: FlowField 
     on_scalp = np.zeros(n, dtype=bool)
     steered = np.zeros(n, dtype=bool)
     # Roots already on the scalp (a sculpt that touches it) stay.
-    c, dist, tri = sdf.proximity.query(roots)
-    attached = (dist <= attach_distance) & scalp_triangle[tri]
+    # "On the scalp" means within attach_distance of a scalp triangle (a root on the scalp's
+    # border may lie nearer the triangle beside it).
+    scalp_prox = MeshProximity(sdf.points, sdf.triangles[scalp_triangle])
+    _, dist, _ = scalp_prox.query(roots)
+    attached = dist <= attach_distance
     on_scalp[attached] = True
     todo = np.flatnonzero(~attached)
     sides = None
@@ -207,8 +210,8 @@ def connect_to_scalp(guides: list[np.ndarray], *, sdf: HeadSDF, flow: FlowField 
         full[0] = root  # resampling keeps the ends, but be exact about the root
         out.append(full)
     final_roots = np.array([g[0] for g in out]) if n else np.zeros((0, 3))
-    _, rdist, rtri = sdf.proximity.query(final_roots)
-    root_on = scalp_triangle[rtri] & (rdist <= attach_distance)
+    _, rdist, _ = scalp_prox.query(final_roots)
+    root_on = rdist <= attach_distance
     return ScalpConnection(out, root_on, steered, lengths, rdist, len(scalp_points))
 
 
