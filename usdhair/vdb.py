@@ -47,11 +47,6 @@ def module() -> Any:
         raise DependencyError(f"{INSTALL_HINT} ({exc})") from None
 
 
-def library_version() -> str:
-    """OpenVDB library version as 'major.minor.patch'."""
-    return ".".join(str(v) for v in module().LIBRARY_VERSION)
-
-
 def _transform(matrix: np.ndarray) -> Any:
     """OpenVDB linear transform from a (4, 4) row-vector matrix (translation in the last row)."""
     return module().createLinearTransform([[float(v) for v in row] for row in np.asarray(matrix)])

@@ -32,9 +32,6 @@ class Groups:
     after_size: int
     boundary_distance: np.ndarray | None = None
 
-    def triangles_of(self, g: int) -> np.ndarray:
-        return np.flatnonzero(self.labels == g)
-
     def submeshes(self, triangles: np.ndarray):
         """Yield ``(group, vertices, local_triangles)`` for every group in label order:
         ``vertices`` (V,) indices into the mesh's points, ``local_triangles`` (T, 3) into them."""

@@ -423,8 +423,6 @@ def _read_scalp(prim: Usd.Prim, mesh: TriangleMesh, tc: Usd.TimeCode) -> tuple[n
     hint = (f"mark the scalp faces of {prim.GetPath()} with a GeomSubset named 'scalp' (elementType face) "
             f"or a primvar usdhair:scalp (uniform or vertex, 1 on the scalp)")
     subset = _subset(prim, "scalp")
-    if subset is not None and not subset.GetPrim().GetParent() == prim:
-        subset = None
     if subset is not None:
         faces, source = _subset_faces(subset, mesh.face_count, tc, "scalp"), "GeomSubset scalp"
     else:
