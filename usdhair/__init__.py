@@ -33,14 +33,15 @@ def process(stage_or_path, params: "PipelineParams | None" = None, output=None, 
     stage_or_path : a USD file path, or a ``Usd.Stage`` opened on a saved file.
     params : :class:`PipelineParams` (default: the paper's).
     output : the layer to write (default: ``<shot>.hair.usda`` beside it).
-    options : ``sets`` ({"stage.key": value}), ``hair``, ``head``, ``frame``, ``guides_path``,
-        ``overlay_only``, as the CLI flags.
+    options : ``config`` (a TOML file), ``sets`` ({"stage.key": value}), ``hair``, ``head``,
+        ``frame``, ``guides_path``, ``overlay_only``, ``memory_limit_mib``, as the CLI flags.
 
     Returns
     -------
-    :class:`usdhair.pipeline.ProcessResult`: ``.result.curves`` (guides as (K, 3) arrays in
-    mm, root first), ``.result.primvars``, ``.result.summary``, ``.output``, ``.vdb``, and
-    ``.head`` with the SDF and flow field for sampling.
+    :class:`usdhair.pipeline.ProcessResult`: ``.result.guides`` (the :class:`usdhair.guides.Guides`
+    record: ``.curves`` as (K, 3) arrays in mm, root first, ``.kind``, ``.get(name)``),
+    ``.result.summary``, ``.result.timings``, ``.output``, ``.vdb``, and ``.result.sdf`` /
+    ``.result.flow`` for sampling.
     """
     from .pipeline import process as _process
 

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from .errors import InputError
-from .params import PipelineParams, parse_set_options
+from .params import PipelineParams, load_params
 
 log = logging.getLogger(__name__)
 
@@ -144,9 +144,7 @@ def plan(patterns: Iterable[str], *, out_dir: str | Path | None = None, config: 
          sets: Iterable[str] = (), force: bool = False, timeout: float | None = None,
          memory_limit_mib: float | None = None, python: str | None = None) -> tuple[list[ShotJob], list[ShotResult]]:
     """The jobs to run and the shots skipped as up to date."""
-    params = PipelineParams.from_toml(config) if config else PipelineParams()
-    set_items = parse_set_options(sets)
-    params = params.replace(set_items) if set_items else params
+    params, set_items = load_params(config, sets)
     out = Path(out_dir) if out_dir else None
     if out is not None:
         if out.exists() and not out.is_dir():
@@ -170,6 +168,9 @@ def plan(patterns: Iterable[str], *, out_dir: str | Path | None = None, config: 
             argv += ["--config", str(Path(config).resolve())]
         for item in sets:
             argv += ["--set", item]
+        if memory_limit_mib:
+            # grids are refused with a message before the address-space limit would kill the shot
+            argv += ["--memory-limit", f"{0.8 * memory_limit_mib:g}"]
         jobs.append(ShotJob(str(shot), str(output), argv, timeout, memory_limit_mib))
     return jobs, skipped
 

@@ -65,6 +65,8 @@ def _parser() -> argparse.ArgumentParser:
                       help="write only the new opinions, without sublayering the input")
     proc.add_argument("--preview", action="store_true", help="also write <output stem>.png, a picture of the guides")
     proc.add_argument("--report", metavar="FILE", help="also write a report (.html, or .json for data only)")
+    proc.add_argument("--memory-limit", type=float, metavar="MIB",
+                      help="refuse to build a grid larger than this (MiB; default: the memory available)")
     insp = sub.add_parser("inspect", help="show what usdhair finds in a shot and what it would do")
     common(insp)
     prev = sub.add_parser("preview", help="a picture of the guides of a written layer")
@@ -141,37 +143,23 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _process(args: argparse.Namespace) -> int:
-    from .params import PipelineParams, parse_set_options
+    from .params import parse_set_options
     from .pipeline import process
 
-    params = PipelineParams.from_toml(args.config) if args.config else PipelineParams()
     sets = parse_set_options(args.sets)
     progress = _Progress(sys.stderr.isatty() and not args.quiet and not args.json)
     t0 = time.perf_counter()
     try:
-        res = process(args.shot, output=args.output, params=params, sets=sets, hair=args.hair, head=args.head,
+        res = process(args.shot, output=args.output, config=args.config, sets=sets, hair=args.hair, head=args.head,
                       frame=args.frame, guides_path=args.guides_path, overlay_only=args.overlay_only,
-                      progress=progress)
+                      progress=progress, memory_limit_mib=args.memory_limit)
     finally:
         progress.done()
     elapsed = time.perf_counter() - t0
-    n = len(res.result.curves)
+    n = len(res.result.guides)
     extra = []
     if args.preview or args.report:
-        from .report import preview_png, report_data, write_report
-
-        png = preview_png(curves=res.result.curves, colour_values=res.result.primvars["rootOnScalp"],
-                          colour_label="rootOnScalp", up_axis=res.shot_summary["upAxis"],
-                          title=f"{res.output.name}: {n} guides")
-        if args.preview:
-            pic = res.output.with_suffix(".png")
-            pic.write_bytes(png)
-            extra.append(str(pic))
-        if args.report:
-            data = report_data(shot_summary=res.shot_summary, summary=res.result.summary,
-                               timings=res.result.timings, params=res.result.params.to_dict(),
-                               primvars=res.result.primvars, output=str(res.output))
-            extra.append(str(write_report(args.report, data, png)))
+        extra += _pictures(args, res)
     if args.json:
         import resource
 
@@ -184,6 +172,27 @@ def _process(args: argparse.Namespace) -> int:
         also = f" and {', '.join(extra)}" if extra else ""
         print(f"wrote {res.output} ({n} guides at {res.guides_path}){also} in {elapsed:.2f} s")
     return 0
+
+
+def _pictures(args: argparse.Namespace, res) -> list[str]:
+    from .report import preview_png, report_data, write_report
+    from .usd.reader import read_shot
+
+    shot = read_shot(args.shot, hair=args.hair, head=args.head, frame=args.frame)
+    g = res.result.guides
+    png = preview_png(curves=list(g.curves), colour_values=g.get("rootOnScalp"), colour_label="rootOnScalp",
+                      hair=(shot.hair.points, shot.hair.triangles), head=(shot.head.points, shot.head.triangles),
+                      up_axis=res.shot_summary["upAxis"], title=f"{res.output.name}: {len(g)} guides")
+    written = []
+    if args.preview:
+        pic = res.output.with_suffix(".png")
+        pic.write_bytes(png)
+        written.append(str(pic))
+    if args.report:
+        data = report_data(shot_summary=res.shot_summary, summary=res.result.summary, timings=res.result.timings,
+                           params=res.result.params.to_dict(), primvars=g.primvars(), output=str(res.output))
+        written.append(str(write_report(args.report, data, png)))
+    return written
 
 
 def _preview(args: argparse.Namespace) -> int:

@@ -1,24 +1,59 @@
-"""Quality of guides against reference strands (ground truth or hand-made guides).
+"""Quality of written guides against ground truth: the sculpt zoo's metrics.
 
-All inputs are polylines in mm, root first. Distances are point-to-polyline, measured on
-both sides densely resampled at ``step`` mm, so the figures do not depend on the spacing of
-either set.
+Everything here measures with exact geometry from libigl (closest points on triangles,
+generalized winding numbers), never with the pipeline's own fields, so that a defect of the
+pipeline cannot hide itself. All inputs are world millimetres, polylines root first.
+
+Guide kinds come from ``primvars:usdhair:strategy``: **curvature guides** are those whose
+path came from curvature analysis of the sculpt (:data:`CURVATURE_KINDS`: the strategies of
+:mod:`usdhair.stages.guides` and fragments joined from them); every other kind (``field``, …)
+is **traced**.
+
+Metrics of :func:`zoo_metrics` (one shot):
+
+* ``truth_coverage_2mm_aligned``: share of visible-truth points with a guide point of any
+  kind within 2 mm whose tangent is within 20° of the truth's (same direction);
+  ``truth_coverage_4mm``: within 4 mm, any direction.
+* ``curv_precision_2mm``: share of curvature-guide points within 2 mm of a whole strand.
+* ``flow_dir_err_deg_median`` / ``_p90``: angle between each written guide's tangent and the
+  nearest whole strand's tangent, at guide points within 15 mm of a strand (where strands of
+  several layers are within reach, those of the outermost layer); ``dir_reversed_frac``:
+  share of guides most of whose such points are more than 120° off.
+* ``vdb_flow_dir_err_deg_median`` / ``_p90``: the written flow field sampled (nearest voxel)
+  along the visible truth, an inactive or zero voxel counting as 90°;
+  ``vdb_flow_defined_share``: share of those points with an active, non-zero voxel.
+* ``stray_points_5mm``, ``max_stray_mm``: guide points more than 5 mm outside the hair
+  volume: the interior of a closed sculpt, or for an open one the layer between the head and
+  the shell (a point whose nearest head point and nearest shell point lie on opposite sides of
+  it, tested 1 mm off the head for a point on it); the gap between the scalp and the sculpt
+  counts as inside for both.
+* ``roots_on_scalp``: share of guide roots within 1 mm of a scalp triangle;
+  ``points_inside_head``: guide points inside the head (winding number ≥ ½, more than
+  0.01 mm from its surface); ``guides_by_kind``.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from .curves import length, resample
 
+#: strategies whose guides come from curvature analysis of the sculpt
+CURVATURE_KINDS = frozenset({"shortest", "skeleton", "groove", "joined"})
+STEP = 0.5  # mm: guides and truth are compared densely resampled at this spacing
 
-def _dense(curves: list[np.ndarray], step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+
+def _dense(curves: list[np.ndarray], step: float = STEP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points, unit tangents and owner index of curves resampled every ``step`` mm."""
     pts, tan, owner = [], [], []
     for i, c in enumerate(curves):
+        c = np.asarray(c, dtype=np.float64)
         if len(c) < 2 or length(c) <= 0:
             continue
-        r = resample(np.asarray(c, dtype=np.float64), step)
+        r = resample(c, step)
         t = np.gradient(r, axis=0)
         t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
         pts.append(r)
@@ -29,9 +64,238 @@ def _dense(curves: list[np.ndarray], step: float) -> tuple[np.ndarray, np.ndarra
     return np.concatenate(pts), np.concatenate(tan), np.concatenate(owner)
 
 
+def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)))
+
+
+@dataclass(frozen=True, eq=False)
+class Truth:
+    """Ground truth of one shot (world mm).
+
+    visible : visible groove polylines; whole : whole strands (root first), one per strand;
+    layer : (len(whole),) layer of each strand; head_points, head_triangles : the head as
+    authored; scalp_triangles : (M,) bool over ``head_triangles``.
+    """
+
+    visible: list[np.ndarray]
+    whole: list[np.ndarray]
+    layer: np.ndarray
+    head_points: np.ndarray
+    head_triangles: np.ndarray
+    scalp_triangles: np.ndarray
+
+
+def coverage(guide_pts: np.ndarray, guide_tan: np.ndarray, truth_pts: np.ndarray, truth_tan: np.ndarray, *,
+             radius: float, max_angle: float | None) -> float:
+    """Share of truth points with a guide point within ``radius`` (and tangent within
+    ``max_angle`` degrees, when given)."""
+    if len(truth_pts) == 0:
+        return float("nan")
+    if len(guide_pts) == 0:
+        return 0.0
+    tree = cKDTree(guide_pts)
+    if max_angle is None:
+        d, _ = tree.query(truth_pts, distance_upper_bound=radius)
+        return float(np.mean(np.isfinite(d)))
+    cos = np.cos(np.radians(max_angle))
+    hit = np.zeros(len(truth_pts), dtype=bool)
+    for i, nb in enumerate(tree.query_ball_point(truth_pts, radius)):
+        if nb:
+            hit[i] = bool(np.any(guide_tan[nb] @ truth_tan[i] >= cos))
+    return float(hit.mean())
+
+
+def flow_errors(guide_pts: np.ndarray, guide_tan: np.ndarray, strand_pts: np.ndarray, strand_tan: np.ndarray,
+                strand_layer: np.ndarray, *, radius: float = 15.0) -> tuple[np.ndarray, np.ndarray]:
+    """Per guide point, the angle (degrees) to the nearest strand point of the outermost layer
+    within ``radius``; and which guide points had one."""
+    tree = cKDTree(strand_pts)
+    d, idx = tree.query(guide_pts, k=min(48, len(strand_pts)), distance_upper_bound=radius)
+    d, idx = np.atleast_2d(d), np.atleast_2d(idx)
+    ok = np.isfinite(d)
+    has = ok.any(axis=1)
+    lay = np.where(ok, strand_layer[np.minimum(idx, len(strand_pts) - 1)], -1)
+    top = lay.max(axis=1)
+    # the nearest candidate of the outermost layer (candidates are sorted by distance)
+    pick = np.argmax(lay == top[:, None], axis=1)
+    j = idx[np.arange(len(idx)), pick]
+    ang = np.full(len(guide_pts), np.nan)
+    ang[has] = _angles(guide_tan[has], strand_tan[j[has]])
+    return ang, has
+
+
+def _aabb(points: np.ndarray, triangles: np.ndarray):
+    import igl
+
+    V = np.ascontiguousarray(points, dtype=np.float64)
+    F = np.ascontiguousarray(triangles, dtype=np.int64)
+    tree = igl.AABB()
+    tree.init(V, F)
+    return tree, V, F
+
+
+def closest(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray, *,
+            faces: bool = False) -> tuple[np.ndarray, ...]:
+    """Exact distances (mm) and closest points of ``queries`` on a triangle mesh (libigl);
+    with ``faces``, the triangle of each closest point too."""
+    q = np.ascontiguousarray(np.atleast_2d(queries), dtype=np.float64)
+    if len(q) == 0:
+        return (np.zeros(0), np.zeros((0, 3))) + ((np.zeros(0, dtype=np.int64),) if faces else ())
+    tree, V, F = _aabb(points, triangles)
+    sq, tri, c = tree.squared_distance(V, F, q)
+    out = (np.sqrt(np.maximum(sq, 0.0)), c)
+    return out + (np.asarray(tri),) if faces else out
+
+
+def winding(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray) -> np.ndarray:
+    """Generalized winding numbers of ``queries`` (≈1 inside a closed mesh, 0 outside)."""
+    import igl
+
+    q = np.ascontiguousarray(np.atleast_2d(queries), dtype=np.float64)
+    if len(q) == 0:
+        return np.zeros(0)
+    bvh = igl.FastWindingNumberBVH()
+    bvh.init(np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(triangles, dtype=np.int64))
+    return np.asarray(bvh.winding_number(q))
+
+
+def is_closed(triangles: np.ndarray) -> bool:
+    """No edge used by a single triangle."""
+    t = np.asarray(triangles, dtype=np.int64)
+    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    n = int(t.max()) + 1
+    _, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
+    return bool(np.all(counts >= 2))
+
+
+def stray_distances(points: np.ndarray, hair_points: np.ndarray, hair_triangles: np.ndarray,
+                    head_points: np.ndarray, head_triangles: np.ndarray) -> np.ndarray:
+    """(P,) mm outside the hair volume (0 inside; see the module docstring)."""
+    p = np.atleast_2d(points)
+    d_hair, c_hair = closest(hair_points, hair_triangles, p)
+    d_head, c_head, tri = closest(head_points, head_triangles, p, faces=True)
+    # on the head itself (a root) the nearest head point is the point: test 1 mm off the
+    # surface instead
+    t = head_points[head_triangles[tri]]
+    n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    on = d_head < 1.0
+    if on.any():
+        # whatever the head's winding, the normal that leaves it
+        flip = winding(head_points, head_triangles, c_head[on] + n[on]) > 0.5
+        n[np.flatnonzero(on)[flip]] *= -1.0
+    q = np.where(on[:, None], c_head + n, p)
+    between = np.einsum("ij,ij->i", c_head - q, c_hair - q) < 0
+    inside = between
+    if is_closed(hair_triangles):
+        inside = inside | (winding(hair_points, hair_triangles, p) >= 0.5)
+    return np.where(inside, 0.0, d_hair)
+
+
+def zoo_metrics(curves: list[np.ndarray], kinds: np.ndarray, truth: Truth, *, hair_points: np.ndarray,
+                hair_triangles: np.ndarray, flow_sampler=None) -> dict:
+    """The metrics of the module docstring for one shot's written guides.
+
+    Parameters
+    ----------
+    curves : (K_i, 3) guides as written, world mm, root first.
+    kinds : (len(curves),) ``usdhair:strategy`` of each.
+    truth : the shot's :class:`Truth`.
+    hair_points, hair_triangles : the sculpt (world mm).
+    flow_sampler : callable (P, 3) world mm -> ((P, 3) world directions, (P,) bool active), or
+        None when there is no flow field.
+    """
+    kinds = np.asarray(kinds).astype(str)
+    gp, gt, gown = _dense(curves)
+    vp, vt, _ = _dense(truth.visible)
+    wp, wt, wown = _dense(truth.whole)
+    out: dict = {"guides": len(curves),
+                 "guides_by_kind": {k: int(np.sum(kinds == k)) for k in sorted(set(kinds.tolist()))}}
+    out["truth_coverage_2mm_aligned"] = coverage(gp, gt, vp, vt, radius=2.0, max_angle=20.0)
+    out["truth_coverage_4mm"] = coverage(gp, gt, vp, vt, radius=4.0, max_angle=None)
+    curv = np.isin(kinds, list(CURVATURE_KINDS))
+    cmask = curv[gown] if len(gown) else np.zeros(0, dtype=bool)
+    if cmask.any():
+        d, _ = cKDTree(wp).query(gp[cmask])
+        out["curv_precision_2mm"] = float(np.mean(d <= 2.0))
+    else:
+        out["curv_precision_2mm"] = float("nan")
+    out["curvature_guides"] = int(curv.sum())
+    ang, has = flow_errors(gp, gt, wp, wt, np.asarray(truth.layer)[wown]) if len(gp) else (np.zeros(0), np.zeros(0, bool))
+    if has.any():
+        out["flow_dir_err_deg_median"] = float(np.median(ang[has]))
+        out["flow_dir_err_deg_p90"] = float(np.percentile(ang[has], 90))
+        off = np.bincount(gown[has], weights=(ang[has] > 120.0).astype(float), minlength=len(curves))
+        cnt = np.bincount(gown[has], minlength=len(curves))
+        matched = cnt > 0
+        out["dir_reversed_frac"] = float(np.mean(off[matched] / cnt[matched] > 0.5))
+    else:
+        out.update(flow_dir_err_deg_median=float("nan"), flow_dir_err_deg_p90=float("nan"),
+                   dir_reversed_frac=float("nan"))
+    if flow_sampler is not None and len(vp):
+        v, active = flow_sampler(vp)
+        n = np.linalg.norm(v, axis=1)
+        good = active & (n > 1e-6)
+        a = np.full(len(vp), 90.0)
+        a[good] = _angles(v[good] / n[good, None], vt[good])
+        out["vdb_flow_dir_err_deg_median"] = float(np.median(a))
+        out["vdb_flow_dir_err_deg_p90"] = float(np.percentile(a, 90))
+        out["vdb_flow_defined_share"] = float(good.mean())
+    else:
+        out.update(vdb_flow_dir_err_deg_median=float("nan"), vdb_flow_dir_err_deg_p90=float("nan"),
+                   vdb_flow_defined_share=0.0)
+    written = np.concatenate(curves) if curves else np.zeros((0, 3))
+    stray = stray_distances(written, hair_points, hair_triangles, truth.head_points, truth.head_triangles)
+    out["stray_points_5mm"] = int(np.sum(stray > 5.0))
+    out["max_stray_mm"] = float(stray.max()) if len(stray) else 0.0
+    roots = np.array([c[0] for c in curves]) if curves else np.zeros((0, 3))
+    scalp = truth.head_triangles[np.asarray(truth.scalp_triangles, dtype=bool)]
+    d_root, _ = closest(truth.head_points, scalp, roots)
+    out["roots_on_scalp"] = float(np.mean(d_root <= 1.0)) if len(roots) else float("nan")
+    w = winding(truth.head_points, truth.head_triangles, written)
+    d_head, _ = closest(truth.head_points, truth.head_triangles, written)
+    out["points_inside_head"] = int(np.sum((w >= 0.5) & (d_head > 0.01)))
+    return out
+
+
+def resolution_pair(low: list[np.ndarray], high: list[np.ndarray]) -> dict:
+    """Curvature guides of one sculpt at two resolutions: count ratio (high / low) and the
+    median Hausdorff distance (mm) between each guide and the guide of the other set nearest
+    to it by mean distance (both ways)."""
+    out = {"resolution_guide_count_ratio": (len(high) / len(low)) if low else float("nan")}
+    if not low or not high:
+        out["resolution_hausdorff_mm_median"] = float("nan")
+        return out
+    dl = [resample(np.asarray(c, dtype=np.float64), STEP) for c in low]
+    dh = [resample(np.asarray(c, dtype=np.float64), STEP) for c in high]
+    trees_l = [cKDTree(c) for c in dl]
+    trees_h = [cKDTree(c) for c in dh]
+    cents_l = np.array([c.mean(axis=0) for c in dl])
+    cents_h = np.array([c.mean(axis=0) for c in dh])
+
+    def one_way(src, dst, dst_trees, dst_cents):
+        near = cKDTree(dst_cents)
+        out = []
+        for c in src:
+            _, cand = near.query(c.mean(axis=0), k=min(8, len(dst)))
+            best, best_mean = None, np.inf
+            for j in np.atleast_1d(cand):
+                m = float(dst_trees[j].query(c)[0].mean())
+                if m < best_mean:
+                    best, best_mean = j, m
+            a = dst_trees[best].query(c)[0].max()
+            b = cKDTree(c).query(dst[best])[0].max()
+            out.append(max(a, b))
+        return out
+    h = one_way(dl, dh, trees_h, cents_h) + one_way(dh, dl, trees_l, cents_l)
+    out["resolution_hausdorff_mm_median"] = float(np.median(h))
+    return out
+
+
 def guide_quality(guides: list[np.ndarray], truth: list[np.ndarray], *, tolerance: float = 4.0,
                   step: float = 0.5) -> dict[str, float]:
-    """Coverage, precision and direction of guides against reference strands.
+    """Coverage, precision and direction of guides against reference strands (the bundled
+    samples' measure).
 
     Returns
     -------
@@ -67,3 +331,45 @@ def guide_quality(guides: list[np.ndarray], truth: list[np.ndarray], *, toleranc
         out["direction_median_deg"] = float("nan")
         out["reversed_share"] = float("nan")
     return out
+
+
+def flow_sampler(layer_info: dict):
+    """Nearest-voxel sampler of a written flow grid (see :func:`usdhair.usd.writer.read_flow_volume`):
+    world mm -> (world unit directions, active)."""
+    from . import vdb
+
+    grids, _ = vdb.read_grids(layer_info["vdb"])
+    grid = grids[layer_info["field"]]
+    # inactive voxels read as the background, a zero vector: "active and non-zero" is non-zero
+    dense, lo = vdb.grid_to_dense(grid)
+    i2w = vdb.grid_index_to_world(grid)            # index -> prim-local stage units
+    to_world = layer_info["parent_to_world"]        # prim-local -> world stage units
+    mm = layer_info["mm_per_unit"]
+    w2i = np.linalg.inv(i2w @ to_world)             # world stage units -> index
+    lin = to_world[:3, :3]
+
+    def sample(points_mm: np.ndarray):
+        p = np.atleast_2d(points_mm) / mm
+        ijk = np.rint(p @ w2i[:3, :3] + w2i[3, :3]).astype(np.int64) - lo
+        ok = np.all((ijk >= 0) & (ijk < np.array(dense.shape[:3])), axis=1)
+        v = np.zeros((len(p), 3))
+        k = ijk[ok]
+        v[ok] = dense[k[:, 0], k[:, 1], k[:, 2]]
+        act = np.linalg.norm(v, axis=1) > 1e-6
+        return v @ lin, act
+    return sample
+
+
+def score_layer(layer: str, truth: Truth, *, hair_points: np.ndarray, hair_triangles: np.ndarray) -> dict:
+    """:func:`zoo_metrics` of a layer written by ``usdhair process`` (guides and flow VDB)."""
+    from .usd.writer import read_flow_volume, read_guides
+
+    g = read_guides(layer)
+    xf = g["parent_to_world"]
+    mm = g["mm_per_unit"]
+    curves = [(c @ xf[:3, :3] + xf[3, :3]) * mm for c in g["curves"]]
+    kinds = g["primvars"].get("strategy", np.array(["unknown"] * len(curves)))
+    vol = read_flow_volume(layer)
+    sampler = flow_sampler(vol) if vol is not None else None
+    return zoo_metrics(curves, kinds, truth, hair_points=hair_points, hair_triangles=hair_triangles,
+                       flow_sampler=sampler)

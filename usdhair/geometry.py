@@ -1,85 +1,37 @@
-"""Mesh geometry the head stages need: closest points on a triangle mesh, hole closing,
-uniform sampling of a surface region.
+"""Mesh geometry the stages need: exact closest points and inside tests on triangle meshes,
+hole closing, uniform sampling of a surface region.
 
-``trimesh.proximity.closest_point`` does the first but needs ``rtree`` and loops in Python per
-query batch; here a KD-tree over triangle centroids picks candidate triangles and the exact
-point-triangle distance (Ericson, *Real-Time Collision Detection*, 5.1.5) is evaluated for all
-candidates at once.
+Closest points are libigl's AABB tree (exact point-triangle distances, the tree built once
+per mesh); inside tests are generalized winding numbers (libigl's fast winding number), which
+are exact for closed meshes and degrade gracefully on open ones.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
-from scipy.spatial import cKDTree
 
 
-def closest_point_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """(P, 3) closest points of (P, 3) points on (P, 3, 3)-paired triangles a, b, c."""
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = (ab * ap).sum(1), (ac * ap).sum(1)
-    bp = p - b
-    d3, d4 = (ab * bp).sum(1), (ac * bp).sum(1)
-    cp = p - c
-    d5, d6 = (ab * cp).sum(1), (ac * cp).sum(1)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    out = np.empty_like(p)
-    done = np.zeros(len(p), dtype=bool)
-
-    def put(mask: np.ndarray, value: np.ndarray) -> None:
-        m = mask & ~done
-        out[m] = value[m]
-        done[m] = True
-
-    with np.errstate(divide="ignore", invalid="ignore"):
-        put((d1 <= 0) & (d2 <= 0), a)                                            # vertex a
-        put((d3 >= 0) & (d4 <= d3), b)                                           # vertex b
-        v = d1 / (d1 - d3)
-        put((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + v[:, None] * ab)             # edge ab
-        put((d6 >= 0) & (d5 <= d6), c)                                           # vertex c
-        w = d2 / (d2 - d6)
-        put((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + w[:, None] * ac)             # edge ac
-        w2 = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        put((va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0), b + w2[:, None] * (c - b))  # edge bc
-        denom = va + vb + vc
-        v2 = vb / denom
-        w3 = vc / denom
-        inside = a + v2[:, None] * ab + w3[:, None] * ac
-    inside = np.where(np.isfinite(inside), inside, a)  # degenerate triangles fall back to a vertex
-    put(np.ones(len(p), dtype=bool), inside)
-    return out
-
-
-@dataclass(eq=False)
 class MeshProximity:
-    """Closest-point queries on a triangle mesh (solver object: build once, query often).
+    """Exact closest-point queries on a triangle mesh (solver object: build once, query often).
 
     Parameters
     ----------
     points : (N, 3) mm.
     triangles : (M, 3).
-    candidates : triangles examined per query, nearest by centroid.
     """
 
-    points: np.ndarray
-    triangles: np.ndarray
-    candidates: int = 16
+    def __init__(self, points: np.ndarray, triangles: np.ndarray) -> None:
+        import igl
 
-    def __post_init__(self) -> None:
-        self.points = np.asarray(self.points, dtype=np.float64)
-        self.triangles = np.asarray(self.triangles, dtype=np.int64)
+        self.points = np.ascontiguousarray(points, dtype=np.float64)
+        self.triangles = np.ascontiguousarray(triangles, dtype=np.int64)
+        self._tree = igl.AABB()
+        if len(self.triangles):
+            self._tree.init(self.points, self.triangles)
         tri = self.points[self.triangles]
-        self._centroids = tri.mean(axis=1)
-        # A triangle's points lie within its circumradius-ish of the centroid: querying by
-        # centroid then adding the largest such radius bounds the search.
-        self._radius = float(np.max(np.linalg.norm(tri - self._centroids[:, None, :], axis=2)))
-        self._tree = cKDTree(self._centroids)
-        e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-        n = np.cross(e1, e2)
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         self.face_normals = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+        self._winding = None
 
     def query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Closest points, their distances and the triangle they lie on.
@@ -88,23 +40,27 @@ class MeshProximity:
         -------
         closest : (P, 3) mm; distance : (P,) mm; triangle : (P,) int.
         """
-        p = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        p = np.ascontiguousarray(np.atleast_2d(np.asarray(points, dtype=np.float64)))
+        if len(p) == 0 or len(self.triangles) == 0:
+            return np.zeros((len(p), 3)), np.full(len(p), np.inf), np.zeros(len(p), dtype=np.int64)
+        sq, tri, closest = self._tree.squared_distance(self.points, self.triangles, p)
+        return np.asarray(closest), np.sqrt(np.maximum(np.asarray(sq), 0.0)), np.asarray(tri, dtype=np.int64)
+
+    def winding(self, points: np.ndarray) -> np.ndarray:
+        """(P,) generalized winding numbers (about 1 inside a closed mesh, 0 outside)."""
+        import igl
+
+        p = np.ascontiguousarray(np.atleast_2d(np.asarray(points, dtype=np.float64)))
         if len(p) == 0:
-            return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
-        k = min(self.candidates, len(self.triangles))
-        _, cand = self._tree.query(p, k=k)
-        cand = cand.reshape(len(p), k)
-        best = np.full(len(p), np.inf)
-        best_pt = np.zeros_like(p)
-        best_tri = np.zeros(len(p), dtype=np.int64)
-        for j in range(k):
-            t = cand[:, j]
-            tri = self.points[self.triangles[t]]
-            q = closest_point_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2])
-            d = np.linalg.norm(q - p, axis=1)
-            better = d < best
-            best[better], best_pt[better], best_tri[better] = d[better], q[better], t[better]
-        return best_pt, best, best_tri
+            return np.zeros(0)
+        if self._winding is None:
+            self._winding = igl.FastWindingNumberBVH()
+            self._winding.init(self.points, self.triangles)
+        return np.asarray(self._winding.winding_number(p))
+
+    def is_inside(self, points: np.ndarray) -> np.ndarray:
+        """(P,) bool, inside the (closed) mesh: winding number above one half."""
+        return self.winding(points) > 0.5
 
 
 def boundary_loops(triangles: np.ndarray) -> list[np.ndarray]:
@@ -194,3 +150,39 @@ def sample_triangles(points: np.ndarray, triangles: np.ndarray, *, max_area: flo
     allp = np.concatenate(out)
     _, first = np.unique(np.round(allp, 6), axis=0, return_index=True)
     return allp[np.sort(first)]
+
+
+def blue_noise(points: np.ndarray, spacing: float, *, seed: int = 0, priority: np.ndarray | None = None) -> np.ndarray:
+    """Indices of a maximal subset of ``points`` no two closer than ``spacing``, in a fixed
+    pseudo-random priority (deterministic), or in ``priority`` (lower first) when given.
+
+    Luby's parallel maximal independent set on the graph of pairs closer than ``spacing``:
+    each round keeps every point whose priority beats all its live neighbours', then drops
+    their neighbours; a few rounds of array operations instead of a loop over points.
+    """
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, dtype=np.float64)
+    n = len(pts)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    prio = np.random.default_rng(seed).permutation(n) if priority is None else np.argsort(np.argsort(
+        -np.asarray(priority, dtype=np.float64), kind="stable"), kind="stable")
+    pairs = cKDTree(pts).query_pairs(spacing, output_type="ndarray")
+    a, b = (pairs[:, 0], pairs[:, 1]) if len(pairs) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    alive = np.ones(n, dtype=bool)
+    chosen = np.zeros(n, dtype=bool)
+    while alive.any():
+        live = alive[a] & alive[b]
+        la, lb = a[live], b[live]
+        beaten = np.zeros(n, dtype=bool)
+        # a point is beaten by a live neighbour of higher priority
+        beaten[np.where(prio[la] < prio[lb], la, lb)] = True
+        win = alive & ~beaten
+        chosen |= win
+        alive &= ~win
+        gone = np.zeros(n, dtype=bool)
+        gone[lb[win[la]]] = True
+        gone[la[win[lb]]] = True
+        alive &= ~gone
+    return np.flatnonzero(chosen)

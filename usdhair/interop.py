@@ -27,7 +27,7 @@ from .mesh import TriangleMesh
 class SkinBinding:
     """Where each root lies on the head (arrays over guides)."""
 
-    face: np.ndarray        # (n,) int, source polygon index, -1 on a patch that closes a hole
+    face: np.ndarray        # (n,) int, source polygon index
     uv: np.ndarray          # (n, 2) parametric coordinates on that polygon
     st: np.ndarray | None   # (n, 2) texture coordinates, or None without st
 
@@ -58,49 +58,57 @@ def _inverse_bilinear(p: np.ndarray, q: np.ndarray, iters: int = 12) -> np.ndarr
     return uv
 
 
-def skin_binding(roots: np.ndarray, head: TriangleMesh, proximity: MeshProximity,
-                 st: tuple[np.ndarray, str] | None = None) -> SkinBinding:
-    """Polygon and parametric coordinates of each root on the head (mm, world space).
+def skin_binding(roots: np.ndarray, head: TriangleMesh, st: tuple[np.ndarray, str] | None = None,
+                 proximity: MeshProximity | None = None) -> SkinBinding:
+    """Polygon and parametric coordinates of each root on the head as authored (mm, world
+    space): every root binds to one of the head's own faces (never to a patch that closes a
+    hole), by an exact closest-point query.
 
-    ``proximity`` may be built on the head closed by hole patches: triangles past the head's
-    own get face -1.
+    proximity : an exact query on ``head.triangles`` (built when not given).
     """
     roots = np.atleast_2d(roots)
-    _, _, tri = proximity.query(roots)
+    prox = proximity or MeshProximity(head.points, head.triangles)
+    _, _, tri = prox.query(roots)
     n = len(roots)
-    own = tri < len(head.triangles)
-    face = np.where(own, head.tri_face[np.minimum(tri, len(head.triangles) - 1)], -1)
+    face = head.tri_face[tri]
     uv = np.zeros((n, 2))
     st_out = np.zeros((n, 2)) if st is not None else None
     counts, idx = head.face_counts, head.face_indices
-    if counts is None or idx is None:
+    if counts is None or idx is None or n == 0:
         return SkinBinding(face, uv, st_out)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     pts = head.points
-    for i in np.flatnonzero(own):
-        f = face[i]
-        corners = idx[starts[f]:starts[f] + counts[f]]
-        if len(corners) == 4:
-            uv[i] = _inverse_bilinear(roots[i:i + 1], pts[corners][None])[0]
-            u, v = uv[i]
-            wts = np.array([(1 - u) * (1 - v), u * (1 - v), u * v, (1 - u) * v])
-            pos = np.arange(4)
-        else:
-            t = head.triangles[tri[i]]
-            w = _barycentric(roots[i:i + 1], *(pts[t][None, k] for k in range(3)))[0]
-            pos = np.array([int(np.flatnonzero(corners == t[k])[0]) for k in range(3)])
-            wts = w
-            if len(corners) == 3:
-                # order the weights by the polygon's own corners: (u, v) weigh corners 1 and 2
-                full = np.zeros(3)
-                full[pos] = w
-                uv[i] = full[1:]
-            else:
-                uv[i] = w[1:]
-        if st is not None:
-            values, interp = st
-            src = corners[pos] if interp in ("vertex", "varying") else starts[f] + pos
-            st_out[i] = (wts[:, None] * values[src]).sum(axis=0)
+    nc = counts[face]
+    wts = np.zeros((n, 4))
+    pos = np.zeros((n, 4), dtype=np.int64)
+    quad = nc == 4
+    if quad.any():
+        corners = idx[starts[face[quad]][:, None] + np.arange(4)]
+        uv[quad] = _inverse_bilinear(roots[quad], pts[corners])
+        u, v = uv[quad, 0], uv[quad, 1]
+        wts[quad] = np.stack([(1 - u) * (1 - v), u * (1 - v), u * v, (1 - u) * v], axis=1)
+        pos[quad] = np.arange(4)
+    other = ~quad
+    if other.any():
+        t = head.triangles[tri[other]]
+        w = _barycentric(roots[other], pts[t[:, 0]], pts[t[:, 1]], pts[t[:, 2]])
+        # the corners' positions within their polygon: the fan triangle (v0, vk, vk+1)
+        f0 = starts[face[other]]
+        span = np.minimum(f0[:, None] + np.arange(int(counts.max())), len(idx) - 1)
+        k = np.stack([np.argmax(idx[span] == t[:, [c]], axis=1)
+                      for c in range(3)], axis=1) if len(t) else np.zeros((0, 3), dtype=np.int64)
+        pos[other, :3] = k
+        wts[other, :3] = w
+        tri_poly = nc[other] == 3
+        full = np.zeros((int(other.sum()), max(3, int(counts.max()))))
+        np.put_along_axis(full, k, w, axis=1)
+        # on triangles (u, v) weigh corners 1 and 2; on larger polygons the fan triangle's own
+        uv[other] = np.where(tri_poly[:, None], full[:, 1:3], w[:, 1:])
+    if st is not None:
+        values, interp = st
+        corner = starts[face][:, None] + pos
+        src = idx[np.minimum(corner, len(idx) - 1)] if interp in ("vertex", "varying") else corner
+        st_out = (wts[:, :, None] * values[np.minimum(src, len(values) - 1)]).sum(axis=1)
     return SkinBinding(face, uv, st_out)
 
 

@@ -10,6 +10,7 @@ output layer records in its ``customLayerData``.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import sys
 from dataclasses import dataclass, field, fields
@@ -17,6 +18,8 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 from .errors import ParamError
+
+log = logging.getLogger(__name__)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -41,20 +44,56 @@ def _positive(stage: str, obj: Any, *keys: str) -> None:
 
 
 @dataclass(frozen=True)
+class PrepareParams:
+    """Mesh preparation before the analysis (pymeshlab).
+
+    merge_distance : vertices closer than this are merged (mm).
+    coarse_edge : a sculpt whose mean edge is longer is subdivided (Loop) until it is not
+        (mm; 0 never): curvature needs a few vertices across a groove.
+    fine_edge : a sculpt whose mean edge is shorter is simplified to about this edge (mm;
+        0 never).
+    """
+
+    merge_distance: float = 0.001
+    coarse_edge: float = 2.5
+    fine_edge: float = 0.0
+
+    def __post_init__(self) -> None:
+        _positive("prepare", self, "merge_distance")
+        for key in ("coarse_edge", "fine_edge"):
+            v = getattr(self, key)
+            _require(math.isfinite(v) and v >= 0, "prepare", key, "must be >= 0 (mm; 0 = never)", v)
+
+
+@dataclass(frozen=True)
 class CurvatureParams:
     """§3.1 curvature analysis.
 
     measure : which curvature decides that a triangle follows a strand groove: ``gaussian``
-        (the paper's, mm⁻²), ``mean`` or ``min_principal`` (mm⁻¹).
+        (the paper's, mm⁻²), ``mean`` or ``min_principal`` (mm⁻¹; the curvature across a
+        groove: concave is negative).
     threshold : a triangle is kept when the measure at all three of its vertices is below it.
+    scale : radius (mm) over which the curvature is estimated, so that it measures the sculpt's
+        grooves and not its triangles or noise (0: per vertex, as the paper).
+    outer_only : keep only faces turned away from the head (beyond the paper: inner shells,
+        a curl's underside and the far side of a hem never join grooves into one group).
+    kept : ``all`` (a triangle is kept when its three vertices pass, the paper's) or
+        ``majority`` (beyond the paper: a vertex also passes when most of its neighbours do,
+        and a triangle is kept when two of its vertices pass; a groove a few triangles wide
+        then stays one group instead of breaking into fragments at every noisy vertex).
     """
 
     measure: str = "gaussian"
     threshold: float = 0.001
+    scale: float = 0.0
+    outer_only: bool = False
+    kept: str = "all"
 
     def __post_init__(self) -> None:
         _choice("curvature", "measure", self.measure, ("gaussian", "mean", "min_principal"))
+        _choice("curvature", "kept", self.kept, ("all", "majority"))
         _require(math.isfinite(self.threshold), "curvature", "threshold", "must be finite", self.threshold)
+        _require(math.isfinite(self.scale) and self.scale >= 0, "curvature", "scale", "must be >= 0 (mm)", self.scale)
 
 
 @dataclass(frozen=True)
@@ -79,32 +118,37 @@ class GuidesParams:
     smoothing : RMS distance (mm) the fitted spline may keep from the noisy path vertices.
     centring : mm; > 0 makes the path between the extremities follow the middle of its group
         (beyond the paper, see :mod:`usdhair.stages.guides`); 0 is the paper's shortest path.
-    complete : add guides traced from the scalp through the flow field where no root lies
-        within ``complete_radius`` mm (beyond the paper: it mends uneven coverage and works when
-        curvature analysis finds nothing).
-    field_spacing : blue-noise spacing of the scalp seeds for traced guides (mm).
-    field_max_length, field_min_length : traced guides stop at the first, are dropped under the
-        second (mm).
+    branches : beyond the paper, a group that branches (grooves merging, a whorl) gives a
+        guide per branch, not one for its longest path.
+    min_branch_length : shorter branches give no guide (mm).
+    extend : beyond the paper, each guide is carried on along its groove at both ends while the
+        groove goes on fading, at most this far (mm; 0: not at all). See
+        :func:`usdhair.stages.guides.extend_along_grooves`.
+    groove_step, groove_gap : the ``groove`` strategy's step along a valley, and the longest
+        stretch where the groove fades that a trace bridges (mm; see
+        :mod:`usdhair.stages.grooves`).
     """
 
     strategy: str = "shortest"
     spline_order: int = 6
     smoothing: float = 0.5
     centring: float = 1.0
-    complete: bool = True
-    complete_radius: float = 10.0
-    field_spacing: float = 6.0
-    field_max_length: float = 400.0
-    field_min_length: float = 20.0
+    branches: bool = False
+    min_branch_length: float = 15.0
+    extend: float = 0.0
+    groove_step: float = 0.75
+    groove_gap: float = 20.0
 
     def __post_init__(self) -> None:
-        _choice("guides", "strategy", self.strategy, ("shortest", "skeleton", "auto"))
+        _choice("guides", "strategy", self.strategy, ("shortest", "skeleton", "auto", "groove"))
+        _positive("guides", self, "groove_step", "groove_gap")
         _require(2 <= self.spline_order <= 6, "guides", "spline_order", "must be 2..6", self.spline_order)
         _require(math.isfinite(self.smoothing) and self.smoothing >= 0, "guides", "smoothing",
                  "must be >= 0 (mm)", self.smoothing)
         _require(math.isfinite(self.centring) and self.centring >= 0, "guides", "centring",
                  "must be >= 0 (mm)", self.centring)
-        _positive("guides", self, "complete_radius", "field_spacing", "field_max_length", "field_min_length")
+        _positive("guides", self, "min_branch_length")
+        _require(math.isfinite(self.extend) and self.extend >= 0, "guides", "extend", "must be >= 0 (mm)", self.extend)
 
 
 @dataclass(frozen=True)
@@ -121,26 +165,44 @@ class PlausibilityParams:
 
 @dataclass(frozen=True)
 class DirectionParams:
-    """§3.4 root/tip choice. ``flow`` and ``parting_influence`` (mm) may come from the hair prim."""
+    """§3.4 root/tip choice. ``flow`` and ``parting_influence`` (mm) may come from the hair prim.
+
+    method : ``paper`` (the end nearest the parting, else the highest end) or ``flow`` (from
+        the whole flow: parting, scalp, ties and gravity as evidence, neighbours agreeing; see
+        :mod:`usdhair.stages.direction`).
+    """
 
     flow: str = "falling"
     parting_influence: float = 110.0
+    method: str = "paper"
 
     def __post_init__(self) -> None:
         _choice("direction", "flow", self.flow, ("falling", "rising"))
+        _choice("direction", "method", self.method, ("paper", "flow"))
         _positive("direction", self, "parting_influence")
 
 
 @dataclass(frozen=True)
 class ConnectionParams:
-    """§3.5 connection of guides: end distance (mm), points per end, circle-fit RMS (mm)."""
+    """§3.5 connection of guides: end distance (mm), points per end, circle-fit RMS (mm).
+
+    method : ``circle`` (the paper's: a plane-then-circle fit of the 20 end points) or
+        ``flow`` (beyond the paper: the ends continue each other, tangents within
+        ``max_angle`` degrees of each other, of the gap and of the flow there, the root at most
+        ``max_offset`` mm (+ 10 % of the gap) to the side of the tip's line; what joins the
+        fragments of a wavy, noisy or interrupted groove).
+    """
 
     max_end_distance: float = 30.0
     end_points: int = 10
     max_rms: float = 1.0
+    method: str = "circle"
+    max_angle: float = 30.0
+    max_offset: float = 2.5
 
     def __post_init__(self) -> None:
-        _positive("connection", self, "max_end_distance", "max_rms")
+        _positive("connection", self, "max_end_distance", "max_rms", "max_angle", "max_offset")
+        _choice("connection", "method", self.method, ("circle", "flow"))
         _require(self.end_points >= 3, "connection", "end_points", "must be >= 3", self.end_points)
 
 
@@ -159,15 +221,22 @@ class RepulsionParams:
 @dataclass(frozen=True)
 class FlowfieldParams:
     """§3.7 hair-flow field: voxel size (mm), Shepard power and neighbours (0 = all), median
-    radius (mm) and angle (degrees)."""
+    radius (mm) and angle (degrees).
+
+    source : ``guides`` (the paper's: Shepard interpolation of the guides' directions) or
+        ``sculpt`` (beyond the paper: wherever the sculpt shows strands, the direction of its
+        grooves and crests, signed by the guides; the guides' interpolation elsewhere).
+    """
 
     voxel_size: float = 3.0
     shepard_power: float = 4.0
     shepard_neighbours: int = 0
     median_radius: float = 30.0
     median_angle: float = 18.0
+    source: str = "guides"
 
     def __post_init__(self) -> None:
+        _choice("flowfield", "source", self.source, ("guides", "sculpt"))
         _positive("flowfield", self, "voxel_size", "shepard_power", "median_radius", "median_angle")
         _require(self.shepard_neighbours >= 0, "flowfield", "shepard_neighbours",
                  "must be >= 0 (0 = exact Shepard over all known voxels)", self.shepard_neighbours)
@@ -176,16 +245,38 @@ class FlowfieldParams:
 @dataclass(frozen=True)
 class ScalpParams:
     """§3.8 scalp connection: subdivision area (mm²), blend rate t, step δ (mm), longest growth
-    before steering to the scalp (mm)."""
+    before steering to the scalp (mm), and how close to a scalp triangle a root counts as on
+    the scalp (mm)."""
 
     max_triangle_area: float = 8.0
     rate: float = 0.15
     step: float = 2.0
     max_growth: float = 200.0
+    attach_distance: float = 1.0
 
     def __post_init__(self) -> None:
-        _positive("scalp", self, "max_triangle_area", "rate", "step", "max_growth")
+        _positive("scalp", self, "max_triangle_area", "rate", "step", "max_growth", "attach_distance")
         _require(self.rate <= 1.0, "scalp", "rate", "must be in ]0, 1]", self.rate)
+
+
+@dataclass(frozen=True)
+class CompletionParams:
+    """Coverage completion (beyond the paper, its Fig. 21c): guides traced from the scalp
+    through the flow field where no root lies within ``radius`` mm.
+
+    enabled : off, a sculpt where curvature analysis finds nothing fails instead.
+    spacing : blue-noise spacing of the scalp seeds (mm).
+    max_length, min_length : traced guides stop at the first, are dropped under the second (mm).
+    """
+
+    enabled: bool = True
+    radius: float = 10.0
+    spacing: float = 6.0
+    max_length: float = 400.0
+    min_length: float = 20.0
+
+    def __post_init__(self) -> None:
+        _positive("completion", self, "radius", "spacing", "max_length", "min_length")
 
 
 @dataclass(frozen=True)
@@ -220,6 +311,7 @@ class OutputParams:
 class PipelineParams:
     """Every stage's parameters; see the stage dataclasses for meanings and units."""
 
+    prepare: PrepareParams = field(default_factory=PrepareParams)
     curvature: CurvatureParams = field(default_factory=CurvatureParams)
     groups: GroupsParams = field(default_factory=GroupsParams)
     guides: GuidesParams = field(default_factory=GuidesParams)
@@ -229,6 +321,7 @@ class PipelineParams:
     repulsion: RepulsionParams = field(default_factory=RepulsionParams)
     flowfield: FlowfieldParams = field(default_factory=FlowfieldParams)
     scalp: ScalpParams = field(default_factory=ScalpParams)
+    completion: CompletionParams = field(default_factory=CompletionParams)
     output: OutputParams = field(default_factory=OutputParams)
 
     # ------------------------------------------------------------------ introspection
@@ -273,8 +366,22 @@ class PipelineParams:
                 raise ParamError(f"config file {path}: '{stage}' must be a table like [{stage}]; "
                                  f"valid keys: {', '.join(cls.valid_keys())}")
             for key, value in table.items():
-                flat[f"{stage}.{key}"] = value
+                flat[_renamed(f"{stage}.{key}")] = value
         return cls().replace(flat)
+
+
+#: keys that moved, old name -> new name (still accepted, with a warning)
+RENAMED = {"guides.complete": "completion.enabled", "guides.complete_radius": "completion.radius",
+           "guides.field_spacing": "completion.spacing", "guides.field_max_length": "completion.max_length",
+           "guides.field_min_length": "completion.min_length"}
+
+
+def _renamed(dotted: str) -> str:
+    new = RENAMED.get(dotted)
+    if new is None:
+        return dotted
+    log.warning("parameter %s is now %s; please use the new name", dotted, new)
+    return new
 
 
 def parse_set_options(items: Iterable[str]) -> dict[str, str]:
@@ -282,7 +389,7 @@ def parse_set_options(items: Iterable[str]) -> dict[str, str]:
     out: dict[str, str] = {}
     for item in items:
         dotted, sep, value = item.partition("=")
-        dotted = dotted.strip()
+        dotted = _renamed(dotted.strip())
         if not sep or not dotted:
             raise ParamError(f"--set {item!r}: expected stage.key=value, e.g. curvature.threshold=0.002")
         _lookup(dotted)
@@ -290,11 +397,34 @@ def parse_set_options(items: Iterable[str]) -> dict[str, str]:
     return out
 
 
-def load_params(config: str | Path | None, sets: Iterable[str] = ()) -> tuple[PipelineParams, dict[str, str]]:
-    """Defaults, then the TOML file, then ``--set`` items. Returns the params and the set items."""
+def load_params(config: str | Path | None = None, sets: Iterable[str] | Mapping[str, Any] = (),
+                sculpt: Mapping[str, Any] | None = None) -> tuple[PipelineParams, dict[str, Any]]:
+    """The parameters of a run, in increasing precedence: defaults, the TOML ``config``, the
+    hair prim's per-sculpt settings (``sculpt``: ``{"stage.key": value}``, None values
+    ignored) and ``sets`` (``--set`` strings or a mapping). The one loader the CLI, batch and
+    the Python API use.
+
+    Returns
+    -------
+    params, and the explicitly set keys with their values.
+    """
     params = PipelineParams.from_toml(config) if config else PipelineParams()
-    overrides = parse_set_options(sets)
-    return params.replace(overrides), overrides
+    if isinstance(sets, Mapping):
+        explicit = {_renamed(k): v for k, v in sets.items()}
+        for k in explicit:
+            _lookup(k)
+    else:
+        explicit = parse_set_options(sets)
+    params = with_sculpt_settings(params, sculpt or {}, explicit)
+    return (params.replace(explicit) if explicit else params), explicit
+
+
+def with_sculpt_settings(params: PipelineParams, sculpt: Mapping[str, Any],
+                         explicit: Mapping[str, Any] = ()) -> PipelineParams:
+    """The hair prim's per-sculpt settings (``{"stage.key": value}``, None values ignored)
+    applied, unless ``--set`` gave the same keys."""
+    from_prim = {k: v for k, v in sculpt.items() if v is not None and k not in explicit}
+    return params.replace(from_prim) if from_prim else params
 
 
 def _lookup(dotted: str) -> tuple[str, str, type]:

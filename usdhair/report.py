@@ -1,7 +1,7 @@
 """What a supervisor looks at: a preview picture and a report of a run.
 
-``preview``: sculpt, head and guides from three sides (front, side, top), headless with
-matplotlib's Agg backend; guides coloured by whether their root is on the scalp, by strategy,
+``preview``: the shaded sculpt and head with the guides over them from three sides (front,
+side, top), headless (:mod:`usdhair.render` and matplotlib's Agg backend); guides coloured by whether their root is on the scalp, by strategy,
 or by parting side. ``write_report``: per-stage counts and timings, the parameters, the
 warnings (roots off the scalp, steered guides) and the preview, as HTML or JSON.
 """
@@ -20,46 +20,52 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-VIEWS = (("front", (0, 1)), ("side", (2, 1)), ("top", (0, 2)))
-
-
-def _axes_for(up_axis: str) -> tuple[tuple[str, tuple[int, int]], ...]:
-    """Screen axes per view for a Y-up or Z-up world (x right; up vertical)."""
-    if up_axis == "Z":
-        return (("front", (0, 2)), ("side", (1, 2)), ("top", (0, 1)))
-    return VIEWS
-
-
 def preview_png(*, curves: list[np.ndarray], colour_values: np.ndarray, colour_label: str,
-                hair_points: np.ndarray | None = None, head_points: np.ndarray | None = None,
-                up_axis: str = "Y", title: str = "", size: float = 4.0) -> bytes:
-    """A PNG (bytes) of the guides over the sculpt and the head from three sides (mm)."""
+                hair: tuple[np.ndarray, np.ndarray] | None = None, head: tuple[np.ndarray, np.ndarray] | None = None,
+                up_axis: str = "Y", title: str = "", width: int = 420) -> bytes:
+    """A PNG (bytes) of the guides over the shaded sculpt and head from three sides (mm).
+
+    hair, head : (points, triangles) of each mesh, world mm (drawn when given; the head is
+    drawn where it lies within 250 mm of the sculpt, so a body under it does not shrink the
+    picture). Guides are drawn in full where no surface hides them (they may sit 6 mm inside
+    the sculpt's grooves) and faintly where one does; roots are black dots.
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=True)
     from matplotlib import pyplot as plt
-    from matplotlib.collections import LineCollection
+
+    from . import render
 
     values = np.asarray(colour_values)
     cats = sorted(set(values.tolist()))
     cmap = plt.get_cmap("tab10")
     colour = {c: cmap(i % 10) for i, c in enumerate(cats)}
-    fig, axes = plt.subplots(1, 3, figsize=(3 * size, size), dpi=100)
-    rng = np.random.default_rng(0)
-    for ax, (name, (i, j)) in zip(axes, _axes_for(up_axis)):
-        for pts, tone, n in ((head_points, "0.75", 4000), (hair_points, "0.88", 6000)):
-            if pts is not None and len(pts):
-                sel = pts[rng.choice(len(pts), size=min(n, len(pts)), replace=False)]
-                ax.scatter(sel[:, i], sel[:, j], s=0.3, c=tone, linewidths=0)
-        segs = [c[:, [i, j]] for c in curves]
-        ax.add_collection(LineCollection(segs, colors=[colour[v] for v in values.tolist()], linewidths=0.8))
-        roots = np.array([c[0] for c in curves])
-        ax.scatter(roots[:, i], roots[:, j], s=4, c="k", linewidths=0)
+    meshes, extent = [], [np.concatenate(curves)]
+    if head is not None:
+        hp, ht = head
+        centre = hair[0].mean(axis=0) if hair is not None else hp.mean(axis=0)
+        near = np.linalg.norm(hp - centre, axis=1) < 250.0
+        ht = ht[np.all(near[ht], axis=1)]
+        meshes.append((hp, ht, (0.93, 0.8, 0.7)))
+        extent.append(hp[np.unique(ht)] if len(ht) else hp[:0])
+    if hair is not None:
+        meshes.append((hair[0], hair[1], (0.78, 0.82, 0.88)))
+        extent.append(hair[0])
+    allp = np.concatenate(extent)
+    fig, axes = plt.subplots(1, 3, figsize=(12, 4.6), dpi=100)
+    for ax, (name, (right, up)) in zip(axes, render.views(up_axis).items()):
+        fr = render.frame_for(allp, right, up, width)
+        img, depth = render.shade(meshes, fr)
+        ax.imshow(img, extent=(0, fr.width, 0, fr.height), interpolation="nearest")
+        render.draw_curves(ax, curves, [colour[v] for v in values.tolist()], fr, depth)
+        x, y, _ = fr.project(np.array([c[0] for c in curves]))
+        ax.scatter(x, y, s=3, c="k", linewidths=0)
+        ax.set_xlim(0, fr.width)
+        ax.set_ylim(0, fr.height)
         ax.set_aspect("equal")
-        ax.autoscale()
         ax.set_title(name)
-        ax.set_xticks([])
-        ax.set_yticks([])
+        ax.set_axis_off()
     handles = [plt.Line2D([], [], color=colour[c], label=f"{colour_label} = {c}") for c in cats]
     fig.legend(handles=handles, loc="lower center", ncol=max(1, len(cats)), frameon=False)
     fig.suptitle(title)
@@ -92,8 +98,9 @@ def preview_layer(layer: str | Path, output: str | Path, *, colour_by: str = "ro
 
         raise InputError(f"{layer}: the guides have no primvar usdhair:{colour_by}; colour by one of "
                          f"{', '.join(sorted(g['primvars']))}")
-    png = preview_png(curves=curves, colour_values=values, colour_label=colour_by, hair_points=shot.hair.points,
-                      head_points=shot.head.points, up_axis=shot.up_axis, title=f"{layer.name}: {len(curves)} guides")
+    png = preview_png(curves=curves, colour_values=values, colour_label=colour_by,
+                      hair=(shot.hair.points, shot.hair.triangles), head=(shot.head.points, shot.head.triangles),
+                      up_axis=shot.up_axis, title=f"{layer.name}: {len(curves)} guides")
     out = Path(output)
     out.write_bytes(png)
     return out

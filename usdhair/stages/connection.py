@@ -10,34 +10,12 @@ A straight continuation fits a circle of infinite radius: the error is then that
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from scipy.spatial import cKDTree
 
 from ..curves import fit_spline
-
-
-@dataclass(frozen=True, eq=False)
-class Connections:
-    """Result of :func:`connect_guides`.
-
-    Attributes
-    ----------
-    guides : (K_i, 3) polylines, root first.
-    members : for each output guide, the input guide indices joined into it, root to tip.
-    links : number of connections made.
-    candidates : number of candidate pairs within reach.
-    """
-
-    guides: list[np.ndarray]
-    members: list[list[int]]
-    links: int
-    candidates: int
-
-    @property
-    def connected(self) -> np.ndarray:
-        return np.array([len(m) > 1 for m in self.members], dtype=bool)
+from ..guides import Guides
+from ..params import ConnectionParams
 
 
 def circle_fit_rms(points: np.ndarray) -> float:
@@ -63,43 +41,90 @@ def circle_fit_rms(points: np.ndarray) -> float:
     return min(circ_rms, line_rms)
 
 
-def connect_guides(polylines: list[np.ndarray], *, max_end_distance: float = 30.0, end_points: int = 10,
-                   max_rms: float = 1.0, segment_length: float = 2.0, order: int = 6,
-                   smoothing: float = 0.5) -> Connections:
-    """Join guides whose tip and root continue each other along a circle.
+def connect_guides(guides: Guides, params: ConnectionParams, *, segment_length: float, order: int,
+                   smoothing: float, flow_direction=None) -> tuple[Guides, dict]:
+    """Join guides whose tip and root continue each other.
 
     Parameters
     ----------
-    polylines : (K_i, 3) mm, root first, about ``segment_length`` apart.
-    max_end_distance : tip-to-root distance for a candidate (mm).
-    end_points : points taken at each end for the fit.
-    max_rms : circle-fit RMS error for a connection (mm).
-    segment_length : resampling step of the joined guides (mm).
-    order, smoothing : the spline refitted through joined guides.
+    guides : polylines (mm), root first, about ``segment_length`` apart.
+    params : the candidates' reach and test (see :class:`~usdhair.params.ConnectionParams`).
+    segment_length, order, smoothing : the resampling step and the spline refitted through
+        joined guides.
+    flow_direction : callable (P, 3) -> (P, 3) unit (line) directions of the hair flow, for
+        the ``flow`` test (ignored without it).
+
+    Returns
+    -------
+    The joined guides (each keeps its first member's kind and attributes, ``connected`` set)
+    and the stage's counts.
     """
+    polylines = list(guides.curves)
     n = len(polylines)
     if n < 2:
-        return Connections([np.array(p, dtype=np.float64) for p in polylines], [[i] for i in range(n)], 0, 0)
+        return guides, {"candidates": 0, "connections": 0}
+    cands = _candidates(polylines, params, flow_direction)
+    chains, links = _chains(n, cands)
+    curves, first, connected = [], [], []
+    for chain in chains:
+        if len(chain) == 1:
+            curves.append(np.array(polylines[chain[0]], dtype=np.float64))
+        else:
+            joined = np.concatenate([polylines[i] for i in chain])
+            curves.append(fit_spline(joined, order=order, smoothing=smoothing).to_polyline(segment_length))
+        first.append(chain[0])
+        connected.append(len(chain) > 1)
+    out = guides.select(np.array(first, dtype=np.int64)).replace(curves=curves,
+                                                                 connected=np.array(connected, dtype=np.int64))
+    return out, {"candidates": len(cands), "connections": links}
+
+
+def _candidates(polylines: list[np.ndarray], params: ConnectionParams, flow_direction) -> list[tuple[float, int, int]]:
+    """(cost, a, b): guide a's tip may join guide b's root."""
+    k = params.end_points
     roots = np.array([p[0] for p in polylines])
     tips = np.array([p[-1] for p in polylines])
-    pairs = cKDTree(tips).query_ball_tree(cKDTree(roots), r=max_end_distance)
+    pairs = cKDTree(tips).query_ball_tree(cKDTree(roots), r=params.max_end_distance)
+    cos_max = np.cos(np.radians(params.max_angle))
     cands = []
     for a, bs in enumerate(pairs):
         for b in bs:
             if a == b:
                 continue
             pa, pb = polylines[a], polylines[b]
-            ta = _end_tangent(pa, end_points, tip=True)
-            tb = _end_tangent(pb, end_points, tip=False)
+            ta = _end_tangent(pa, k, tip=True)
+            tb = _end_tangent(pb, k, tip=False)
             gap = pb[0] - pa[-1]
-            # The root must continue the tip: same heading, and not behind it.
-            if ta @ tb <= 0 or gap @ ta < -0.5 * np.linalg.norm(gap):
+            g = float(np.linalg.norm(gap))
+            if params.method == "circle":
+                # The root must continue the tip: same heading, and not behind it.
+                if ta @ tb <= 0 or gap @ ta < -0.5 * g:
+                    continue
+                rms = circle_fit_rms(np.concatenate([pa[-k:], pb[:k]]))
+                if rms < params.max_rms:
+                    cands.append((rms, a, b))
                 continue
-            q = np.concatenate([pa[-end_points:], pb[:end_points]])
-            rms = circle_fit_rms(q)
-            if rms < max_rms:
-                cands.append((rms, a, b))
+            if ta @ tb < cos_max:
+                continue
+            if g > 2.0:
+                u = gap / g
+                if u @ ta < cos_max or u @ tb < cos_max:
+                    continue
+            offset = float(np.linalg.norm(gap - (gap @ ta) * ta))
+            if offset > params.max_offset + 0.1 * g:
+                continue
+            if flow_direction is not None:
+                f = flow_direction(0.5 * (pa[-1] + pb[0])[None])[0]
+                if abs(f @ ta) < cos_max:
+                    continue
+            cands.append((g / params.max_end_distance + np.degrees(np.arccos(np.clip(ta @ tb, -1, 1)))
+                          / params.max_angle, a, b))
     cands.sort()
+    return cands
+
+
+def _chains(n: int, cands: list[tuple[float, int, int]]) -> tuple[list[list[int]], int]:
+    """Greedy by cost: connect when neither end is connected yet and no loop would form."""
     nxt = np.full(n, -1)
     prv = np.full(n, -1)
     parent = np.arange(n)
@@ -120,21 +145,15 @@ def connect_guides(polylines: list[np.ndarray], *, max_end_distance: float = 30.
         nxt[a], prv[b] = b, a
         parent[rb] = ra
         links += 1
-    guides, members = [], []
+    chains = []
     for start in range(n):
         if prv[start] >= 0:
             continue
         chain = [start]
         while nxt[chain[-1]] >= 0:
             chain.append(int(nxt[chain[-1]]))
-        if len(chain) == 1:
-            guides.append(np.array(polylines[start], dtype=np.float64))
-        else:
-            joined = np.concatenate([polylines[i] for i in chain])
-            spline = fit_spline(joined, order=order, smoothing=smoothing)
-            guides.append(spline.to_polyline(segment_length))
-        members.append(chain)
-    return Connections(guides, members, links, len(cands))
+        chains.append(chain)
+    return chains, links
 
 
 def _end_tangent(points: np.ndarray, k: int, *, tip: bool) -> np.ndarray:

@@ -6,15 +6,24 @@ edges (Rusinkiewicz, "Estimating curvatures and their derivatives on triangle me
 carried to the vertices as an area-weighted average of ambient 3×3 tensors and projected on
 each vertex's tangent plane. Gaussian curvature is the determinant of that 2×2 map; it is not
 the angle defect, which is an integrated quantity.
+
+Beyond the paper, at a geometric ``scale`` (mm): the surface is first denoised by Taubin's
+λ|μ smoothing over about half that radius, and the vertex tensors are averaged over about that
+radius, so that what is measured is the sculpt's grooves, not its triangles or its noise, and
+the same sculpt at 50k or 1M triangles gives the same curvatures. The number of smoothing
+passes follows from the mean edge length (a pass spreads over about 0.65 edge).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 
 from ..mesh import vertex_normals
+from ..params import CurvatureParams
 
 
 @dataclass(frozen=True, eq=False)
@@ -26,29 +35,158 @@ class Curvature:
     gaussian : (N,) mm⁻².
     mean : (N,) mm⁻¹.
     k_min, k_max : (N,) principal curvatures, mm⁻¹.
+    dir_min, dir_max : (N, 3) their unit directions (tangent).
+    normals : (N, 3) unit normals of the (denoised) surface.
+    outer : (N,) bool, vertices whose surface faces away from the head (all True when unknown).
+    flow, flow_strength : (N, 3), (N,) the strand-direction line field (see :func:`line_field`).
+    points : (N, 3) the denoised vertex positions the curvatures were measured on (mm).
     """
 
     gaussian: np.ndarray
     mean: np.ndarray
     k_min: np.ndarray
     k_max: np.ndarray
+    dir_min: np.ndarray | None = None
+    dir_max: np.ndarray | None = None
+    normals: np.ndarray | None = None
+    outer: np.ndarray | None = None
+    flow: np.ndarray | None = None
+    flow_strength: np.ndarray | None = None
+    points: np.ndarray | None = None
 
     def measure(self, name: str) -> np.ndarray:
         return {"gaussian": self.gaussian, "mean": self.mean, "min_principal": self.k_min}[name]
 
+    def along(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3) the direction of least bending across the strongest one (along a groove or a
+        crest), and its strength ||k_max| − |k_min|| (mm⁻¹); the line field smoothed over the
+        flow radius when it was computed (see :func:`line_field`)."""
+        if self.flow is not None:
+            return self.flow, self.flow_strength
+        across_is_min = np.abs(self.k_min) >= np.abs(self.k_max)
+        d = np.where(across_is_min[:, None], self.dir_max, self.dir_min)
+        return d, np.abs(np.abs(self.k_min) - np.abs(self.k_max))
 
-def vertex_curvature(points: np.ndarray, triangles: np.ndarray, *, normals: np.ndarray | None = None) -> Curvature:
+
+def umbrella(points: np.ndarray, triangles: np.ndarray) -> sparse.csr_matrix:
+    """(N, N) row-stochastic averaging over each vertex and its edge neighbours, weighted by
+    the inverse edge length (so an uneven triangulation does not drag vertices sideways)."""
+    n = len(points)
+    t = np.asarray(triangles, dtype=np.int64)
+    e = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    e = np.concatenate([e, e[:, ::-1]])
+    w = 1.0 / np.maximum(np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1), 1e-9)
+    W = sparse.coo_matrix((w, (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+    W.sum_duplicates()
+    d = np.asarray(W.sum(axis=1)).ravel()
+    return sparse.diags(1.0 / np.maximum(d, 1e-30)) @ W
+
+
+def passes_for(radius: float, edge: float) -> int:
+    """Averaging passes that spread over about ``radius`` mm on a mesh of mean ``edge``."""
+    if radius <= 0 or edge <= 0:
+        return 0
+    return int(min(200, math.ceil((radius / (0.65 * edge)) ** 2)))
+
+
+def taubin(points: np.ndarray, A: sparse.csr_matrix, passes: int, lam: float = 0.5, mu: float = -0.53) -> np.ndarray:
+    """Taubin λ|μ smoothing (low-pass without shrinking), ``passes`` pairs of steps."""
+    x = np.array(points, dtype=np.float64)
+    for _ in range(passes):
+        x = x + lam * (A @ x - x)
+        x = x + mu * (A @ x - x)
+    return x
+
+
+def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: CurvatureParams | None = None, *,
+                     normals: np.ndarray | None = None, outward=None) -> Curvature:
     """Curvatures at every vertex.
 
     Parameters
     ----------
     points : (N, 3) mm.
     triangles : (M, 3) counter-clockwise seen from outside.
+    params : the measurement scale (``params.scale``; 0 = per vertex, the paper's).
     normals : (N, 3) unit vertex normals; area-weighted face normals by default.
+    outward : callable (P, 3) -> (P, 3) directions away from the head, for ``outer``.
     """
+    p = params or CurvatureParams()
     pts = np.asarray(points, dtype=np.float64)
     tris = np.asarray(triangles, dtype=np.int64)
+    A = None
+    if p.scale > 0:
+        A = umbrella(pts, tris)
+        e = tris[:, [0, 1]]
+        edge = float(np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1).mean())
+        pts = taubin(pts, A, passes_for(DENOISE * p.scale, edge))
+        normals = None
     nrm = vertex_normals(pts, tris) if normals is None else np.asarray(normals, dtype=np.float64)
+    acc, wsum = _accumulate(pts, tris, nrm)
+    if A is not None:
+        k = passes_for(p.scale, edge)
+        for _ in range(k):
+            acc = A @ acc
+            wsum = A @ wsum
+    acc = acc.reshape(len(pts), 3, 3) / np.maximum(wsum, 1e-30)[:, None, None]
+    if A is not None:
+        # the normals the tensors are read in, smoothed like the tensors: the noise of a
+        # jittered sculpt tilts per-vertex normals by tens of degrees
+        nrm = _smooth_normals(nrm, A, passes_for(p.scale, edge))
+    curv = _principal(acc, nrm)
+    outer = None
+    if outward is not None:
+        outer = np.einsum("ij,ij->i", curv.normals, outward(np.asarray(points, dtype=np.float64))) > 0.0
+    flow = strength = None
+    if A is not None:
+        flow, strength = line_field(curv, A, passes_for(FLOW_RADIUS_FACTOR * p.scale, edge))
+    return Curvature(curv.gaussian, curv.mean, curv.k_min, curv.k_max, curv.dir_min, curv.dir_max, curv.normals,
+                     outer, flow, strength, pts)
+
+
+#: the surface is denoised over this share of the curvature scale before it is measured
+DENOISE = 1.0
+
+
+def _smooth_normals(nrm: np.ndarray, A: sparse.csr_matrix, passes: int) -> np.ndarray:
+    n = nrm
+    for _ in range(passes):
+        n = A @ n
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+
+
+#: the strand-direction field is averaged over this many times the curvature scale
+FLOW_RADIUS_FACTOR = 1.0
+
+
+def line_field(curv: Curvature, A: sparse.csr_matrix, passes: int) -> tuple[np.ndarray, np.ndarray]:
+    """The sculpt's strand directions (unsigned) averaged as a structure tensor: where the
+    surface is concave across (a groove), the direction along it (the principal direction of
+    the larger curvature), weighted by that concavity, summed as ``w a aᵀ`` over the
+    neighbourhood (so opposite signs agree), and the tensor's main axis in the tangent plane;
+    the strength is the tensor's anisotropy λ₁ − λ₂ (mm⁻¹). Only concavity votes: a convex
+    bend can be a crest, or a curl or a fold the groove runs round, with opposite directions."""
+    a = curv.dir_max
+    w = np.maximum(-curv.k_min, 0.0)
+    T = (w[:, None, None] * a[:, :, None] * a[:, None, :]).reshape(len(a), 9)
+    for _ in range(passes):
+        T = A @ T
+    T = T.reshape(len(a), 3, 3)
+    nrm = curv.normals
+    ref = np.where(np.abs(nrm[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    t1 = np.cross(nrm, ref)
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-30)
+    t2 = np.cross(nrm, t1)
+    m11 = np.einsum("ni,nij,nj->n", t1, T, t1)
+    m12 = np.einsum("ni,nij,nj->n", t1, T, t2)
+    m22 = np.einsum("ni,nij,nj->n", t2, T, t2)
+    theta = 0.5 * np.arctan2(2 * m12, m11 - m22)
+    d = np.cos(theta)[:, None] * t1 + np.sin(theta)[:, None] * t2
+    strength = np.sqrt((m11 - m22) ** 2 + 4 * m12 ** 2)
+    return d, strength
+
+
+def _accumulate(pts: np.ndarray, tris: np.ndarray, nrm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Area-weighted sums of the face shape operators at each vertex: (N, 9) and (N,)."""
     n_pts = len(pts)
     acc = np.zeros((n_pts, 9))
     wsum = np.zeros(n_pts)
@@ -62,8 +200,11 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, *, normals: np.n
         for i in range(9):
             acc[:, i] += np.bincount(corners, weights=np.tile(ws[:, i], 3), minlength=n_pts)
         wsum += np.bincount(corners, weights=np.tile(w, 3), minlength=n_pts)
-    acc = acc.reshape(n_pts, 3, 3) / np.maximum(wsum, 1e-30)[:, None, None]
-    # Tangent frame at each vertex, and the 2x2 map in it.
+    return acc, wsum
+
+
+def _principal(acc: np.ndarray, nrm: np.ndarray) -> Curvature:
+    """Principal curvatures and directions of (N, 3, 3) ambient tensors on tangent planes."""
     ref = np.where(np.abs(nrm[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
     t1 = np.cross(nrm, ref)
     t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-30)
@@ -76,7 +217,13 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, *, normals: np.n
     K = m11 * m22 - m12 * m12
     H = 0.5 * (m11 + m22)
     disc = np.sqrt(np.maximum(H * H - K, 0.0))
-    return Curvature(gaussian=K, mean=H, k_min=H - disc, k_max=H + disc)
+    k_min, k_max = H - disc, H + disc
+    # eigenvector of [[m11, m12], [m12, m22]] for k_min: angle θ with tan 2θ = 2 m12 / (m11 − m22)
+    theta = 0.5 * np.arctan2(2 * m12, m11 - m22)  # direction of the larger eigenvalue
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    d_max = c * t1 + s * t2
+    d_min = -s * t1 + c * t2
+    return Curvature(K, H, k_min, k_max, d_min, d_max, nrm)
 
 
 _CHUNK = 1 << 16
@@ -115,6 +262,23 @@ def _face_tensors(p: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return S, 0.5 * area2 * ok
 
 
-def kept_triangles(values: np.ndarray, triangles: np.ndarray, *, threshold: float) -> np.ndarray:
-    """(M,) bool: triangles whose three vertices have ``values`` below ``threshold``."""
-    return np.all(np.asarray(values)[np.asarray(triangles)] < threshold, axis=1)
+def kept_triangles(values: np.ndarray, triangles: np.ndarray, *, threshold: float,
+                   mask: np.ndarray | None = None, rule: str = "all", points: np.ndarray | None = None) -> np.ndarray:
+    """(M,) bool: the triangles of the strand grooves.
+
+    ``rule = all`` (the paper's): triangles whose three vertices have ``values`` below
+    ``threshold``. ``majority``: a vertex passes when its value is below the threshold or most
+    of its neighbours' are (``points`` needed for the neighbourhood), and a triangle is kept
+    when two of its vertices pass. Vertices outside ``mask`` never pass.
+    """
+    t = np.asarray(triangles)
+    ok = np.asarray(values) < threshold
+    if mask is not None:
+        ok &= np.asarray(mask, dtype=bool)
+    if rule == "all":
+        return np.all(ok[t], axis=1)
+    share = umbrella(points, t) @ ok.astype(np.float64)
+    ok = ok | (share > 0.5)
+    if mask is not None:
+        ok &= np.asarray(mask, dtype=bool)
+    return ok[t].sum(axis=1) >= 2

@@ -1,50 +1,188 @@
 """§3.4 Direction analysis: choose each guide's root and put it first.
 
+``paper`` (the paper's rule):
+
 * ``falling`` hair with a parting: a guide with an end within ``parting_influence`` mm of the
   painted parting line is rooted at its end nearest the line;
 * every other ``falling`` guide is rooted at its highest end (against gravity);
 * ``rising`` hair ignores the parting and is rooted at its lowest end.
+
+``flow`` (beyond the paper; the paper's rule fails where hair rises or converges: pulled back
+to a tie, 85–95 % of guides came out reversed): root and tip are decided from the whole flow.
+Each guide gets evidence for one orientation or the other, then neighbouring guides that run
+side by side are made to agree (the hair flows as a whole):
+
+* the parting, where painted: the end nearest it is the root (the strongest hint);
+* reach: hair leaves the scalp and gathers towards its tips, so the end nearer to where the
+  sculpt reaches far from the scalp is the tip: a hanging hem, a tie with its tail (hair
+  pulled back converges at the tie, though it rises to get there); and the end nearer the
+  scalp is the root. Both tell nothing for hair lying flat on the head;
+* gravity: the higher end is the root (``rising`` reverses it), the weakest hint.
+
+The orientations then maximise Σ evidence·x + λ Σ agreement (an Ising energy over the
+side-by-side neighbour graph, solved by iterated conditional modes from the evidence alone).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy import sparse
 from scipy.spatial import cKDTree
 
+from ..curves import resample
+from ..guides import Guides
+from ..params import DirectionParams
 
-def orient_guides(polylines: list[np.ndarray], gravity: np.ndarray, *, parting_points: np.ndarray | None = None,
-                  flow: str = "falling", parting_influence: float = 110.0) -> tuple[list[np.ndarray], np.ndarray]:
-    """Reorder each guide so that its root is its first point.
+#: weights of the evidence (see the module docstring); gravity is the unit
+W_PARTING, W_SCALP, W_REACH, W_GRAVITY = 3.0, 1.0, 4.0, 0.5
+#: mm: the decay length of the reach potential (see :func:`sculpt_reach`)
+REACH_RADIUS = 80.0
+#: neighbours: sample points closer than this (mm), tangents within acos(0.8)
+NEIGHBOUR_DISTANCE, NEIGHBOUR_COS = 12.0, 0.8
+AGREEMENT = 0.5
+
+
+def orient_guides(guides: Guides, gravity: np.ndarray, params: DirectionParams, *,
+                  parting_points: np.ndarray | None = None, scalp_distance=None,
+                  reach=None) -> tuple[Guides, dict]:
+    """Guides with their root first (see the module docstring).
 
     Parameters
     ----------
-    polylines : (K_i, 3) mm.
+    guides : polylines (mm).
     gravity : (3,) unit vector.
+    params : ``flow``, ``parting_influence`` (mm) and ``method``.
     parting_points : (P, 3) mm, points of the painted parting line, or None.
-    flow : ``falling`` or ``rising``.
-    parting_influence : mm.
-
-    Returns
-    -------
-    oriented : new arrays, root first.
-    by_parting : (len(polylines),) bool, guides whose root the parting chose.
+    scalp_distance : callable (P, 3) -> (P,) mm to the scalp (``flow`` only).
+    reach : callable (P, 3) -> (P,) the reach potential at points (mm; ``flow`` only, see
+        :func:`sculpt_reach`).
     """
-    g = np.asarray(gravity, dtype=np.float64)
-    n = len(polylines)
-    by_parting = np.zeros(n, dtype=bool)
+    n = len(guides)
     if n == 0:
-        return [], by_parting
-    ends = np.array([[p[0], p[-1]] for p in polylines])           # (n, 2, 3)
-    height = -(ends @ g)                                           # (n, 2)
-    if flow == "rising":
-        root_first = height[:, 0] <= height[:, 1]
+        return guides, {"rooted_by_parting": 0, "rooted_by_gravity": 0, "flow": params.flow, "reversed": 0}
+    ends = np.array([[c[0], c[-1]] for c in guides.curves])
+    g = np.asarray(gravity, dtype=np.float64)
+    if params.method == "paper" or scalp_distance is None:
+        keep, by_parting = _paper(ends, g, params, parting_points)
+        evidence = None
     else:
-        root_first = height[:, 0] >= height[:, 1]
-        if parting_points is not None and len(parting_points):
-            d, _ = cKDTree(np.asarray(parting_points, dtype=np.float64)).query(ends.reshape(-1, 3))
-            d = d.reshape(n, 2)
-            by_parting = d.min(axis=1) < parting_influence
-            root_first = np.where(by_parting, d[:, 0] <= d[:, 1], root_first)
-    oriented = [np.array(p, dtype=np.float64) if first else np.array(p[::-1], dtype=np.float64)
-                for p, first in zip(polylines, root_first)]
-    return oriented, by_parting
+        score, by_parting = _evidence(guides, ends, g, params, parting_points, scalp_distance, reach)
+        keep = _agree(guides, score)
+        evidence = score
+    curves = [c if k else c[::-1].copy() for c, k in zip(guides.curves, keep)]
+    out = guides.replace(curves=curves, byParting=by_parting.astype(np.int64))
+    summary = {"rooted_by_parting": int(by_parting.sum()), "rooted_by_gravity": int((~by_parting).sum()),
+               "flow": params.flow, "method": params.method, "reversed": int((~keep).sum())}
+    if evidence is not None:
+        summary["overruled_evidence"] = int(np.sum((evidence > 0) != keep))
+    return out, summary
+
+
+def _paper(ends: np.ndarray, g: np.ndarray, params: DirectionParams,
+           parting_points: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    n = len(ends)
+    height = -(ends @ g)
+    by_parting = np.zeros(n, dtype=bool)
+    if params.flow == "rising":
+        return height[:, 0] <= height[:, 1], by_parting
+    root_first = height[:, 0] >= height[:, 1]
+    if parting_points is not None and len(parting_points):
+        d, _ = cKDTree(np.asarray(parting_points, dtype=np.float64)).query(ends.reshape(-1, 3))
+        d = d.reshape(n, 2)
+        by_parting = d.min(axis=1) < params.parting_influence
+        root_first = np.where(by_parting, d[:, 0] <= d[:, 1], root_first)
+    return root_first, by_parting
+
+
+def _evidence(guides: Guides, ends: np.ndarray, g: np.ndarray, params: DirectionParams,
+              parting_points: np.ndarray | None, scalp_distance, reach) -> tuple[np.ndarray, np.ndarray]:
+    """(n,) evidence for the current orientation (root = first point) and the guides the
+    parting decides."""
+    n = len(ends)
+    sign = -1.0 if params.flow == "rising" else 1.0
+    height = -(ends @ g)
+    score = sign * W_GRAVITY * np.clip((height[:, 0] - height[:, 1]) / 40.0, -1.0, 1.0)
+    d = scalp_distance(ends.reshape(-1, 3)).reshape(n, 2)
+    score += sign * W_SCALP * np.clip((d[:, 1] - d[:, 0]) / 20.0, -1.0, 1.0)
+    if reach is not None:
+        r = reach(ends.reshape(-1, 3)).reshape(n, 2)
+        score += sign * W_REACH * np.tanh((r[:, 1] - r[:, 0]) / 2.0)
+    by_parting = np.zeros(n, dtype=bool)
+    if parting_points is not None and len(parting_points) and params.flow == "falling":
+        dp, _ = cKDTree(np.asarray(parting_points, dtype=np.float64)).query(ends.reshape(-1, 3))
+        dp = dp.reshape(n, 2)
+        by_parting = dp.min(axis=1) < params.parting_influence
+        decisive = np.clip(np.abs(dp[:, 1] - dp[:, 0]) / 30.0, 0.0, 1.0)
+        score += np.where(by_parting, W_PARTING * np.sign(dp[:, 1] - dp[:, 0]) * decisive, 0.0)
+    return score, by_parting
+
+
+def neighbour_graph(guides: Guides, step: float = 4.0) -> sparse.csr_matrix:
+    """(n, n) signed weights between guides that run side by side: + when their current
+    orientations agree, − when they oppose; the weight grows with the length they share."""
+    pts, tan, own = [], [], []
+    for i, c in enumerate(guides.curves):
+        r = resample(c, step)
+        t = np.gradient(r, axis=0)
+        t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
+        pts.append(r)
+        tan.append(t)
+        own.append(np.full(len(r), i))
+    pts, tan, own = np.concatenate(pts), np.concatenate(tan), np.concatenate(own)
+    pairs = cKDTree(pts).query_pairs(NEIGHBOUR_DISTANCE, output_type="ndarray")
+    n = len(guides)
+    if len(pairs) == 0:
+        return sparse.csr_matrix((n, n))
+    a, b = pairs[:, 0], pairs[:, 1]
+    other = own[a] != own[b]
+    a, b = a[other], b[other]
+    cos = np.einsum("ij,ij->i", tan[a], tan[b])
+    parallel = np.abs(cos) >= NEIGHBOUR_COS
+    a, b, cos = a[parallel], b[parallel], cos[parallel]
+    w = np.sign(cos) * step / 20.0
+    m = sparse.coo_matrix((w, (own[a], own[b])), shape=(n, n)).tocsr()
+    m = m + m.T
+    m.data = np.clip(m.data, -2.0, 2.0)
+    return m
+
+
+def _agree(guides: Guides, score: np.ndarray, iterations: int = 30) -> np.ndarray:
+    """Orientations (True: keep) maximising evidence plus agreement between neighbours
+    (iterated conditional modes from the evidence alone)."""
+    W = neighbour_graph(guides)
+    x = np.where(score >= 0, 1.0, -1.0)
+    for _ in range(iterations):
+        field = score + AGREEMENT * (W @ x)
+        new = np.where(field >= 0, 1.0, -1.0)
+        if np.array_equal(new, x):
+            break
+        x = new
+    return x > 0
+
+
+def sculpt_reach(points: np.ndarray, scalp_distance, *, spacing: float = 3.0):
+    """The ``reach`` of :func:`orient_guides` for a sculpt: a potential that rises towards
+    where the hair gathers far from the scalp (a tail, a long hem), felt over the whole head:
+    at q, max over sculpt points s (blue noise, ``spacing`` mm apart) of e(s) exp(−|q − s| / L),
+    e(s) how much farther s is from the scalp than the hair lying on the head (its distance
+    less the 20th percentile of all), L = :data:`REACH_RADIUS`. Hair that rises to a tie
+    climbs it all the way from the hairline; hair lying flat on the head feels no slope."""
+    from ..geometry import blue_noise
+
+    sample = np.asarray(points)[blue_noise(points, spacing)]
+    far = scalp_distance(sample)
+    # only what reaches beyond the hair lying on the head counts
+    excess = np.maximum(far - np.percentile(far, 20), 0.0)
+    keep = excess > 1.0
+    sample, excess = sample[keep], excess[keep]
+    tree = cKDTree(sample) if len(sample) else None
+
+    def reach(q: np.ndarray) -> np.ndarray:
+        q = np.atleast_2d(q)
+        out = np.zeros(len(q))
+        if tree is None:
+            return out
+        m = tree.sparse_distance_matrix(cKDTree(q), 4.0 * REACH_RADIUS, output_type="coo_matrix")
+        np.maximum.at(out, m.col, excess[m.row] * np.exp(-m.data / REACH_RADIUS))
+        return out
+    return reach

@@ -24,6 +24,8 @@ from scipy import fft
 from scipy.spatial import cKDTree
 
 from .. import vdb
+from ..limits import MemoryBudget
+from ..params import FlowfieldParams
 
 
 @dataclass(eq=False)
@@ -138,8 +140,13 @@ def shepard(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, *, pow
 
 
 def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: float, radius: float,
-                  angle: float) -> tuple[np.ndarray, int]:
-    """Eq. 4–5 on a sparse voxel field; returns the filtered directions and how many changed."""
+                  angle: float, only: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+    """Eq. 4–5 on a sparse voxel field; returns the filtered directions and how many changed.
+
+    only : (V,) bool, the voxels that may be replaced (beyond the paper: the median removes
+        the noise of interpolation, and directions measured on the sculpt or set by a guide
+        are data, which a 30 mm median would flatten where the hair waves or curls).
+    """
     lo = index.min(axis=0)
     shape = tuple(int(v) for v in index.max(axis=0) - lo + 1)
     rel = index - lo
@@ -161,7 +168,7 @@ def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: floa
         s[:, c] = conv[rel[:, 0] + 2 * r, rel[:, 1] + 2 * r, rel[:, 2] + 2 * r]
     sn = s / np.maximum(np.linalg.norm(s, axis=1, keepdims=True), 1e-12)
     cos_half = np.cos(np.radians(angle / 2))
-    cand = np.flatnonzero((directions * sn).sum(axis=1) < cos_half)
+    cand = np.flatnonzero(((directions * sn).sum(axis=1) < cos_half) & (True if only is None else only))
     out = directions.copy()
     if len(cand) == 0:
         return out, 0
@@ -200,19 +207,37 @@ def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: floa
     return out, changed
 
 
-def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list[np.ndarray], *,
-               closed: bool, voxel_size: float = 3.0, shepard_power: float = 4.0, shepard_neighbours: int = 0,
-               median_radius: float = 30.0, median_angle: float = 18.0) -> FlowField:
+@dataclass(frozen=True, eq=False)
+class SculptLines:
+    """The sculpt's own strand directions: unit (unsigned) directions along its grooves and
+    crests at points of its outer surface, and how clearly the surface shows them (mm⁻¹)."""
+
+    points: np.ndarray
+    directions: np.ndarray
+    strength: np.ndarray
+
+
+def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list[np.ndarray],
+               params: FlowfieldParams, *, closed: bool, budget: MemoryBudget, lines: SculptLines | None = None,
+               min_strength: float = 0.02) -> FlowField:
     """The hair-flow field H of a sculpt and its guides (mm, world space).
 
     Parameters
     ----------
     hair_points, hair_triangles : the sculpt.
-    guides : (K_i, 3) polylines, root first.
+    guides : (K_i, 3) polylines, root first (their directions sign the field).
+    params : voxel size, Shepard's power, the median filter, and the ``source``.
     closed : whether the sculpt is a closed volume (then its inside counts too).
+    budget : memory limit, checked before the voxel grids are allocated.
+    lines : the sculpt's groove directions, for ``source = sculpt``.
+    min_strength : below this (mm⁻¹) the sculpt shows no strand and the guides decide.
     """
-    vox = hair_voxels(hair_points, hair_triangles, voxel_size=voxel_size, closed=closed)
-    k_idx, k_dir = known_directions(vox, voxel_size, guides)
+    vs = params.voxel_size
+    span = np.ptp(hair_points, axis=0) / vs + 2 * params.median_radius / vs + 4
+    budget.check(f"the flow field's voxel grids ({' x '.join(f'{x:.0f}' for x in span)} at {vs:g} mm)",
+                 float(np.prod(span)) * 8.0 * 8, "check the sculpt's units or raise flowfield.voxel_size")
+    vox = hair_voxels(hair_points, hair_triangles, voxel_size=vs, closed=closed)
+    k_idx, k_dir = known_directions(vox, vs, guides)
     allv, inv = np.unique(np.concatenate([k_idx, vox]), axis=0, return_inverse=True)
     inv = inv.ravel()
     known = np.zeros(len(allv), dtype=bool)
@@ -220,8 +245,30 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     dirs = np.zeros((len(allv), 3))
     dirs[inv[:len(k_idx)]] = k_dir
     unknown = ~known
-    if unknown.any():
-        dirs[unknown] = shepard(allv[unknown] * voxel_size, k_idx * voxel_size, k_dir, power=shepard_power,
-                                neighbours=shepard_neighbours)
-    filtered, changed = median_filter(allv, dirs, voxel_size=voxel_size, radius=median_radius, angle=median_angle)
-    return FlowField(voxel_size, allv, filtered, known, changed)
+    interpolated = unknown.copy()
+    if params.source == "sculpt" and lines is not None and len(lines.points):
+        from_sculpt = _from_sculpt(allv[unknown] * vs, k_idx * vs, k_dir, lines, params, min_strength)
+        dirs[unknown] = from_sculpt[0]
+        interpolated[np.flatnonzero(unknown)[from_sculpt[1]]] = False
+    elif unknown.any():
+        dirs[unknown] = shepard(allv[unknown] * vs, k_idx * vs, k_dir, power=params.shepard_power,
+                                neighbours=params.shepard_neighbours)
+    filtered, changed = median_filter(allv, dirs, voxel_size=vs, radius=params.median_radius,
+                                      angle=params.median_angle, only=interpolated)
+    return FlowField(vs, allv, filtered, known, changed)
+
+
+def _from_sculpt(centres: np.ndarray, k_pts: np.ndarray, k_dir: np.ndarray, lines: SculptLines,
+                 params: FlowfieldParams, min_strength: float) -> tuple[np.ndarray, np.ndarray]:
+    """Directions of voxels no guide passes through: the groove direction of the nearest
+    sculpt point, signed like the guides' field there (Shepard over the 32 nearest known
+    voxels: only the sign is needed); where the sculpt shows no strand, or its direction
+    crosses the guides', the guides' field. Also returns which voxels took the sculpt's."""
+    guide_field = shepard(centres, k_pts, k_dir, power=params.shepard_power, neighbours=min(32, len(k_pts)))
+    _, j = cKDTree(lines.points).query(centres)
+    line = lines.directions[j]
+    dot = np.einsum("ij,ij->i", line, guide_field)
+    use = (lines.strength[j] >= min_strength) & (np.abs(dot) >= 0.3)
+    out = guide_field.copy()
+    out[use] = line[use] * np.sign(dot[use])[:, None]
+    return out, use

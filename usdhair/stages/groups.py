@@ -11,6 +11,8 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
+from ..params import GroupsParams
+
 
 @dataclass(frozen=True, eq=False)
 class Groups:
@@ -139,8 +141,7 @@ def boundary_vertices(triangles: np.ndarray) -> np.ndarray:
     return np.unique(np.concatenate([once // n, once % n]))
 
 
-def strand_groups(points: np.ndarray, triangles: np.ndarray, kept: np.ndarray, *,
-                  min_obb_diagonal: float = 15.0, max_boundary_distance: float = 20.0) -> Groups:
+def strand_groups(points: np.ndarray, triangles: np.ndarray, kept: np.ndarray, params: GroupsParams) -> Groups:
     """Groups of kept triangles that may be hair strands.
 
     Parameters
@@ -148,10 +149,11 @@ def strand_groups(points: np.ndarray, triangles: np.ndarray, kept: np.ndarray, *
     points : (N, 3) mm.
     triangles : (M, 3).
     kept : (M,) bool, triangles that passed the curvature test.
-    min_obb_diagonal : drop groups whose oriented bounding box diagonal is smaller (mm).
-    max_boundary_distance : drop groups with an interior vertex farther from the group's
-        boundary than this, along the mesh edges (mm).
+    params : ``min_obb_diagonal`` (drop groups whose oriented bounding box diagonal is
+        smaller, mm) and ``max_boundary_distance`` (drop groups with an interior vertex farther
+        from the group's boundary than this, along the mesh edges, mm).
     """
+    min_obb_diagonal, max_boundary_distance = params.min_obb_diagonal, params.max_boundary_distance
     pts = np.asarray(points, dtype=np.float64)
     tris = np.asarray(triangles, dtype=np.int64)
     labels = triangle_components(tris, kept)

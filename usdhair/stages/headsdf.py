@@ -2,10 +2,10 @@
 
 Head meshes are rarely closed (neck, eyes, mouth): every boundary loop is closed with a fan
 (:func:`usdhair.geometry.close_holes`), then OpenVDB builds a narrow-band level set at 1 mm
-(negative inside). Distance and gradient are sampled by trilinear interpolation of the band;
-where a point lies deeper than the band (the level set clamps there) the exact distance to
-the closed mesh is used instead, so a guide point anywhere inside still gets a true distance
-and direction. This costs far less than an interior band through the whole head.
+(negative inside), the ``headSdf`` grid of the output. Sampling uses a dense copy of the band
+cropped to the region that matters (the hair's bounds plus a margin, never a stray vertex's):
+trilinear inside the band, and beyond it or outside the crop the exact distance to the closed
+mesh (libigl) signed by its winding number, so a point anywhere gets a true distance.
 """
 
 from __future__ import annotations
@@ -16,9 +16,16 @@ import numpy as np
 
 from .. import vdb
 from ..geometry import MeshProximity, close_holes
+from ..limits import MemoryBudget
 from ..mesh import vertex_normals
+from ..params import RepulsionParams
 
 log = logging.getLogger(__name__)
+
+#: bytes per active voxel of an OpenVDB float level set (value, mask and tree overhead)
+VDB_BYTES_PER_VOXEL = 12.0
+#: the crop reaches this far beyond the hair's bounds (mm): growth and repulsion work there
+CROP_MARGIN = 40.0
 
 
 class HeadSDF:
@@ -28,70 +35,112 @@ class HeadSDF:
     ----------
     points : (N, 3) head vertices, mm, world space.
     triangles : (M, 3) head triangles (may be open).
-    voxel_size : level-set voxel (mm); the paper uses 1.
-    half_width : narrow band half-width, voxels.
+    region : (2, 3) mm, the bounds that matter (the hair's); the dense copy covers them plus
+        :data:`CROP_MARGIN`.
+    params : voxel size and band half-width.
+    budget : memory limit, checked before the grid and the crop are allocated.
 
     Attributes
     ----------
     grid : the OpenVDB level set (``headSdf``), mm world space.
     holes_closed : number of boundary loops closed before voxelising.
-    points, triangles : the closed mesh.
-    vertex_normals : (N', 3) of the closed mesh.
+    points, triangles : the closed mesh (the head's own triangles first).
+    own_triangles : how many of ``triangles`` are the head's own (the rest close holes).
+    proximity : exact closest points on the closed mesh.
     """
 
-    def __init__(self, points: np.ndarray, triangles: np.ndarray, *, voxel_size: float = 1.0,
-                 half_width: float = 3.0) -> None:
+    def __init__(self, points: np.ndarray, triangles: np.ndarray, *, region: np.ndarray, params: RepulsionParams,
+                 budget: MemoryBudget, name: str = "the head") -> None:
+        self.own_triangles = len(triangles)
         self.points, self.triangles, self.holes_closed = close_holes(points, triangles)
         if self.holes_closed:
             log.info("note: the head mesh is open; closed %d hole(s) before building its distance field",
                      self.holes_closed)
-        self.voxel_size = float(voxel_size)
-        self.grid = vdb.level_set_from_mesh(self.points, self.triangles, voxel_size=voxel_size,
-                                            half_width=half_width, name="headSdf")
-        self._dense, self._origin = vdb.grid_to_dense(self.grid)
-        self._w2i = np.linalg.inv(vdb.grid_index_to_world(self.grid))
-        self.band = float(half_width * voxel_size)
+        self.voxel_size = float(params.voxel_size)
+        self.band = float(params.half_width * params.voxel_size)
+        tri = self.points[self.triangles]
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+        band_voxels = area / self.voxel_size ** 2 * (2 * params.half_width + 1)
+        budget.check(f"the distance field of {name} ({area / 100.0:.0f} cm² at {self.voxel_size:g} mm)",
+                     band_voxels * VDB_BYTES_PER_VOXEL, "check the head's units and size, or raise repulsion.voxel_size")
+        self.grid = vdb.level_set_from_mesh(self.points, self.triangles, voxel_size=self.voxel_size,
+                                            half_width=params.half_width, name="headSdf")
+        self._crop(np.asarray(region, dtype=np.float64), budget, name)
         self.proximity = MeshProximity(self.points, self.triangles)
         self.vertex_normals = vertex_normals(self.points, self.triangles)
+
+    def _crop(self, region: np.ndarray, budget: MemoryBudget, name: str) -> None:
+        i2w = vdb.grid_index_to_world(self.grid)
+        self._w2i = np.linalg.inv(i2w)
+        lo_g, hi_g = (np.array(v, dtype=np.int64) for v in self.grid.evalActiveVoxelBoundingBox())
+        lo_r = np.floor((region[0] - CROP_MARGIN) / self.voxel_size).astype(np.int64)
+        hi_r = np.ceil((region[1] + CROP_MARGIN) / self.voxel_size).astype(np.int64)
+        lo, hi = np.maximum(lo_g, lo_r), np.minimum(hi_g, hi_r)
+        shape = np.maximum(hi - lo + 1, 1)
+        budget.check(f"the dense copy of {name}'s distance field ({' x '.join(str(int(s)) for s in shape)} voxels)",
+                     float(np.prod(shape)) * 4.0, "check the units of the hair and the head")
+        self._dense = np.full(tuple(int(s) for s in shape), self.band, dtype=np.float32)
+        if np.all(hi >= lo):
+            self.grid.copyToArray(self._dense, ijk=tuple(int(v) for v in lo))
+        self._origin = lo
+
+    def _trilinear(self, p: np.ndarray) -> np.ndarray:
+        return vdb.sample_trilinear(self._dense, self._origin, self._w2i, p, outside=np.nan)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """(P,) signed distance in mm (negative inside)."""
         p = np.atleast_2d(np.asarray(points, dtype=np.float64))
-        f = vdb.sample_trilinear(self._dense, self._origin, self._w2i, p, outside=np.nan)
+        f = self._trilinear(p)
         # Trilinear values are exact inside the band; near its edge they blend with the
-        # clamped background, and beyond it they are the background itself.
+        # clamped background, and beyond it (or outside the crop) the exact distance is used.
         far = ~np.isfinite(f) | (np.abs(f) > self.band - 1.5 * self.voxel_size)
         if far.any():
             _, d, _ = self.proximity.query(p[far])
-            inside = np.isfinite(f[far]) & (f[far] < 0)
+            inside = np.where(np.isfinite(f[far]), f[far] < 0, self.proximity.is_inside(p[far]))
             f = f.copy()
             f[far] = np.where(inside, -d, d)
         return f
 
     def is_inside(self, points: np.ndarray) -> np.ndarray:
         """(P,) bool, cheaply: the sign of the level set (correct deep inside too, where its
-        value is clamped), no exact distances."""
+        value is clamped); outside the crop, the winding number."""
         p = np.atleast_2d(np.asarray(points, dtype=np.float64))
-        f = vdb.sample_trilinear(self._dense, self._origin, self._w2i, p, outside=np.inf)
-        return f < 0
+        f = self._trilinear(p)
+        out = f < 0
+        miss = ~np.isfinite(f)
+        if miss.any():
+            out[miss] = self.proximity.is_inside(p[miss])
+        return out
 
     def gradient(self, points: np.ndarray) -> np.ndarray:
         """(P, 3) unit gradient of the distance (pointing outwards), central differences."""
         p = np.atleast_2d(np.asarray(points, dtype=np.float64))
         h = 0.5 * self.voxel_size
-        g = np.zeros_like(p)
-        for axis in range(3):
-            e = np.zeros(3)
-            e[axis] = h
-            g[:, axis] = (self.distance(p + e) - self.distance(p - e)) / (2 * h)
+        offs = np.concatenate([np.eye(3) * h, -np.eye(3) * h])
+        f = self.distance((p[:, None, :] + offs[None]).reshape(-1, 3)).reshape(len(p), 6)
+        g = (f[:, :3] - f[:, 3:]) / (2 * h)
         n = np.linalg.norm(g, axis=1, keepdims=True)
         # Where the field is flat (a medial point), step away from the closest surface point.
         flat = n[:, 0] < 1e-6
         if flat.any():
-            c, _, tri = self.proximity.query(p[flat])
+            _, _, tri = self.proximity.query(p[flat])
             g[flat] = self.proximity.face_normals[tri]
             n[flat] = 1.0
         return g / n
+
+    def outward(self, points: np.ndarray) -> np.ndarray:
+        """(P, 3) unit directions away from the head: from the closest head point to the
+        point (the gradient of the exact distance), for points anywhere."""
+        p = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        c, d, tri = self.proximity.query(p)
+        v = p - c
+        inside = self.is_inside(p)
+        v[inside] *= -1.0
+        n = np.linalg.norm(v, axis=1, keepdims=True)
+        on = n[:, 0] < 1e-9
+        v[on] = self.proximity.face_normals[tri[on]]
+        n[on] = 1.0
+        return v / n
 
     def surface_normal_near(self, points: np.ndarray) -> np.ndarray:
         """(P, 3) unit normal of the head vertex nearest each point (the paper's push direction)."""

@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..curves import arc_length, length, resample
+from ..guides import Guides
+from ..params import PlausibilityParams
 
 
 def height_extrema(points: np.ndarray, gravity: np.ndarray) -> np.ndarray:
@@ -50,31 +52,29 @@ def split_guide(points: np.ndarray, gravity: np.ndarray, *, min_extrema_distance
     return [np.asarray(points[a:b + 1]).copy() for a, b in zip(bounds[:-1], bounds[1:])]
 
 
-def plausible_guides(polylines: list[np.ndarray], gravity: np.ndarray, *, segment_length: float = 2.0,
-                     min_extrema_distance: float = 10.0, min_guide_length: float = 10.0) -> tuple[list[np.ndarray], list[int], int]:
+def plausible_guides(guides: Guides, gravity: np.ndarray, params: PlausibilityParams) -> tuple[Guides, dict]:
     """Resample, split at extrema, drop short pieces.
 
     Parameters
     ----------
-    polylines : (K_i, 3) mm, any spacing (dense samples of the fitted splines).
+    guides : polylines of any spacing (dense samples of the fitted splines).
     gravity : (3,) unit vector.
-    segment_length : resampling step (mm).
-    min_extrema_distance : see :func:`cut_points` (mm).
-    min_guide_length : pieces shorter than this are dropped (mm).
+    params : ``segment_length`` (resampling step, mm), ``min_extrema_distance`` (see
+        :func:`cut_points`, mm) and ``min_guide_length`` (shorter pieces are dropped, mm).
 
     Returns
     -------
-    pieces : (J_i, 3) polylines with ``segment_length`` steps.
-    source : index into ``polylines`` of each piece.
-    splits : number of cuts made.
+    The pieces (``segment_length`` steps, each keeping its source's kind and attributes) and
+    the stage's counts.
     """
     pieces, source, splits = [], [], 0
-    for i, poly in enumerate(polylines):
-        rs = resample(poly, segment_length)
-        parts = split_guide(rs, gravity, min_extrema_distance=min_extrema_distance)
+    for i, poly in enumerate(guides.curves):
+        rs = resample(poly, params.segment_length)
+        parts = split_guide(rs, gravity, min_extrema_distance=params.min_extrema_distance)
         splits += len(parts) - 1
         for part in parts:
-            if len(part) >= 2 and length(part) >= min_guide_length:
-                pieces.append(resample(part, segment_length))
+            if len(part) >= 2 and length(part) >= params.min_guide_length:
+                pieces.append(resample(part, params.segment_length))
                 source.append(i)
-    return pieces, source, splits
+    out = guides.select(np.array(source, dtype=np.int64)).replace(curves=pieces)
+    return out, {"splits": splits, "pieces": len(pieces)}

@@ -17,16 +17,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..curves import fit_spline, resample
+from ..guides import Guides
+from ..params import RepulsionParams
 from .headsdf import HeadSDF
 
 
 @dataclass(frozen=True, eq=False)
 class Repulsion:
-    """Result of :func:`repulse_guides`.
+    """What :func:`repulse_guides` did.
 
     Attributes
     ----------
-    guides : (K_i, 3) polylines, root first.
     moved : (len(guides),) bool, guides that were changed.
     control_points_moved : control points pushed out, all rounds together.
     points_projected : polyline points projected out one by one at the end.
@@ -35,13 +36,17 @@ class Repulsion:
     truncated : guides cut short before a point that rounds of pushing could not clear.
     """
 
-    guides: list[np.ndarray]
     moved: np.ndarray
     control_points_moved: int
     points_projected: int
     max_penetration_before: float
     inside_after: int
     truncated: int = 0
+
+    def summary(self) -> dict:
+        return {"guides_moved": int(self.moved.sum()), "control_points_moved": self.control_points_moved,
+                "points_projected": self.points_projected, "max_penetration_mm": round(self.max_penetration_before, 4),
+                "points_inside_after": self.inside_after, "guides_truncated": self.truncated}
 
 
 def push_out(points: np.ndarray, sdf: HeadSDF, *, offset: float) -> tuple[np.ndarray, np.ndarray]:
@@ -73,68 +78,92 @@ def push_out(points: np.ndarray, sdf: HeadSDF, *, offset: float) -> tuple[np.nda
     return p, inside
 
 
-def repulse_guides(guides: list[np.ndarray], sdf: HeadSDF, *, push_offset: float = 0.2, segment_length: float = 2.0,
-                   order: int = 6, rounds: int = 3, keep_first: bool = False) -> Repulsion:
+def repulse_guides(guides: Guides, sdf: HeadSDF, params: RepulsionParams, *, segment_length: float, order: int,
+                   keep_first: bool = False, rounds: int = 3) -> tuple[Guides, Repulsion]:
     """Push guides out of the head.
 
     Parameters
     ----------
-    guides : (K_i, 3) polylines in mm, root first.
+    guides : polylines in mm, root first.
     sdf : the head's distance field.
-    push_offset : extra distance along the head normal (mm, paper: 0.2).
+    params : ``push_offset``, the extra distance along the head normal (mm, paper: 0.2).
     segment_length : resampling step (mm).
     order : order of the temporary splines.
-    rounds : spline rounds before points still inside are projected one by one.
     keep_first : leave each guide's first point where it is (a root already on the scalp).
+    rounds : spline rounds before points still inside are projected one by one.
+
+    Returns
+    -------
+    The guides (``repelled`` set on those that moved) and the stage's figures.
     """
-    out = [np.array(g, dtype=np.float64) for g in guides]
+    out = [np.array(g, dtype=np.float64) for g in guides.curves]
     moved = np.zeros(len(out), dtype=bool)
     if not out:
-        return Repulsion(out, moved, 0, 0, 0.0, 0)
-    sizes = [len(g) for g in out]
+        return guides, Repulsion(moved, 0, 0, 0.0, 0)
+    start = 1 if keep_first else 0
     f_all = sdf.distance(np.concatenate(out))
     max_pen = float(max(0.0, -f_all.min()))
+    inside = _inside_per_guide(out, f_all, start)
     cp_moved = 0
-    splits = np.cumsum(sizes)[:-1]
-    inside_per = [np.any(f < 0) for f in np.split(f_all, splits)]
     for _ in range(rounds):
-        todo = [i for i, flag in enumerate(inside_per) if flag]
-        if not todo:
+        todo = np.flatnonzero(inside)
+        if len(todo) == 0:
             break
-        for i in todo:
-            g = out[i]
-            spline = fit_spline(g, order=order, smoothing=0.0)
-            ctrl, hit = push_out(spline.control_points, sdf, offset=push_offset)
-            cp_moved += int(hit.sum())
-            new = spline.with_control_points(ctrl).to_polyline(segment_length)
+        # one spline per guide (scipy fits them one at a time), one push for all their
+        # control points together
+        splines = [fit_spline(out[i], order=order, smoothing=0.0) for i in todo]
+        ctrl = np.concatenate([sp.control_points for sp in splines])
+        pushed, hit = push_out(ctrl, sdf, offset=params.push_offset)
+        cp_moved += int(hit.sum())
+        bounds = np.cumsum([0] + [len(sp.control_points) for sp in splines])
+        for k, i in enumerate(todo):
+            new = splines[k].with_control_points(pushed[bounds[k]:bounds[k + 1]]).to_polyline(segment_length)
             if keep_first:
-                new = np.concatenate([g[:1], new[1:]])
+                new = np.concatenate([out[i][:1], new[1:]])
             out[i] = resample(new, segment_length)
-            moved[i] = True
-        f_all = sdf.distance(np.concatenate(out))
-        sizes = [len(g) for g in out]
-        splits = np.cumsum(sizes)[:-1]
-        inside_per = [np.any(f[1:] < 0) if keep_first else np.any(f < 0) for f in np.split(f_all, splits)]
+        moved[todo] = True
+        inside = _inside_per_guide(out, sdf.distance(np.concatenate(out)), start)
+    projected, truncated = _project_rest(out, inside, sdf, params.push_offset, segment_length, start, moved)
+    f_all = sdf.distance(np.concatenate(out))
+    if keep_first:
+        firsts = np.cumsum([0] + [len(g) for g in out[:-1]])
+        f_all[firsts] = 0.0
+    rep = Repulsion(moved, cp_moved, projected, max_pen, int((f_all < 0).sum()), truncated)
+    return guides.replace(curves=out, repelled=guides.get("repelled") | moved.astype(np.int64)), rep
+
+
+def _inside_per_guide(curves: list[np.ndarray], f_all: np.ndarray, start: int) -> np.ndarray:
+    splits = np.cumsum([len(g) for g in curves])[:-1]
+    return np.array([bool(np.any(f[start:] < 0)) for f in np.split(f_all, splits)])
+
+
+def _project_rest(out: list[np.ndarray], inside: np.ndarray, sdf: HeadSDF, offset: float, segment_length: float,
+                  start: int, moved: np.ndarray) -> tuple[int, int]:
+    """The few points a spline cannot clear: projected out one by one (all guides at once);
+    a guide whose points keep sagging back in over a coarse head's crease ends before them."""
     projected = 0
-    truncated = 0
-    start = 1 if keep_first else 0
     for _ in range(6):
-        todo = [i for i, flag in enumerate(inside_per) if flag]
-        if not todo:
+        todo = np.flatnonzero(inside)
+        if len(todo) == 0:
             break
-        for i in todo:
+        body = np.concatenate([out[i][start:] for i in todo])
+        pushed, hit = push_out(body, sdf, offset=offset)
+        projected += int(hit.sum())
+        bounds = np.cumsum([0] + [len(out[i]) - start for i in todo])
+        for k, i in enumerate(todo):
             g = out[i].copy()
-            g[start:], hit = push_out(g[start:], sdf, offset=push_offset)
+            g[start:] = pushed[bounds[k]:bounds[k + 1]]
             # Points pushed one by one leave uneven steps; resampling restores them, and the
             # chords may sag back in over a coarse head's creases: hence the rounds.
             out[i] = resample(g, segment_length)
-            projected += int(hit.sum())
-            moved[i] = True
-        inside_per = [bool(np.any(sdf.distance(g[start:]) < 0)) if i in todo else False
-                      for i, g in enumerate(out)]
-    for i in [i for i, flag in enumerate(inside_per) if flag]:
-        # the last few (a stretch that crosses a crease of a coarse head again and again):
-        # the guide ends before its first point still inside
+        moved[todo] = True
+        body = np.concatenate([out[i][start:] for i in todo])
+        f = sdf.distance(body)
+        bounds = np.cumsum([0] + [len(out[i]) - start for i in todo])
+        inside = np.zeros(len(out), dtype=bool)
+        inside[todo] = [bool(np.any(f[bounds[k]:bounds[k + 1]] < 0)) for k in range(len(todo))]
+    truncated = 0
+    for i in np.flatnonzero(inside):
         g = out[i]
         first = start + int(np.flatnonzero(sdf.distance(g[start:]) < 0)[0])
         g = g[:max(first, 2)].copy()
@@ -142,8 +171,4 @@ def repulse_guides(guides: list[np.ndarray], sdf: HeadSDF, *, push_offset: float
             g[1] = g[0] + segment_length * sdf.gradient(g[:1])[0]
         out[i] = g
         truncated += 1
-    f_all = sdf.distance(np.concatenate(out))
-    if keep_first:
-        firsts = np.cumsum([0] + [len(g) for g in out[:-1]])
-        f_all[firsts] = 0.0
-    return Repulsion(out, moved, cp_moved, projected, max_pen, int((f_all < 0).sum()), truncated)
+    return projected, truncated

@@ -9,13 +9,14 @@ growing direction there:
     d_{i+1} = t [S(p_i) − ½ H(p_i)] + (1 − t) d_i,   p_{i+1} = p_i + δ d_{i+1} / ‖d_{i+1}‖
 
 (the direction is normalised so every step is δ long). Growth stops when a point enters the
-head (SDF < 0); the crossing is found by bisection and the root placed exactly on the head
-surface. Beyond the paper (whose long-hair roots land on cheeks and ears), a root must land
-**on the scalp**: a guide whose growth enters the head off the scalp, or does not reach it
-within ``max_growth`` mm, is grown again following S alone (t = 1), sliding over the head
-wherever a step would enter it off the scalp; if that still misses, its root is the centre of
-the nearest scalp triangle, reached by a straight segment pushed out of the head. Such guides
-are flagged ``steered``.
+head; the crossing is found by bisection and the root placed exactly on the head surface.
+Beyond the paper (whose long-hair roots land on cheeks and ears), a root must land **on the
+scalp** (within ``attach_distance`` of a scalp triangle): a guide whose growth enters the head
+off the scalp, or does not reach it within ``max_growth`` mm, is grown again following S alone
+(t = 1), sliding over the head wherever a step would enter it off the scalp; if that still
+misses, its root is the centre of the nearest scalp triangle, reached by a straight segment
+pushed out of the head. Such guides are flagged ``steered``. Every guide of a step is handled
+at once (NumPy over the active guides, bisections included).
 """
 
 from __future__ import annotations
@@ -27,58 +28,73 @@ from scipy.spatial import cKDTree
 
 from ..curves import resample
 from ..geometry import MeshProximity, sample_triangles
+from ..guides import Guides
+from ..params import ScalpParams
 from .flowfield import FlowField
 from .headsdf import HeadSDF
 from .repulsion import push_out
 
 
-@dataclass(frozen=True, eq=False)
-class ScalpConnection:
-    """Result of :func:`connect_to_scalp`.
+@dataclass(eq=False)
+class Scalp:
+    """The scalp: its triangles on the closed head, the subdivided point cloud, exact queries.
 
     Attributes
     ----------
-    guides : (K_i, 3) polylines, the root on the head surface first.
-    on_scalp : (n,) bool, roots on a scalp triangle.
-    steered : (n,) bool, guides that needed the steering beyond the paper.
-    grown_length : (n,) mm added at the root end.
-    root_distance : (n,) mm from each root to the scalp surface.
-    scalp_points : number of points of the subdivided scalp.
+    triangle : (M',) bool over ``sdf.triangles``; points : (Q, 3) subdivided vertices;
+    proximity : exact closest points on the scalp triangles.
     """
 
-    guides: list[np.ndarray]
-    on_scalp: np.ndarray
-    steered: np.ndarray
-    grown_length: np.ndarray
-    root_distance: np.ndarray
-    scalp_points: int
+    triangle: np.ndarray
+    points: np.ndarray
+    proximity: MeshProximity
+    tree: cKDTree
+
+    @classmethod
+    def build(cls, sdf: HeadSDF, scalp_triangles: np.ndarray, max_triangle_area: float) -> "Scalp":
+        """``scalp_triangles`` (M,) bool over the head's own triangles; hole patches are never scalp."""
+        mask = np.concatenate([np.asarray(scalp_triangles, dtype=bool),
+                               np.zeros(len(sdf.triangles) - len(scalp_triangles), dtype=bool)])
+        pts = sample_triangles(sdf.points, sdf.triangles[mask], max_area=max_triangle_area)
+        return cls(mask, pts, MeshProximity(sdf.points, sdf.triangles[mask]), cKDTree(pts))
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """(P,) exact distance (mm) to the scalp surface."""
+        return self.proximity.query(points)[1]
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
-def _grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | None, scalp_tree: cKDTree,
-          scalp_pts: np.ndarray, rate: float, step: float, max_steps: int, scalp_triangle: np.ndarray | None = None,
-          offset: float = 0.2, barrier: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-          ) -> tuple[list[list[np.ndarray]], np.ndarray]:
-    """Grow all guides at once; returns each path (outside points) and the entry index flags.
+@dataclass(frozen=True, eq=False)
+class Growth:
+    """Paths grown by :func:`grow`: (n, steps, 3) points after each root, how many each has,
+    and whether each entered the head (the last point then being the crossing)."""
 
-    With ``scalp_triangle`` (steering), a step that enters the head off the scalp is pushed
-    back onto the surface and growth goes on, so the guide slides over the head to the scalp.
-    With ``barrier`` = (point, unit normal, (n,) side ±1) a guide may not cross that plane (the
+    track: np.ndarray
+    used: np.ndarray
+    entered: np.ndarray
+
+    def path(self, i: int) -> np.ndarray:
+        return self.track[i, :self.used[i]]
+
+
+def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | None, scalp: Scalp, rate: float,
+         step: float, max_steps: int, slide: bool = False, offset: float = 0.2,
+         barrier: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> Growth:
+    """Grow all guides at once (Eq. 6–7).
+
+    With ``slide`` (steering), a step that enters the head off the scalp is pushed back onto
+    the surface and growth goes on, so the guide slides over the head to the scalp. With
+    ``barrier`` = (point, unit normal, (n,) side ±1) a guide may not cross that plane (the
     parting): a step that would is put back 0.5 mm on its side and loses its crossing component.
-
-    Returns
-    -------
-    paths : per guide, the points added (first = the old root's successor), the last one the
-        surface crossing when the growth entered the head.
-    entered : (n,) bool.
     """
     n = len(starts)
     p = starts.copy()
     d = _unit(d0)
-    paths: list[list[np.ndarray]] = [[] for _ in range(n)]
+    track = np.zeros((n, max_steps, 3))
+    used = np.zeros(n, dtype=np.int64)
     active = np.ones(n, dtype=bool)
     entered = np.zeros(n, dtype=bool)
     for _ in range(max_steps):
@@ -86,119 +102,130 @@ def _grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField |
         if len(idx) == 0:
             break
         pa = p[idx]
-        _, near = scalp_tree.query(pa)
-        S = _unit(scalp_pts[near] - pa)
+        _, near = scalp.tree.query(pa)
+        S = _unit(scalp.points[near] - pa)
         target = S - 0.5 * flow.sample(pa) if (flow is not None and rate < 1.0) else S
         d[idx] = _unit(rate * target + (1.0 - rate) * d[idx])
         q = pa + step * d[idx]
         if barrier is not None:
-            c0, nrm, side = barrier
-            h = (q - c0) @ nrm
-            cross = np.sign(h) != side[idx]
-            if cross.any():
-                q[cross] -= (h[cross] - 0.5 * side[idx][cross])[:, None] * nrm
-                dd = d[idx][cross]
-                d[idx[cross]] = _unit(dd - np.outer(dd @ nrm, nrm))
-        f = sdf.distance(q)
-        hit = f < 0
-        for j, i in enumerate(idx):
-            if hit[j]:
-                x = _crossing(sdf, pa[j], q[j])
-                if scalp_triangle is not None and not _on_scalp(sdf, x, scalp_triangle):
-                    q[j], _ = push_out(q[j][None], sdf, offset=offset)
-                    q[j] = q[j]
-                    paths[i].append(q[j].copy())
-                    continue
-                paths[i].append(x)
-                entered[i] = True
-                active[i] = False
+            q = _keep_side(q, idx, d, barrier)
+        hit = sdf.distance(q) < 0
+        if hit.any():
+            h = np.flatnonzero(hit)
+            x = crossings(sdf, pa[h], q[h])
+            if slide:
+                off = ~on_scalp(sdf, scalp, x)
+                q[h[off]], _ = push_out(q[h[off]], sdf, offset=offset)
+                landed = h[~off]
             else:
-                paths[i].append(q[j])
+                landed = h
+            q[landed] = x[np.isin(h, landed)]
+            entered[idx[landed]] = True
+            active[idx[landed]] = False
+        track[idx, used[idx]] = q
+        used[idx] += 1
         p[idx] = q
-    return paths, entered
+    return Growth(track, used, entered)
 
 
-def _crossing(sdf: HeadSDF, outside: np.ndarray, inside: np.ndarray, iters: int = 20) -> np.ndarray:
-    """Point on the segment where the distance changes sign, by bisection, snapped to the mesh."""
+def _keep_side(q: np.ndarray, idx: np.ndarray, d: np.ndarray, barrier) -> np.ndarray:
+    c0, nrm, side = barrier
+    h = (q - c0) @ nrm
+    cross = np.sign(h) != side[idx]
+    if cross.any():
+        q[cross] -= (h[cross] - 0.5 * side[idx][cross])[:, None] * nrm
+        dd = d[idx][cross]
+        d[idx[cross]] = _unit(dd - np.outer(dd @ nrm, nrm))
+    return q
+
+
+def crossings(sdf: HeadSDF, outside: np.ndarray, inside: np.ndarray, iters: int = 20) -> np.ndarray:
+    """(P, 3) points where each segment enters the head, by bisection (all segments at once),
+    snapped to the closed mesh."""
     a, b = outside.copy(), inside.copy()
     for _ in range(iters):
         m = 0.5 * (a + b)
-        if sdf.distance(m[None])[0] < 0:
-            b = m
-        else:
-            a = m
+        ins = sdf.distance(m) < 0
+        b[ins] = m[ins]
+        a[~ins] = m[~ins]
     c, _, _ = sdf.proximity.query(0.5 * (a + b))
-    return c[0]
+    return c
 
 
-def connect_to_scalp(guides: list[np.ndarray], *, sdf: HeadSDF, flow: FlowField | None,
-                     scalp_points: np.ndarray, scalp_triangle: np.ndarray, rate: float = 0.15, step: float = 2.0,
-                     max_growth: float = 200.0, segment_length: float = 2.0, push_offset: float = 0.2,
-                     attach_distance: float = 1.0,
-                     parting_plane: tuple[np.ndarray, np.ndarray] | None = None) -> ScalpConnection:
-    """Grow guides backwards to the scalp.
+def on_scalp(sdf: HeadSDF, scalp: Scalp, points: np.ndarray) -> np.ndarray:
+    """(P,) bool: the closed-head triangle nearest each point is a scalp triangle."""
+    _, _, tri = sdf.proximity.query(points)
+    return scalp.triangle[tri]
+
+
+@dataclass(frozen=True, eq=False)
+class ScalpConnection:
+    """What :func:`connect_to_scalp` did: per guide, whether its root is on the scalp, whether
+    it was steered, the length grown and the root's distance to the scalp."""
+
+    on_scalp: np.ndarray
+    steered: np.ndarray
+    grown_length: np.ndarray
+    root_distance: np.ndarray
+    scalp_points: int
+
+    def summary(self) -> dict:
+        n = len(self.on_scalp)
+        return {"scalp_points": self.scalp_points, "roots_on_scalp": int(self.on_scalp.sum()),
+                "roots_on_scalp_share": round(float(self.on_scalp.mean()) if n else 0.0, 6),
+                "steered": int(self.steered.sum()),
+                "growth_p50_mm": round(float(np.median(self.grown_length)) if n else 0.0, 3)}
+
+
+def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, scalp: Scalp, params: ScalpParams,
+                     segment_length: float, push_offset: float,
+                     parting_plane: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Guides, ScalpConnection]:
+    """Grow guides backwards to the scalp (see the module docstring).
 
     Parameters
     ----------
-    guides : (K_i, 3) polylines in mm, root first.
+    guides : polylines in mm, root first.
     sdf : head distance field (its closed mesh decides which triangle a root lies on).
     flow : hair-flow field H, or None to follow S alone.
-    scalp_points : (Q, 3) vertices of the subdivided scalp (:func:`scalp_point_cloud`).
-    scalp_triangle : (M',) bool over ``sdf.triangles``, the scalp triangles.
-    rate, step : t and δ of Eq. 6–7.
-    max_growth : longest growth before steering (mm).
-    attach_distance : a root already this close to the scalp is attached where it is (mm).
+    scalp : the scalp (:meth:`Scalp.build`).
+    params : t (``rate``) and δ (``step``) of Eq. 6–7, ``max_growth`` before steering (mm) and
+        ``attach_distance``: a root already this close to the scalp is attached where it is.
     parting_plane : (point, unit normal) of the part; beyond the paper, growth keeps each guide
         on the side of it where the guide lies (the paper's growth carries roots across it).
     """
     n = len(guides)
-    tree = cKDTree(scalp_points)
-    roots = np.array([g[0] for g in guides]) if n else np.zeros((0, 3))
-    d0 = np.array([g[0] - g[min(2, len(g) - 1)] for g in guides]) if n else np.zeros((0, 3))
-    max_steps = int(np.ceil(max_growth / step))
+    curves = guides.curves
+    roots = guides.roots
+    d0 = np.array([g[0] - g[min(2, len(g) - 1)] for g in curves]).reshape(-1, 3)
+    max_steps = int(np.ceil(params.max_growth / params.step))
     grown: list[np.ndarray] = [np.zeros((0, 3))] * n
-    on_scalp = np.zeros(n, dtype=bool)
     steered = np.zeros(n, dtype=bool)
-    # Roots already on the scalp (a sculpt that touches it) stay.
-    # "On the scalp" means within attach_distance of a scalp triangle (a root on the scalp's
-    # border may lie nearer the triangle beside it).
-    scalp_prox = MeshProximity(sdf.points, sdf.triangles[scalp_triangle])
-    _, dist, _ = scalp_prox.query(roots)
-    attached = dist <= attach_distance
-    on_scalp[attached] = True
-    todo = np.flatnonzero(~attached)
+    attached = scalp.distance(roots) <= params.attach_distance
     sides = None
     if parting_plane is not None and n:
-        c0, nrm = parting_plane
-        centroids = np.array([np.asarray(g).mean(axis=0) for g in guides])
-        sides = np.where((centroids - c0) @ nrm >= 0, 1.0, -1.0)
+        centroids = np.array([g.mean(axis=0) for g in curves])
+        sides = np.where((centroids - parting_plane[0]) @ parting_plane[1] >= 0, 1.0, -1.0)
 
     def barrier(sel: np.ndarray):
         return None if sides is None else (parting_plane[0], parting_plane[1], sides[sel])
+    todo = np.flatnonzero(~attached)
     if len(todo):
-        paths, entered = _grow(roots[todo], d0[todo], sdf=sdf, flow=flow, scalp_tree=tree, scalp_pts=scalp_points,
-                               rate=rate, step=step, max_steps=max_steps, barrier=barrier(todo))
-        retry = []
-        for k, i in enumerate(todo):
-            if entered[k] and _on_scalp(sdf, paths[k][-1], scalp_triangle):
-                grown[i] = np.array(paths[k])
-                on_scalp[i] = True
-            else:
-                retry.append(i)
-        if retry:
-            retry = np.array(retry)
+        g1 = grow(roots[todo], d0[todo], sdf=sdf, flow=flow, scalp=scalp, rate=params.rate, step=params.step,
+                  max_steps=max_steps, barrier=barrier(todo))
+        ok = g1.entered & on_scalp(sdf, scalp, g1.track[np.arange(len(todo)), np.maximum(g1.used - 1, 0)])
+        for k in np.flatnonzero(ok):
+            grown[todo[k]] = g1.path(k)
+        retry = todo[~ok]
+        if len(retry):
             steered[retry] = True
-            paths, entered = _grow(roots[retry], d0[retry], sdf=sdf, flow=None, scalp_tree=tree,
-                                   scalp_pts=scalp_points, rate=1.0, step=step, max_steps=2 * max_steps,
-                                   scalp_triangle=scalp_triangle, offset=push_offset, barrier=barrier(retry))
+            g2 = grow(roots[retry], d0[retry], sdf=sdf, flow=None, scalp=scalp, rate=1.0, step=params.step,
+                      max_steps=2 * max_steps, slide=True, offset=push_offset, barrier=barrier(retry))
+            last = g2.track[np.arange(len(retry)), np.maximum(g2.used - 1, 0)]
+            ok2 = g2.entered & on_scalp(sdf, scalp, last)
             for k, i in enumerate(retry):
-                if entered[k] and _on_scalp(sdf, paths[k][-1], scalp_triangle):
-                    grown[i] = np.array(paths[k])
-                    on_scalp[i] = True
-                else:
-                    grown[i] = _straight_to_scalp(roots[i], sdf, scalp_triangle, step, push_offset)
+                grown[i] = g2.path(k) if ok2[k] else _straight_to_scalp(roots[i], sdf, scalp, params.step, push_offset)
     out, lengths = [], np.zeros(n)
-    for i, g in enumerate(guides):
+    for i, g in enumerate(curves):
         extra = grown[i]
         if len(extra):
             full = np.concatenate([extra[::-1], g])
@@ -209,22 +236,18 @@ def connect_to_scalp(guides: list[np.ndarray], *, sdf: HeadSDF, flow: FlowField 
         full = resample(full, segment_length)
         full[0] = root  # resampling keeps the ends, but be exact about the root
         out.append(full)
-    final_roots = np.array([g[0] for g in out]) if n else np.zeros((0, 3))
-    _, rdist, _ = scalp_prox.query(final_roots)
-    root_on = rdist <= attach_distance
-    return ScalpConnection(out, root_on, steered, lengths, rdist, len(scalp_points))
+    final_roots = np.array([g[0] for g in out]).reshape(-1, 3)
+    rdist = scalp.distance(final_roots)
+    conn = ScalpConnection(rdist <= params.attach_distance, steered, lengths, rdist, len(scalp.points))
+    new = guides.replace(curves=out, rootOnScalp=conn.on_scalp.astype(np.int64),
+                         steered=guides.get("steered") | steered.astype(np.int64), rootDistance=rdist)
+    return new, conn
 
 
-def _on_scalp(sdf: HeadSDF, point: np.ndarray, scalp_triangle: np.ndarray) -> bool:
-    _, _, tri = sdf.proximity.query(point[None])
-    return bool(scalp_triangle[tri[0]])
-
-
-def _straight_to_scalp(root: np.ndarray, sdf: HeadSDF, scalp_triangle: np.ndarray, step: float,
-                       offset: float) -> np.ndarray:
+def _straight_to_scalp(root: np.ndarray, sdf: HeadSDF, scalp: Scalp, step: float, offset: float) -> np.ndarray:
     """Points from just after ``root`` to the centre of the nearest scalp triangle, pushed out
     of the head (the last resort; the centre, not a vertex, so the root is on that triangle)."""
-    centres = sdf.points[sdf.triangles[scalp_triangle]].mean(axis=1)
+    centres = sdf.points[sdf.triangles[scalp.triangle]].mean(axis=1)
     _, j = cKDTree(centres).query(root)
     target = centres[j]
     length = float(np.linalg.norm(target - root))
@@ -232,9 +255,3 @@ def _straight_to_scalp(root: np.ndarray, sdf: HeadSDF, scalp_triangle: np.ndarra
     seg = root + np.linspace(0, 1, n + 1)[1:, None] * (target - root)
     body, _ = push_out(seg[:-1], sdf, offset=offset)
     return np.concatenate([body, target[None]])
-
-
-def scalp_point_cloud(points: np.ndarray, triangles: np.ndarray, scalp_triangle: np.ndarray, *,
-                      max_triangle_area: float = 8.0) -> np.ndarray:
-    """Vertices of the scalp triangles subdivided below ``max_triangle_area`` mm²."""
-    return sample_triangles(points, np.asarray(triangles)[scalp_triangle], max_area=max_triangle_area)

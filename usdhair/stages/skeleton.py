@@ -28,11 +28,11 @@ from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
 from ..curves import length
-from ..geometry import boundary_loops
+from ..geometry import blue_noise, boundary_loops
 from ..mesh import vertex_normals
+from ..params import GuidesParams
 from .groups import Groups
 from .guides import GuideCurve, fitted_guide
-from .tracing import blue_noise
 
 
 def cotangent_laplacian(points: np.ndarray, triangles: np.ndarray) -> sparse.csr_matrix:
@@ -161,11 +161,18 @@ def skeleton_bones(contracted: np.ndarray, *, cluster_size: float = 2.0) -> list
     return bones
 
 
-def skeleton_guides(points: np.ndarray, triangles: np.ndarray, groups: Groups, *, order: int = 6,
-                    smoothing: float = 0.5, centring: float = 1.0, cluster_size: float = 2.0,
-                    half_thickness: float = 1.0, min_bone_length: float = 15.0) -> list[GuideCurve]:
+#: skeleton nodes are clustered this far apart (mm); groups are thickened by this half-shell
+CLUSTER_SIZE = 2.0
+HALF_THICKNESS = 1.0
+MIN_BONE_LENGTH = 15.0
+
+
+def skeleton_guides(points: np.ndarray, triangles: np.ndarray, groups: Groups, params: GuidesParams,
+                    ) -> list[GuideCurve]:
     """Guides along the bones of each group's skeleton (the signature every strategy shares;
-    ``centring`` does not apply here)."""
+    ``centring`` and ``branches`` do not apply: bones are branches already)."""
+    order, smoothing = params.spline_order, params.smoothing
+    cluster_size, half_thickness, min_bone_length = CLUSTER_SIZE, HALF_THICKNESS, MIN_BONE_LENGTH
     pts = np.asarray(points, dtype=np.float64)
     out: list[GuideCurve] = []
     for g, verts, local in groups.submeshes(triangles):

@@ -30,6 +30,10 @@ from .schemas import HAIR_SCULPT_API
 
 log = logging.getLogger(__name__)
 
+#: no coordinate may lie farther than this from the origin (mm): a kilometre
+MAX_COORDINATE_MM = 1e6
+#: the head's bounding box may be at most this many times the hair's (diagonals)
+MAX_HEAD_TO_HAIR = 5.0
 #: USD's fallback when a stage authors no metersPerUnit (centimetres).
 FALLBACK_METERS_PER_UNIT = 0.01
 #: Plausible width of a hair sculpt's bounding box, mm; outside it the units are suspect.
@@ -170,17 +174,7 @@ def read_shot(path: str | Path, *, hair: str | None = None, head: str | None = N
     scalp, scalp_source = _read_scalp(head_prim, head_mesh, tc)
     parting, parting_source = _read_parting(hair_prim, hair_mesh, hair_counts, tc)
 
-    size = float(np.linalg.norm(np.ptp(hair_mesh.points, axis=0)))
-    lo, hi = PLAUSIBLE_SIZE_MM
-    if not lo <= size <= hi:
-        raise StageError(
-            f"{path}: the hair {hair_prim.GetPath()} is {size:.4g} mm across with metersPerUnit = {mpu:g}; "
-            f"a hairstyle is 100 to 1000 mm. Are the units right? {_suggest_units(size / mm)}")
-    h_lo, h_hi = hair_mesh.bounds()
-    d_lo, d_hi = head_mesh.bounds()
-    if np.any(h_hi < d_lo) or np.any(d_hi < h_lo):
-        raise StageError(f"{path}: the hair {hair_prim.GetPath()} and the head {head_prim.GetPath()} do not "
-                         f"overlap (bounding boxes apart); are they in the same frame and units?")
+    _check_sizes(path, hair_prim, head_prim, hair_mesh, head_mesh, mpu, mm)
 
     flow, influence = _read_sculpt_settings(hair_prim)
     head_st = _read_st(head_prim, head_mesh, tc)
@@ -215,6 +209,51 @@ def _suggest_units(size_in_units: float) -> str:
     best = min(COMMON_UNITS, key=lambda u: abs(math.log(size_in_units * u[0] * 1000.0 / 300.0)))
     return (f"metersPerUnit = {best[0]:g} ({best[1]}) would make it {size_in_units * best[0] * 1000:.0f} mm; "
             f"set it in the stage's metadata")
+
+
+def _check_sizes(path: Path, hair_prim: Usd.Prim, head_prim: Usd.Prim, hair: TriangleMesh, head: TriangleMesh,
+                 mpu: float, mm: float) -> None:
+    """Sizes that say the units are wrong or a vertex is damaged; every grid is sized from
+    these meshes, so a stray vertex must stop the run here, not allocate memory."""
+    size = float(np.linalg.norm(np.ptp(hair.points, axis=0)))
+    lo, hi = PLAUSIBLE_SIZE_MM
+    if not lo <= size <= hi:
+        raise StageError(
+            f"{path}: the hair {hair_prim.GetPath()} is {size:.4g} mm across with metersPerUnit = {mpu:g}; "
+            f"a hairstyle is 100 to 1000 mm. Are the units right? {_suggest_units(size / mm)}")
+    h_lo, h_hi = hair.bounds()
+    head_size = float(np.linalg.norm(np.ptp(head.points, axis=0)))
+    if head_size > MAX_HEAD_TO_HAIR * size:
+        centre = 0.5 * (h_lo + h_hi)
+        far = int(np.argmax(np.linalg.norm(head.points - centre, axis=1)))
+        raise StageError(
+            f"{path}: the head {head_prim.GetPath()} is {head_size / 1000:.3g} m across, more than "
+            f"{MAX_HEAD_TO_HAIR:g} times the hair ({size / 1000:.3g} m); its vertex {far} lies "
+            f"{np.linalg.norm(head.points[far] - centre) / 1000:.3g} m from the hair. Is that vertex damaged, or is "
+            f"the head not the mesh the hair sits on? Fix the vertex or pass --head")
+    d_lo, d_hi = head.bounds()
+    if np.any(h_hi < d_lo) or np.any(d_hi < h_lo):
+        raise StageError(f"{path}: the hair {hair_prim.GetPath()} and the head {head_prim.GetPath()} do not "
+                         f"overlap (bounding boxes apart); are they in the same frame and units?")
+
+
+def _check_transform(name: str, xf: np.ndarray) -> None:
+    if not np.all(np.isfinite(xf)):
+        raise MeshError(f"{name}: its transform (or an ancestor's) holds NaN or infinite values; fix the xformOps")
+    lin = xf[:3, :3]
+    scale = max(float(np.abs(lin).max()), 1e-300)
+    if abs(np.linalg.det(lin)) <= 1e-9 * scale ** 3:
+        raise MeshError(f"{name}: its transform (or an ancestor's) is singular (a zero scale flattens the mesh); "
+                        f"fix the xformOps")
+
+
+def _check_coordinates(name: str, world_mm: np.ndarray, file_pts: np.ndarray) -> None:
+    far = np.abs(world_mm).max(axis=1)
+    if far.max() > MAX_COORDINATE_MM:
+        i = int(np.argmax(far))
+        raise MeshError(f"{name}: vertex {i} at {tuple(float(v) for v in file_pts[i])} lies "
+                        f"{far[i] / 1e6:.3g} km from the origin (the limit is 1 km); is that vertex damaged, or are "
+                        f"the units or the transforms wrong?")
 
 
 # ---------------------------------------------------------------------------- discovery
@@ -362,13 +401,21 @@ def _read_mesh(prim: Usd.Prim, tc: Usd.TimeCode, mm_per_unit: float) -> tuple[Tr
     left = mesh.GetOrientationAttr().Get(tc) == UsdGeom.Tokens.leftHanded
     xf = np.asarray(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(tc), dtype=np.float64)
     # A mirroring transform flips the winding just as leftHanded does.
-    flip = left != (np.linalg.det(xf[:3, :3]) < 0)
+    with np.errstate(invalid="ignore", over="ignore"):
+        flip = left != (np.linalg.det(xf[:3, :3]) < 0) if np.all(np.isfinite(xf)) else False
     if not np.all(np.isfinite(pts)):
         bad = int(np.count_nonzero(~np.isfinite(pts).all(axis=1)))
         raise MeshError(f"{name}: {bad} point(s) are NaN or infinite; fix the points attribute")
+    _check_transform(name, xf)
     tris, tri_face = triangulate(counts, np.asarray(indices), len(pts), left_handed=flip, name=name)
-    world = pts @ xf[:3, :3] + xf[3, :3]
-    mesh = TriangleMesh(world * mm_per_unit, tris, tri_face, len(counts), name, counts, indices)
+    with np.errstate(over="ignore", invalid="ignore"):
+        world = (pts @ xf[:3, :3] + xf[3, :3]) * mm_per_unit
+    if not np.all(np.isfinite(world)):
+        bad = int(np.argmax(~np.isfinite(world).all(axis=1)))
+        raise MeshError(f"{name}: vertex {bad} becomes infinite in world space (a huge coordinate, scale or "
+                        f"metersPerUnit); fix it")
+    _check_coordinates(name, world, pts)
+    mesh = TriangleMesh(world, tris, tri_face, len(counts), name, counts, indices)
     degenerate = mesh.triangle_areas() <= 1e-12
     if degenerate.all():
         raise MeshError(f"{name}: every face has zero area; the mesh is flat or collapsed")

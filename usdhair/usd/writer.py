@@ -18,7 +18,7 @@ from __future__ import annotations
 import logging
 import os
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -27,30 +27,14 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdVol, Vt
 
 from .. import __version__
 from ..errors import OutputError
+from ..guides import Guides
+from ..params import OutputParams, PipelineParams
 from .reader import Shot
 from .schemas import HAIR_GUIDES_API
 
 log = logging.getLogger(__name__)
 
 USD_SUFFIXES = (".usda", ".usdc", ".usd")
-
-
-@dataclass(frozen=True, eq=False)
-class Guides:
-    """Guide curves in mm, world space.
-
-    Attributes
-    ----------
-    curves : list of (K_i, 3) float arrays, K_i >= 2, root first.
-    primvars : per-curve (uniform) values, name -> (len(curves),) array of int, float or str.
-        Names are authored as ``primvars:usdhair:<name>``.
-    dcc_primvars : per-curve values under the names groom tools look for, authored as given
-        (``skinprim``, ``skinprimuv``, ``surface_uv_coordinate``); (n, 2) arrays become float2.
-    """
-
-    curves: list[np.ndarray]
-    primvars: dict[str, np.ndarray] = field(default_factory=dict)
-    dcc_primvars: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -128,7 +112,7 @@ def mm_world_to_local(shot: Shot, parent_to_world: np.ndarray) -> np.ndarray:
 
 
 def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None,
-                 grids: Mapping[str, Any] | None = None, params: Mapping[str, Any] | None = None,
+                 grids: Mapping[str, Any] | None = None, params: PipelineParams | None = None,
                  guides_path: str | None = None, overlay_only: bool = False,
                  summary: Mapping[str, Any] | None = None, provenance: Mapping[str, Any] | None = None) -> OutputPaths:
     """Write the guides layer and, with ``grids``, the VDB file beside it.
@@ -136,16 +120,18 @@ def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None
     Parameters
     ----------
     shot : what :func:`usdhair.usd.reader.read_shot` returned.
-    guides : curves in mm, world space.
+    guides : the guides (mm, world space) and their per-guide values.
     output : layer path; default ``<shot>.hair.usda`` beside the input.
     grids : ``{"flow": Vec3SGrid, "headSdf": FloatGrid}`` in mm world space (either optional).
-    params : ``{stage: {key: value}}`` recorded in customLayerData.
+    params : the run's parameters: how curves are written (``params.output``), and recorded
+        in customLayerData.
     overlay_only : do not sublayer the input; write only the new opinions.
     summary : small deterministic facts (counts) recorded in customLayerData.
     provenance : more keys for customLayerData['usdhair'] (e.g. hashes of the input and the request).
     """
+    p = params or PipelineParams()
     out = check_output_path(output or default_output(shot.path), shot.path)
-    if not guides.curves:
+    if not len(guides):
         raise OutputError("no guide curves to write")
     gpath = guides_prim_path(shot, guides_path)
     vpath = gpath.GetParentPath().AppendChild("HairFlow") if grids else None
@@ -163,28 +149,11 @@ def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None
             layer.defaultPrim = shot.default_prim
         parent_xf = _parent_to_world(shot, gpath)
         to_local = mm_world_to_local(shot, parent_xf)
-        _author_curves(stage, gpath, shot, guides, to_local, params)
+        _author_curves(stage, gpath, shot, guides, to_local, p.output)
         if grids:
-            from .. import vdb as vdbmod
             _author_volume(stage, vpath, vdb_out, grids, to_local)
-            scale = 1.0 / (shot.mm_per_unit * abs(np.linalg.det(parent_xf[:3, :3])) ** (1.0 / 3.0))
-            lin = np.linalg.inv(parent_xf)[:3, :3]
-            vdbmod.write_grids(tmp_vdb, list(grids.values()), world_to_file=to_local,
-                               value_scale={"headSdf": scale}, vector_linear={"flow": lin},
-                               metadata={"usdhair_version": __version__,
-                                         "meters_per_unit": float(shot.meters_per_unit),
-                                         "units": "stage units of the Volume prim's local space"})
-        data = {"version": __version__,
-                "input": os.path.relpath(shot.path.resolve(), out.resolve().parent),
-                "hair": shot.hair_path, "head": shot.head_path,
-                "time": "default" if shot.time is None else float(shot.time)}
-        if params is not None:
-            data["params"] = _plain(params)
-        if summary is not None:
-            data["summary"] = _plain(summary)
-        for key, value in (provenance or {}).items():
-            data[key] = _plain(value)
-        layer.customLayerData = {"usdhair": data}
+            _write_vdb(tmp_vdb, grids, shot, parent_xf, to_local)
+        layer.customLayerData = {"usdhair": _custom_data(shot, out, p, summary, provenance)}
         if not overlay_only:
             layer.subLayerPaths.append(_relative_asset(shot.path, out))
         if not layer.Save():
@@ -203,8 +172,32 @@ def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None
     cached = Sdf.Layer.Find(str(out.resolve()))
     if cached is not None:
         cached.Reload(force=True)
-    log.info("wrote %s (%d guides)%s", out, len(guides.curves), f" and {vdb_out}" if vdb_out else "")
+    log.info("wrote %s (%d guides)%s", out, len(guides), f" and {vdb_out}" if vdb_out else "")
     return OutputPaths(out, vdb_out, str(gpath), str(vpath) if vpath else None)
+
+
+def _write_vdb(path: Path, grids: Mapping[str, Any], shot: Shot, parent_xf: np.ndarray, to_local: np.ndarray) -> None:
+    """The grids in the Volume's local space, stage units (distances and directions re-expressed)."""
+    from .. import vdb as vdbmod
+
+    scale = 1.0 / (shot.mm_per_unit * abs(np.linalg.det(parent_xf[:3, :3])) ** (1.0 / 3.0))
+    lin = np.linalg.inv(parent_xf)[:3, :3]
+    vdbmod.write_grids(path, list(grids.values()), world_to_file=to_local, value_scale={"headSdf": scale},
+                       vector_linear={"flow": lin},
+                       metadata={"usdhair_version": __version__, "meters_per_unit": float(shot.meters_per_unit),
+                                 "units": "stage units of the Volume prim's local space"})
+
+
+def _custom_data(shot: Shot, out: Path, params: PipelineParams, summary: Mapping[str, Any] | None,
+                 provenance: Mapping[str, Any] | None) -> dict:
+    data = {"version": __version__, "input": os.path.relpath(shot.path.resolve(), out.resolve().parent),
+            "hair": shot.hair_path, "head": shot.head_path,
+            "time": "default" if shot.time is None else float(shot.time), "params": _plain(params.to_dict())}
+    if summary is not None:
+        data["summary"] = _plain(summary)
+    for key, value in (provenance or {}).items():
+        data[key] = _plain(value)
+    return data
 
 
 def _temp_name(final: Path) -> Path:
@@ -234,67 +227,65 @@ def _plain(value: Any) -> Any:
     return str(value)
 
 
-def _author_curves(stage: Usd.Stage, path: Sdf.Path, shot: Shot, guides: Guides,
-                   to_local: np.ndarray, params: Mapping[str, Any] | None) -> None:
-    from ..interop import nurbs_form, tapered_widths, with_point_count
+def _author_curves(stage: Usd.Stage, path: Sdf.Path, shot: Shot, guides: Guides, to_local: np.ndarray,
+                   out: OutputParams) -> None:
+    from ..interop import tapered_widths, with_point_count
 
-    out = dict((params or {}).get("output", {}))
-    curve_type = out.get("curve_type", "linear")
-    width_mm = float(out.get("width", 0.5))
-    tip = float(out.get("tip_width", 1.0))
-    count = int(out.get("point_count", 0))
     polylines = [np.asarray(c, dtype=np.float64) for c in guides.curves]
     if min(len(c) for c in polylines) < 2:
         raise OutputError("every guide needs at least 2 points")
-    if count:
-        polylines = with_point_count(polylines, count)
+    if out.point_count:
+        polylines = with_point_count(polylines, out.point_count)
     to_units = 1.0 / shot.mm_per_unit
-    if curve_type == "nurbs":
-        form = nurbs_form(polylines, order=6)
-        cvs = form.points
-        _define(stage, path, "NurbsCurves")
-        curves = UsdGeom.NurbsCurves(stage.GetPrimAtPath(path))
-        curves.CreateOrderAttr(Vt.IntArray([form.order] * len(cvs)))
-        curves.CreateKnotsAttr(Vt.DoubleArray([float(k) for kn in form.knots for k in kn]))
-        curves.CreateRangesAttr(Vt.Vec2dArray([Gf.Vec2d(float(kn[form.order - 1]), float(kn[-form.order]))
-                                               for kn in form.knots]))
-    else:
-        cvs = polylines
-        _define(stage, path, "BasisCurves")
-        curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(path))
-        if curve_type == "linear":
-            curves.CreateTypeAttr(UsdGeom.Tokens.linear)
-            curves.CreateWrapAttr(UsdGeom.Tokens.nonperiodic)
-        else:
-            # cubic curves through the guide's points as control points; pinned: they start at
-            # the root and end at the tip
-            curves.CreateTypeAttr(UsdGeom.Tokens.cubic)
-            curves.CreateBasisAttr(UsdGeom.Tokens.bspline if curve_type == "bspline" else UsdGeom.Tokens.catmullRom)
-            curves.CreateWrapAttr(UsdGeom.Tokens.pinned)
+    curves, cvs = _curve_prim(stage, path, polylines, out.curve_type)
     counts = np.array([len(c) for c in cvs], dtype=np.int32)
     local = np.concatenate(cvs) @ to_local[:3, :3] + to_local[3, :3]
     curves.CreateCurveVertexCountsAttr(Vt.IntArray.FromNumpy(counts))
     curves.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(local.astype(np.float32)))
-    widths = tapered_widths(cvs, width_mm, tip) * to_units
+    widths = tapered_widths(cvs, out.width, out.tip_width) * to_units
     curves.CreateWidthsAttr(Vt.FloatArray.FromNumpy(widths.astype(np.float32)))
     curves.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
-    if out.get("purpose", "default") == "guide":
+    if out.purpose == "guide":
         curves.CreatePurposeAttr(UsdGeom.Tokens.guide)
-    lo = local.min(axis=0) - 0.5 * width_mm * to_units
-    hi = local.max(axis=0) + 0.5 * width_mm * to_units
+    lo = local.min(axis=0) - 0.5 * out.width * to_units
+    hi = local.max(axis=0) + 0.5 * out.width * to_units
     curves.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]))
     pv_api = UsdGeom.PrimvarsAPI(curves)
-    n = len(cvs)
-    for name in sorted(guides.primvars):
-        _author_uniform(pv_api, f"usdhair:{name}", np.asarray(guides.primvars[name]), n)
-    for name in sorted(guides.dcc_primvars):
-        _author_uniform(pv_api, name, np.asarray(guides.dcc_primvars[name]), n)
+    for name, values in sorted(guides.primvars().items()):
+        _author_uniform(pv_api, name, np.asarray(values), len(cvs))
     prim = curves.GetPrim()
     prim.ApplyAPI(HAIR_GUIDES_API)
     prim.CreateRelationship("usdhair:sculpt", custom=False).SetTargets([Sdf.Path(shot.hair_path)])
     prim.CreateRelationship("usdhair:head", custom=False).SetTargets([Sdf.Path(shot.head_path)])
     prim.CreateAttribute("usdhair:version", Sdf.ValueTypeNames.String, custom=False,
                          variability=Sdf.VariabilityUniform).Set(__version__)
+
+
+def _curve_prim(stage: Usd.Stage, path: Sdf.Path, polylines: list[np.ndarray], curve_type: str):
+    """The curves prim of the requested form, and its control points per curve."""
+    from ..interop import nurbs_form
+
+    if curve_type == "nurbs":
+        form = nurbs_form(polylines, order=6)
+        _define(stage, path, "NurbsCurves")
+        curves = UsdGeom.NurbsCurves(stage.GetPrimAtPath(path))
+        curves.CreateOrderAttr(Vt.IntArray([form.order] * len(form.points)))
+        curves.CreateKnotsAttr(Vt.DoubleArray([float(k) for kn in form.knots for k in kn]))
+        curves.CreateRangesAttr(Vt.Vec2dArray([Gf.Vec2d(float(kn[form.order - 1]), float(kn[-form.order]))
+                                               for kn in form.knots]))
+        return curves, form.points
+    _define(stage, path, "BasisCurves")
+    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(path))
+    if curve_type == "linear":
+        curves.CreateTypeAttr(UsdGeom.Tokens.linear)
+        curves.CreateWrapAttr(UsdGeom.Tokens.nonperiodic)
+    else:
+        # cubic curves through the guide's points as control points; pinned: they start at the
+        # root and end at the tip
+        curves.CreateTypeAttr(UsdGeom.Tokens.cubic)
+        curves.CreateBasisAttr(UsdGeom.Tokens.bspline if curve_type == "bspline" else UsdGeom.Tokens.catmullRom)
+        curves.CreateWrapAttr(UsdGeom.Tokens.pinned)
+    return curves, polylines
 
 
 def _author_uniform(pv_api: UsdGeom.PrimvarsAPI, name: str, values: np.ndarray, n: int) -> None:
@@ -362,6 +353,28 @@ def recorded_provenance(path: str | Path) -> dict[str, Any]:
     return dict(layer.customLayerData).get("usdhair", {}) if layer is not None else {}
 
 
+def read_flow_volume(path: str | Path, field_name: str = "flow") -> dict[str, Any] | None:
+    """Where a written layer's flow field is: ``{"vdb": file path, "field": grid name,
+    "parent_to_world": (4, 4) of the Volume prim (its local space to world, stage units),
+    "mm_per_unit"}``; None when the layer has no Volume with that field."""
+    stage = Usd.Stage.Open(str(path))
+    for prim in stage.Traverse():
+        if not prim.IsA(UsdVol.Volume):
+            continue
+        volume = UsdVol.Volume(prim)
+        if not volume.HasFieldRelationship(field_name):
+            continue
+        field_prim = stage.GetPrimAtPath(volume.GetFieldPath(field_name))
+        asset = UsdVol.OpenVDBAsset(field_prim)
+        file_attr = asset.GetFilePathAttr().Get()
+        resolved = file_attr.resolvedPath or str(Path(path).resolve().parent / file_attr.path)
+        xf = np.asarray(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(Usd.TimeCode.Default()),
+                        dtype=np.float64)
+        return {"vdb": resolved, "field": str(asset.GetFieldNameAttr().Get()), "parent_to_world": xf,
+                "mm_per_unit": 1000.0 * float(UsdGeom.GetStageMetersPerUnit(stage))}
+    return None
+
+
 def read_guides(path: str | Path, guides_path: str | None = None) -> dict[str, Any]:
     """Read guides back from a layer: points (stage units, parent space), counts, primvars.
 
@@ -399,7 +412,7 @@ def read_guides(path: str | Path, guides_path: str | None = None) -> dict[str, A
     parent_xf = (np.asarray(UsdGeom.XformCache().GetLocalToWorldTransform(parent), dtype=np.float64)
                  if parent and parent.GetPath() != Sdf.Path.absoluteRootPath else np.eye(4))
     return {"path": str(prim.GetPath()), "points": pts, "counts": counts, "curves": np.split(pts, splits),
-            "parent_to_world": parent_xf,
+            "parent_to_world": parent_xf, "mm_per_unit": 1000.0 * float(UsdGeom.GetStageMetersPerUnit(stage)),
             "primvars": primvars, "dcc_primvars": dcc, "prim": prim.GetTypeName(),
             "type": basis.GetTypeAttr().Get() if basis else None, "wrap": basis.GetWrapAttr().Get() if basis else None,
             "basis": basis.GetBasisAttr().Get() if basis else None,

@@ -1,0 +1,167 @@
+"""Coverage completion (beyond the paper, after its Fig. 21c): guides grown from the bare scalp
+through the hair-flow field.
+
+Roots are seeded on the scalp with blue-noise spacing where no guide root lies within
+``radius`` mm; each rises into the hair and follows H inside the hair volume
+(:mod:`usdhair.stages.volume`), kept outside the head with the SDF, and ends where the hair
+does (see :func:`trace_from_scalp`). When curvature analysis found no guide at all, H is the *combing* field: gravity
+projected on the sculpt's surface (``rising`` reverses it), so that this works on smooth
+shells too. Traced guides get the same clearance as grown ones; a seed the 1 mm field cannot
+resolve (an ear's thin rim) can leave a stub inside, and such guides are dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..curves import length, resample
+from ..geometry import MeshProximity, blue_noise
+from ..guides import Guides
+from ..params import CompletionParams
+from .flowfield import FlowField, hair_voxels
+from .headsdf import HeadSDF
+from .repulsion import push_out
+from .scalp import Scalp
+from .volume import HairVolume
+
+
+def combing_field(hair_points: np.ndarray, hair_triangles: np.ndarray, gravity: np.ndarray, *, closed: bool,
+                  voxel_size: float, flow: str) -> FlowField:
+    """The field hair would follow with no guide to go by: gravity projected on the tangent
+    plane of the nearest sculpt surface (reversed for ``rising`` hair)."""
+    vox = hair_voxels(hair_points, hair_triangles, voxel_size=voxel_size, closed=closed)
+    prox = MeshProximity(hair_points, hair_triangles)
+    _, _, tri = prox.query(vox * voxel_size)
+    n = prox.face_normals[tri]
+    g = np.asarray(gravity, dtype=np.float64) * (-1.0 if flow == "rising" else 1.0)
+    d = g[None, :] - (n @ g)[:, None] * n
+    norm = np.linalg.norm(d, axis=1, keepdims=True)
+    # where the surface faces straight up or down, comb away from the sculpt's centre
+    flat = norm[:, 0] < 0.2
+    if flat.any():
+        c = hair_points.mean(axis=0)
+        r = vox[flat] * voxel_size - c
+        r = r - (r * n[flat]).sum(axis=1)[:, None] * n[flat]
+        d[flat] = r
+        norm[flat] = np.linalg.norm(r, axis=1, keepdims=True)
+    d = d / np.maximum(norm, 1e-12)
+    return FlowField(voxel_size, vox, d, np.zeros(len(vox), dtype=bool))
+
+
+@dataclass(frozen=True, eq=False)
+class Traces:
+    """Guides traced from the scalp: polylines root first, and the seed each came from."""
+
+    guides: list[np.ndarray]
+    seeds: np.ndarray
+    dropped_short: int
+
+
+def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume: HairVolume, step: float,
+                     max_length: float, min_length: float, push_offset: float, segment_length: float) -> Traces:
+    """Trace every root through ``flow`` inside the hair volume (all at once, ``step`` mm a
+    step).
+
+    A trace first rises from the scalp (along the flow, at about 20°) until it is in
+    the hair (inside a closed sculpt; within :data:`DEPTH` mm under an open one), then follows
+    the flow. Near the volume's boundary the flow's outward part is removed, so the trace
+    slides along the sculpt's surface instead of leaving it; where the flow points out of the
+    hair (it ends there) or a step would leave the volume, the trace ends. It never jumps:
+    every point is one step from the last. Traces shorter than ``min_length`` are dropped.
+    """
+    roots = np.atleast_2d(np.asarray(roots, dtype=np.float64))
+    n = len(roots)
+    steps = int(np.ceil(max_length / step))
+    track = np.zeros((n, steps + 1, 3))
+    track[:, 0] = roots
+    used = np.ones(n, dtype=np.int64)
+    p = roots.copy()
+    active = np.ones(n, dtype=bool)
+    entered = np.zeros(n, dtype=bool)
+    for s_i in range(steps):
+        idx = np.flatnonzero(active)
+        if len(idx) == 0:
+            break
+        pa = p[idx]
+        h = flow.sample(pa)
+        ds, _, nu = volume.signed_distance(pa)
+        entered[idx] |= (ds < 0.0) if volume.closed else (ds > -DEPTH)
+        rise = ~entered[idx]
+        d = h.copy()
+        if rise.any():
+            # hair leaves the scalp at a shallow angle, lying along the flow
+            d[rise] = RISE * sdf.outward(pa[rise]) + h[rise]
+        # near the boundary, no step outwards
+        near = entered[idx] & (ds > -1.0)
+        out_part = np.maximum(np.einsum("ij,ij->i", d, nu), 0.0)
+        d[near] -= out_part[near, None] * nu[near]
+        size = np.linalg.norm(d, axis=1)
+        ends = entered[idx] & (size < 0.3)
+        d /= np.maximum(size, 1e-12)[:, None]
+        q = pa + step * d
+        q, _ = push_out(q, sdf, offset=push_offset)
+        stop = ends | ~volume.contains(q, margin=1.0)
+        keep = idx[~stop]
+        track[keep, s_i + 1] = q[~stop]
+        used[keep] += 1
+        active[idx[stop]] = False
+        p[keep] = q[~stop]
+    guides, seeds, short = [], [], 0
+    for i in range(n):
+        g = track[i, :used[i]]
+        if len(g) < 2 or length(g) < min_length or not entered[i]:
+            short += 1
+            continue
+        guides.append(resample(g, segment_length))
+        seeds.append(i)
+    return Traces(guides, np.array(seeds, dtype=np.int64), short)
+
+
+#: an open sculpt's traced guides run within this depth (mm) under its shell
+DEPTH = 3.0
+#: a trace leaves the scalp along the flow, rising by this much of a step per step
+RISE = 0.35
+
+
+def bare_seeds(scalp_points: np.ndarray, roots: np.ndarray, *, spacing: float, radius: float) -> np.ndarray:
+    """Blue-noise scalp points (``spacing`` mm apart) with no root within ``radius`` mm."""
+    seeds = scalp_points[blue_noise(scalp_points, spacing)]
+    if len(roots) == 0:
+        return seeds
+    d, _ = cKDTree(np.atleast_2d(roots)).query(seeds)
+    return seeds[d > radius]
+
+
+def complete_coverage(guides: Guides, *, flow: FlowField, sdf: HeadSDF, volume: HairVolume, scalp: Scalp,
+                      params: CompletionParams,
+                      step: float, segment_length: float, push_offset: float, attach_distance: float,
+                      clear) -> tuple[Guides, dict]:
+    """``guides`` followed by guides traced from the bare scalp (kind ``field``).
+
+    step, segment_length, push_offset : the tracing step, the resampling step and the distance
+        kept from the head (mm); attach_distance : a root this close to the scalp is on it.
+    clear : callable Guides -> Guides, the clearance every guide gets (roots kept).
+    """
+    if not params.enabled:
+        return guides, {"bare_seeds": 0, "traced": 0, "dropped_short": 0, "dropped_inside": 0}
+    seeds = bare_seeds(scalp.points, guides.roots, spacing=params.spacing, radius=params.radius)
+    traced = trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=step, max_length=params.max_length,
+                              min_length=params.min_length, push_offset=push_offset, segment_length=segment_length)
+    new = Guides.make(traced.guides, "field")
+    dropped_inside = 0
+    if len(new):
+        new = clear(new)
+        body = [g[1:] for g in new.curves]
+        inside = sdf.distance(np.concatenate(body)) < 0
+        bounds = np.cumsum([0] + [len(b) for b in body])
+        ok = np.array([not inside[bounds[k]:bounds[k + 1]].any() for k in range(len(body))])
+        dropped_inside = int((~ok).sum())
+        new = new.select(ok)
+        rd = scalp.distance(new.roots)
+        new = new.replace(rootOnScalp=(rd <= attach_distance).astype(np.int64), rootDistance=rd)
+    summary = {"bare_seeds": int(len(seeds)), "traced": len(new), "dropped_short": traced.dropped_short,
+               "dropped_inside": dropped_inside}
+    return Guides.concat([guides, new]), summary

@@ -1,0 +1,244 @@
+"""§3.2, a third strategy beyond the paper's two: ``groove``, guides traced along the sculpt's
+groove valleys.
+
+The paper fits one curve per group of concave triangles; a group is only a strand when
+the grooves stay apart all along, and on real sculpts they merge at whorls and hems, break
+where they fade or wave, and thin to a triangle's width on coarse meshes. Here each guide
+follows one valley on the surface itself, the way a groomer's pen follows a groove:
+
+* seeds: the most concave outer vertices (curvature across below the threshold), deepest
+  first, a round's seeds 30 mm apart, none within 3 mm of a traced valley;
+* a step: ``step`` mm along the current direction, projected onto the (denoised) surface,
+  then moved across the groove to the bottom of the valley there (the lowest point of the
+  surface's height over the tangent plane, on a segment across, refined by a parabola), and
+  the direction renewed from the move and the sculpt's strand direction;
+* a groove that fades (the curvature across no longer concave) is bridged along the current
+  direction for up to ``max_gap`` mm and the valley caught again beyond; a valley that never
+  comes back ends at its last concave point;
+* a trace ends where it meets a valley already traced (grooves that merge meet in a Y), where
+  it leaves the surface turned away from the head (a hem's fold, a curl's underside), turns
+  back, or has no surface under it.
+
+All tracers of a round step at once (NumPy over the active ones). The guides have kind
+``groove``; their root is chosen later (§3.4).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..geometry import blue_noise
+from ..guides import Guides
+from ..params import GuidesParams
+from .curvature import Curvature
+
+#: across-groove search: half-length (mm) and samples of the segment the valley bottom is
+#: looked for on, and the largest move towards it per step (mm)
+SNAP_HALF, SNAP_SAMPLES, SNAP_MOVE = 3.0, 25, 0.5
+#: seeds of one round are at least this far apart (mm); none within ``TAKEN`` mm of a traced
+#: valley, and a trace stops when it comes within ``MERGE`` mm of one
+SEED_SPACING, TAKEN, MERGE = 30.0, 3.0, 1.2
+#: no groove is traced this close to a painted parting (mm): its crease is a valley too
+PARTING_CLEAR = 5.0
+MAX_TURN_COS = np.cos(np.radians(50.0))
+
+
+class SurfaceQuery:
+    """Nearest-vertex queries on a mesh's denoised vertices, with their attributes.
+
+    ``usable`` is False where no groove may be traced: faces turned towards the head, and the
+    parting's crease (a valley along the part, which the strands leave across).
+    """
+
+    def __init__(self, curv: Curvature, parting_points: np.ndarray | None = None) -> None:
+        self.p = curv.points
+        self.n = curv.normals
+        self.k = curv.k_min
+        self.along = curv.along()[0]
+        self.outer = curv.outer if curv.outer is not None else np.ones(len(self.p), dtype=bool)
+        self.usable = self.outer.copy()
+        if parting_points is not None and len(parting_points):
+            d, _ = cKDTree(parting_points).query(self.p)
+            self.usable &= d > PARTING_CLEAR
+        self.tree = cKDTree(self.p)
+
+    def project(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Points on the surface near ``x`` (projected on the tangent plane of the nearest
+        vertex), that vertex, and the distance moved."""
+        d, j = self.tree.query(x)
+        n = self.n[j]
+        y = x - np.einsum("ij,ij->i", x - self.p[j], n)[:, None] * n
+        return y, j, d
+
+    def height(self, x: np.ndarray, origin: np.ndarray, normal: np.ndarray, k: int = 8) -> np.ndarray:
+        """Height of the surface over the plane (``origin``, ``normal``) at points ``x``: the
+        inverse-distance average of the nearest vertices' heights."""
+        d, j = self.tree.query(x, k=k)
+        w = 1.0 / np.maximum(d, 1e-3)
+        z = np.einsum("pkj,pj->pk", self.p[j] - origin[:, None, :], normal)
+        return (w * z).sum(axis=1) / w.sum(axis=1)
+
+    def concavity(self, x: np.ndarray, k: int = 4) -> np.ndarray:
+        d, j = self.tree.query(x, k=k)
+        w = 1.0 / np.maximum(d, 1e-3)
+        return (w * self.k[j]).sum(axis=1) / w.sum(axis=1)
+
+
+def _snap(q: SurfaceQuery, x: np.ndarray, n: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Offsets (mm along ``b``) to the bottom of the valley across each point: the lowest
+    sample of the height on a segment across, refined by a least-squares parabola through the
+    samples within ±0.75 mm of it (a noisy sculpt's bottom is rough)."""
+    s = np.linspace(-SNAP_HALF, SNAP_HALF, SNAP_SAMPLES)
+    pts = x[:, None, :] + s[None, :, None] * b[:, None, :]
+    z = q.height(pts.reshape(-1, 3), np.repeat(x, len(s), axis=0), np.repeat(n, len(s), axis=0)).reshape(len(x), -1)
+    i = np.argmin(z, axis=1)
+    ds = s[1] - s[0]
+    w = int(round(0.75 / ds))
+    k = np.clip(i[:, None] + np.arange(-w, w + 1)[None, :], 0, len(s) - 1)
+    ss = s[k] - s[i][:, None]
+    zz = np.take_along_axis(z, k, axis=1)
+    # z = a s² + b s + c about the lowest sample; the vertex at -b / 2a when it is a minimum
+    S = np.stack([ss ** 2, ss, np.ones_like(ss)], axis=2)
+    AtA = np.einsum("pki,pkj->pij", S, S) + 1e-9 * np.eye(3)
+    Atz = np.einsum("pki,pk->pi", S, zz)
+    abc = np.linalg.solve(AtA, Atz[..., None])[..., 0]
+    vertex = np.where(abc[:, 0] > 1e-6, -abc[:, 1] / (2 * np.maximum(abc[:, 0], 1e-6)), 0.0)
+    off = s[i] + np.clip(vertex, -0.75, 0.75)
+    return np.clip(off, -SNAP_MOVE, SNAP_MOVE)
+
+
+class _Taken:
+    """Points of traced valleys (a tree rebuilt per round) plus this round's live points."""
+
+    def __init__(self) -> None:
+        self.chunks: list[np.ndarray] = []
+        self.owner: list[np.ndarray] = []
+        self.tree: cKDTree | None = None
+        self.own = np.zeros(0, dtype=np.int64)
+
+    def add(self, pts: np.ndarray, owner: int) -> None:
+        self.chunks.append(pts)
+        self.owner.append(np.full(len(pts), owner))
+
+    def rebuild(self) -> None:
+        if self.chunks:
+            self.tree = cKDTree(np.concatenate(self.chunks))
+            self.own = np.concatenate(self.owner)
+
+    def near(self, x: np.ndarray, radius: float, exclude: np.ndarray | None = None) -> np.ndarray:
+        if self.tree is None:
+            return np.zeros(len(x), dtype=bool)
+        d, i = self.tree.query(x, distance_upper_bound=radius)
+        hit = np.isfinite(d)
+        if exclude is not None:
+            hit &= self.own[np.minimum(i, len(self.own) - 1)] != exclude
+        return hit
+
+
+def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, threshold: float, step: float,
+                  max_gap: float, max_length: float, taken: _Taken, ids: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+    """Trace from each seed along ±``t0`` (all at once); returns each trace's points, seed
+    first, and the length of each that ran in a valley (mm)."""
+    n = len(seeds)
+    x = seeds.copy()
+    t = t0 / np.maximum(np.linalg.norm(t0, axis=1, keepdims=True), 1e-12)
+    paths = [[s.copy()] for s in seeds]
+    last_good = np.ones(n, dtype=np.int64)
+    valley_steps = np.zeros(n, dtype=np.int64)
+    gap = np.zeros(n)
+    active = np.ones(n, dtype=bool)
+    live = cKDTree(seeds)
+    for it in range(int(max_length / step)):
+        idx = np.flatnonzero(active)
+        if len(idx) == 0:
+            break
+        y, j, moved = q.project(x[idx] + step * t[idx])
+        nrm = q.n[j]
+        tt = t[idx] - np.einsum("ij,ij->i", t[idx], nrm)[:, None] * nrm
+        tt /= np.maximum(np.linalg.norm(tt, axis=1, keepdims=True), 1e-12)
+        b = np.cross(nrm, tt)
+        in_valley = q.concavity(y) < threshold
+        off = np.where(in_valley, _snap(q, y, nrm, b), 0.0)
+        y = y + off[:, None] * b
+        a = q.along[j] * np.sign(np.einsum("ij,ij->i", q.along[j], tt))[:, None]
+        move = y - x[idx]
+        move /= np.maximum(np.linalg.norm(move, axis=1, keepdims=True), 1e-12)
+        # the valley's direction: mostly the way the trace went (its bottom is noisy), turned by
+        # the sculpt's strand direction and the last move
+        new_t = np.where(in_valley[:, None], 0.55 * tt + 0.3 * a + 0.15 * move, tt)
+        new_t /= np.maximum(np.linalg.norm(new_t, axis=1, keepdims=True), 1e-12)
+        gap[idx] = np.where(in_valley, 0.0, gap[idx] + step)
+        stop = (moved > 3.0) | ~q.usable[j] | (gap[idx] > max_gap)
+        stop |= np.einsum("ij,ij->i", new_t, t[idx]) < MAX_TURN_COS
+        merged = taken.near(y, MERGE) & ~stop
+        if it > 3:
+            # the other traces of this round, where they have been
+            own = np.concatenate([np.full(len(p), k) for k, p in enumerate(paths)])
+            pts = np.concatenate([np.array(p) for p in paths])
+            d, i = cKDTree(pts).query(y, k=4, distance_upper_bound=MERGE)
+            other = np.isfinite(d) & (own[np.minimum(i, len(own) - 1)] != idx[:, None]) \
+                & (ids[own[np.minimum(i, len(own) - 1)]] != ids[idx][:, None])
+            merged |= other.any(axis=1) & ~stop
+        stop |= merged
+        for k in np.flatnonzero(~stop):
+            paths[idx[k]].append(y[k].copy())
+            if in_valley[k]:
+                last_good[idx[k]] = len(paths[idx[k]])
+                valley_steps[idx[k]] += 1
+        for k in np.flatnonzero(merged):
+            paths[idx[k]].append(y[k].copy())  # reach the other valley: grooves meet in a Y
+            last_good[idx[k]] = len(paths[idx[k]])
+        x[idx[~stop]] = y[~stop]
+        t[idx[~stop]] = new_t[~stop]
+        active[idx[stop]] = False
+    return [np.array(p[:max(last_good[k], 1)]) for k, p in enumerate(paths)], valley_steps * step
+
+
+def groove_guides(points: np.ndarray, triangles: np.ndarray, curv: Curvature, params: GuidesParams, *,
+                  threshold: float, min_length: float, parting_points: np.ndarray | None = None) -> Guides:
+    """Guides along the sculpt's groove valleys (see the module docstring).
+
+    points, triangles : the prepared sculpt; curv : its curvature (at a geometric scale, with
+    the outer mask); threshold : the curvature across below which the surface is a groove
+    (mm⁻¹, negative); min_length : shorter traces are dropped (mm); parting_points : the
+    painted parting (mm), whose crease is not traced.
+    """
+    q = SurfaceQuery(curv)
+    # seeds where the groove is clear: twice the threshold's concavity
+    cand = np.flatnonzero((curv.k_min < 2.0 * threshold) & q.outer)
+    order = cand[np.argsort(curv.k_min[cand], kind="stable")]
+    taken = _Taken()
+    curves: list[np.ndarray] = []
+    step = params.groove_step
+    for _ in range(200):
+        if len(order) == 0:
+            break
+        if taken.tree is not None:
+            order = order[~taken.near(q.p[order], TAKEN)]
+        seeds = blue_noise(q.p[order], SEED_SPACING, priority=np.arange(len(order)))
+        if len(seeds) == 0:
+            break
+        s_idx = order[seeds]
+        x0 = q.p[s_idx]
+        a = q.along[s_idx]
+        both = np.concatenate([x0, x0])
+        dirs = np.concatenate([a, -a])
+        ids = np.concatenate([np.arange(len(x0)), np.arange(len(x0))])
+        halves, in_valley = trace_valleys(q, both, dirs, threshold=threshold, step=step, max_gap=params.groove_gap,
+                                          max_length=600.0, taken=taken, ids=ids)
+        m = len(x0)
+        added = 0
+        for k in range(m):
+            path = np.concatenate([halves[k + m][::-1], halves[k][1:]])
+            # a trace counts when it ran in a valley for ``min_length`` (a seed on a noisy crest
+            # runs out of valley at once)
+            if len(path) >= 2 and in_valley[k] + in_valley[k + m] >= min_length:
+                curves.append(path)
+                taken.add(path, len(curves) - 1)
+                added += 1
+            else:
+                taken.add(path, -1)
+        taken.rebuild()
+        order = order[~np.isin(order, s_idx)]
+    return Guides.make(curves, "groove")

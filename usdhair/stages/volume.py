@@ -1,0 +1,65 @@
+"""The hair volume: where guides may run.
+
+A closed sculpt's volume is its inside; an open sculpt's is the layer between the head and the
+shell. For both, the gap between the scalp and the sculpt counts as inside (a guide grown to
+the scalp crosses it). A point is in the layer when its nearest head point and its nearest
+sculpt point lie on opposite sides of it and the sculpt is above it (not past its edge). Distances are exact (libigl): the signed distance to
+the sculpt is negative on the inner side of its surface (inside a closed sculpt, under an open
+one), signed by the normal of the nearest face (the sculpt is oriented away from the head by
+:mod:`usdhair.stages.prepare`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import MeshProximity
+from .headsdf import HeadSDF
+
+#: a point is under the sculpt when the nearest sculpt point lies within acos(UNDER) of the
+#: sculpt's normal there, seen from it
+UNDER = 0.3
+
+
+class HairVolume:
+    """Inside tests and the outward direction of the hair volume's boundary.
+
+    Parameters
+    ----------
+    points, triangles : the prepared sculpt (mm), oriented away from the head.
+    closed : whether it is a closed surface.
+    head : the head's distance field.
+    """
+
+    def __init__(self, points: np.ndarray, triangles: np.ndarray, *, closed: bool, head: HeadSDF) -> None:
+        self.closed = closed
+        self.head = head
+        self.sculpt = MeshProximity(points, triangles)
+
+    def signed_distance(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(P,) distance to the sculpt, negative on its inner side; the closest points; and
+        the outward unit normals there."""
+        c, d, tri = self.sculpt.query(p)
+        n = self.sculpt.face_normals[tri]
+        side = np.einsum("ij,ij->i", np.atleast_2d(p) - c, n)
+        if self.closed:
+            inside = self.sculpt.is_inside(p)
+        else:
+            inside = side < 0
+        return np.where(inside, -d, d), c, n
+
+    def contains(self, p: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """(P,) bool: in the volume, or within ``margin`` mm outside it."""
+        p = np.atleast_2d(p)
+        d, c_s, n_s = self.signed_distance(p)
+        c_h, _, _ = self.head.proximity.query(p)
+        to_s = c_s - p
+        between = np.einsum("ij,ij->i", c_h - p, to_s) < 0
+        # and under the sculpt, not beside its edge: the nearest sculpt point lies ahead along
+        # its own normal (a point past an open shell's hem is between the neck and the hem
+        # edge, but the hair ends there)
+        under = np.einsum("ij,ij->i", to_s, n_s) > UNDER * np.linalg.norm(to_s, axis=1)
+        between &= under | (np.abs(d) <= margin)
+        if self.closed:
+            return (d <= margin) | between
+        return between | ((d <= margin) & (d >= -margin))
