@@ -23,7 +23,8 @@ Features (``features(seed)``):
 * ``length``: ``short`` (to the hairline), ``bob`` (the back and sides hang 60–110 mm below
   the widest line of the head), ``long`` (150–260 mm, to the shoulders at most).
 * ``shape``: ``straight``, ``wavy`` (waves of 1–4 mm, 40–80 mm long) or ``curly`` (4–6 mm,
-  25–35 mm); ``interrupted`` (grooves break off for 6–15 mm and resume); ``merge`` (grooves
+  25–35 mm; the amplitude is lowered where the wave would turn tighter than the groove's
+  half-width or three mesh edges: no groove turns tighter than its own width); ``interrupted`` (grooves break off for 6–15 mm and resume); ``merge`` (grooves
   that converge or emerge join their neighbour in a Y instead of ending free).
 * grooves: depth 1–4 mm and width 4–15 mm (never under 3.6 mesh edges), varying along each
   groove (±25 %) and between grooves; ``jitter``: 0.1–0.3 mm of noise on every vertex.
@@ -322,10 +323,15 @@ def _build_one(f: dict, out_dir: Path, data_dir: Path) -> Path:
         amp, lam = r_gr.uniform(1.0, 4.0), r_gr.uniform(40.0, 80.0)
     elif f["shape"] == "curly":
         amp, lam = r_gr.uniform(4.0, 6.0), r_gr.uniform(25.0, 35.0)
+    # a groove cannot turn tighter than its own width, nor than the mesh can show: the wave's
+    # tightest radius λ²/(4π²A) is kept above the widest half-width and three edges
+    amp = min(amp, lam ** 2 / (4 * math.pi ** 2 * max(hw[1], 3.0 * mesh_edge)))
     gstyle = GrooveStyle(depth=(d[0], max(d[1], d[0] + 0.3)), half_width=hw, wave_amplitude=amp, wave_length=lam,
                          interrupted=f["interrupted"], merge=f["merge"], hem=f["hem"],
                          fade_length=r_gr.uniform(15.0, 30.0))
     spacing = 2.0 * 0.5 * (hw[0] + hw[1]) * r_gr.uniform(1.0, 1.2)
+    if layout.kind == "whorl":
+        layout.source_radius = 1.2 * spacing / 95.0
     seeds = hairline_seeds(surface, spacing) if layout.kind == "tie" else None
     strands = even_strands(surface, layout, spacing=spacing, rng=_rng(f, "strands"), hairline_seeds=seeds)
     grooves = build_grooves(surface, strands, gstyle, r_gr, boundary_mm)

@@ -89,7 +89,7 @@ def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, 
     from .stages.direction import orient_guides, sculpt_reach
     from .stages.flowfield import SculptLines
     from .stages.groups import strand_groups
-    from .stages.guides import extend_along_grooves, generate_guides
+    from .stages.guides import extend_along_grooves, extend_roots_to_parting, generate_guides
     from .stages.plausibility import plausible_guides
     from .stages.prepare import prepare_sculpt
 
@@ -118,7 +118,7 @@ def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, 
                               parting_points=sculpt.parting_points)
         raw, extended = extend_along_grooves(raw, prep.points, prep.triangles, curv.measure(p.curvature.measure),
                                              along, outer=curv.outer, threshold=p.curvature.threshold,
-                                             length=p.guides.extend)
+                                             length=p.guides.extend, parting_points=sculpt.parting_points)
     summary["guides"] = {"strategy": p.guides.strategy, "count": len(raw), "extended_mm": extended,
                          "chosen": str(raw.kind[0]) if len(raw) else "none"}
     with timer.stage("plausibility"):
@@ -132,8 +132,18 @@ def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, 
         joined, summary["connection"] = connect_guides(
             oriented, p.connection, segment_length=p.plausibility.segment_length, order=p.guides.spline_order,
             smoothing=p.guides.smoothing, flow_direction=_line_sampler(lines) if p.connection.method == "flow" else None)
+    if p.guides.extend > 0 and sculpt.parting_points is not None:
+        from .curves import resample
+
+        joined, summary["connection"]["extended_to_parting_mm"] = extend_roots_to_parting(
+            joined, prep.points, prep.triangles, sculpt.parting_points, reach=p.guides.extend, stop=PARTING_STOP)
+        joined = joined.replace(curves=[resample(c, p.plausibility.segment_length) for c in joined.curves])
     summary["guides_out"] = len(joined)
     return joined, (prep, lines)
+
+
+#: roots carried towards the parting stop this far from its painted line (mm)
+PARTING_STOP = 2.5
 
 
 def _line_sampler(lines):
@@ -172,6 +182,7 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     summary["flowfield"] = {"voxels": int(len(flow.index)), "known_voxels": int(flow.known.sum()),
                             "median_replaced": flow.median_replaced, "sculpt_closed": bool(prep.closed),
                             "source": p.flowfield.source if len(guides) else "combing (no guides)"}
+    volume = HairVolume(prep.points, prep.triangles, closed=prep.closed, head=sdf)
     with timer.stage("scalp"):
         plane = parting_plane(sculpt.parting_points, sculpt.gravity) if p.direction.flow == "falling" else None
         guides, conn = connect_to_scalp(guides, sdf=sdf, flow=flow, scalp=scalp, params=p.scalp,
@@ -182,7 +193,6 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     with timer.stage("clearance"):
         guides, summary["clearance"] = clear_head(guides, sdf, p.repulsion, segment_length=seg, order=order)
     with timer.stage("completion"):
-        volume = HairVolume(prep.points, prep.triangles, closed=prep.closed, head=sdf)
         guides, summary["completion"] = complete_coverage(
             guides, flow=flow, sdf=sdf, volume=volume, scalp=scalp, params=p.completion, step=p.scalp.step, segment_length=seg,
             push_offset=p.repulsion.push_offset, attach_distance=p.scalp.attach_distance, clear=clear)

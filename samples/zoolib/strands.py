@@ -36,6 +36,7 @@ class Layout:
     twist: float = 0.0
     sink_radius: float = 0.12  # chart units around a tie where strands end
     fn: object = None
+    source_radius: float = 0.0  # chart units around a whorl no strand enters
 
     def flow(self, c: np.ndarray) -> np.ndarray:
         c = np.atleast_2d(c)
@@ -176,6 +177,11 @@ def trace_batch(surface: BaseSurface, layout: Layout, seeds: np.ndarray, directi
             at_tie = np.linalg.norm(nxt - layout.origin, axis=1) < layout.sink_radius
             why[idx[at_tie & ~stop]] = "tie"
             stop |= at_tie
+        if layout.source_radius > 0:
+            # traced back into a whorl, a strand would spiral round its centre for ever
+            at_source = np.linalg.norm(nxt - layout.origin, axis=1) < layout.source_radius
+            why[idx[at_source & ~stop]] = "source"
+            stop |= at_source
         crowded = occupancy.near(p3, d_test, ids[idx])
         crowded |= _batch_crowded(p3, idx, tree, tree_own, d_test)
         if recent_pts:
@@ -254,7 +260,7 @@ def even_strands(surface: BaseSurface, layout: Layout, *, spacing: float, step: 
             path = np.concatenate([pb[::-1], pf[1:]])
             # traced back to the hairline, the strand grows from it; else it emerges from under
             # the outer layer where the flow diverges
-            kinds.append("hairline" if wb == "hem" else "emerge")
+            kinds.append({"hem": "hairline", "source": "source"}.get(wb, "emerge"))
             joined.append((path, wf))
             sig.append(0.0)
         sig = _sigma(surface, layout, np.array([p[0] for p, _ in joined]))

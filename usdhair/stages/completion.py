@@ -66,10 +66,11 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
     step).
 
     A trace first rises from the scalp (along the flow, at about 20°) until it is in
-    the hair (inside a closed sculpt; within :data:`DEPTH` mm under an open one), then follows
-    the flow. Near the volume's boundary the flow's outward part is removed, so the trace
-    slides along the sculpt's surface instead of leaving it; where the flow points out of the
-    hair (it ends there) or a step would leave the volume, the trace ends. It never jumps:
+    the hair, then follows the flow :data:`DEPTH` mm inside the nearest sculpt surface (each
+    step half-corrects its depth). Near the volume's boundary the flow's outward part is
+    removed, so the trace slides along the sculpt's surface instead of leaving it; where the
+    flow points out of the hair (it ends there) or a step would leave the volume, the trace
+    ends. It never jumps:
     every point is one step from the last. Traces shorter than ``min_length`` are dropped.
     """
     roots = np.atleast_2d(np.asarray(roots, dtype=np.float64))
@@ -88,7 +89,7 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
         pa = p[idx]
         h = flow.sample(pa)
         ds, _, nu = volume.signed_distance(pa)
-        entered[idx] |= (ds < 0.0) if volume.closed else (ds > -DEPTH)
+        entered[idx] |= ds < -0.5 * DEPTH if volume.closed else ds > -1.5 * DEPTH
         rise = ~entered[idx]
         d = h.copy()
         if rise.any():
@@ -102,6 +103,11 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
         ends = entered[idx] & (size < 0.3)
         d /= np.maximum(size, 1e-12)[:, None]
         q = pa + step * d
+        # keep the depth: a trace runs DEPTH mm inside the nearest sculpt surface, so traces
+        # neither pile up against the surface nor sag to the scalp
+        dq, _, nq = volume.signed_distance(q)
+        inside_now = entered[idx] & ~rise
+        q[inside_now] += (0.5 * (-DEPTH - dq[inside_now]))[:, None] * nq[inside_now]
         q, _ = push_out(q, sdf, offset=push_offset)
         stop = ends | ~volume.contains(q, margin=1.0)
         keep = idx[~stop]
@@ -120,8 +126,8 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
     return Traces(guides, np.array(seeds, dtype=np.int64), short)
 
 
-#: an open sculpt's traced guides run within this depth (mm) under its shell
-DEPTH = 3.0
+#: traced guides run this deep (mm) inside the nearest sculpt surface
+DEPTH = 2.5
 #: a trace leaves the scalp along the flow, rising by this much of a step per step
 RISE = 0.35
 

@@ -39,6 +39,9 @@ SNAP_HALF, SNAP_SAMPLES, SNAP_MOVE = 3.0, 25, 0.5
 #: seeds of one round are at least this far apart (mm); none within ``TAKEN`` mm of a traced
 #: valley, and a trace stops when it comes within ``MERGE`` mm of one
 SEED_SPACING, TAKEN, MERGE = 30.0, 3.0, 1.2
+#: base normals average the normals of about BASE_NEIGHBOURS points BASE_SPACING mm apart
+#: (a disc of about 4.5 mm radius)
+BASE_SPACING, BASE_NEIGHBOURS = 1.0, 64
 #: no groove is traced this close to a painted parting (mm): its crease is a valley too
 PARTING_CLEAR = 5.0
 MAX_TURN_COS = np.cos(np.radians(50.0))
@@ -62,6 +65,16 @@ class SurfaceQuery:
             d, _ = cKDTree(parting_points).query(self.p)
             self.usable &= d > PARTING_CLEAR
         self.tree = cKDTree(self.p)
+        # the base's normals: the surface's normals averaged over a groove's width, so that the
+        # plane a valley's bottom is looked for against is not tilted by the groove's walls
+        sub = blue_noise(self.p, BASE_SPACING)
+        self._sub_tree = cKDTree(self.p[sub])
+        self._sub_n = self.n[sub]
+
+    def base_normal(self, x: np.ndarray) -> np.ndarray:
+        _, j = self._sub_tree.query(x, k=min(BASE_NEIGHBOURS, len(self._sub_n)))
+        n = self._sub_n[np.atleast_2d(j)].sum(axis=1)
+        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
 
     def project(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Points on the surface near ``x`` (projected on the tangent plane of the nearest
@@ -154,7 +167,7 @@ def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, thresho
         if len(idx) == 0:
             break
         y, j, moved = q.project(x[idx] + step * t[idx])
-        nrm = q.n[j]
+        nrm = q.base_normal(y)
         tt = t[idx] - np.einsum("ij,ij->i", t[idx], nrm)[:, None] * nrm
         tt /= np.maximum(np.linalg.norm(tt, axis=1, keepdims=True), 1e-12)
         b = np.cross(nrm, tt)
@@ -166,7 +179,7 @@ def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, thresho
         move /= np.maximum(np.linalg.norm(move, axis=1, keepdims=True), 1e-12)
         # the valley's direction: mostly the way the trace went (its bottom is noisy), turned by
         # the sculpt's strand direction and the last move
-        new_t = np.where(in_valley[:, None], 0.55 * tt + 0.3 * a + 0.15 * move, tt)
+        new_t = np.where(in_valley[:, None], 0.2 * tt + 0.65 * a + 0.15 * move, tt)
         new_t /= np.maximum(np.linalg.norm(new_t, axis=1, keepdims=True), 1e-12)
         gap[idx] = np.where(in_valley, 0.0, gap[idx] + step)
         stop = (moved > 3.0) | ~q.usable[j] | (gap[idx] > max_gap)
@@ -241,4 +254,9 @@ def groove_guides(points: np.ndarray, triangles: np.ndarray, curv: Curvature, pa
                 taken.add(path, -1)
         taken.rebuild()
         order = order[~np.isin(order, s_idx)]
-    return Guides.make(curves, "groove")
+    # the paper's curve through a path: an order-6 smoothing spline (the trace's points carry
+    # the sculpt's noise)
+    from .guides import fitted_guide
+
+    fitted = [fitted_guide(c, -1, "groove", order=params.spline_order, smoothing=params.smoothing) for c in curves]
+    return Guides.make([f.dense() for f in fitted if f is not None], "groove")

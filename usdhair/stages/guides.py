@@ -274,11 +274,13 @@ def generate_guides(points: np.ndarray, triangles: np.ndarray, groups: Groups, p
 
 def extend_along_grooves(guides: Guides, points: np.ndarray, triangles: np.ndarray, k_min: np.ndarray,
                          along: np.ndarray, *, outer: np.ndarray | None, threshold: float, length: float,
-                         step: float = 0.5, max_turn: float = 35.0) -> tuple[Guides, int]:
+                         step: float = 0.5, max_turn: float = 35.0,
+                         parting_points: np.ndarray | None = None) -> tuple[Guides, int]:
     """Each guide carried on at both ends along its groove, on the sculpt, until the groove
     fades (the surface across it is no longer concave, half the curvature ``threshold``), turns
     away from the guide by more than ``max_turn`` degrees (a parting's crease runs across the
-    strands) or leaves the outer surface; at most ``length`` mm at each end.
+    strands), leaves the outer surface or comes near the painted parting (its crease is a
+    valley too); at most ``length`` mm at each end.
 
     Beyond the paper: the curvature test keeps a groove's middle but not where it fades in
     and out (at a parting, a whorl, a soft hairline, in a hem), and the guide's root must be
@@ -290,7 +292,10 @@ def extend_along_grooves(guides: Guides, points: np.ndarray, triangles: np.ndarr
 
     if length <= 0 or not len(guides):
         return guides, 0
+    from .grooves import PARTING_CLEAR
+
     prox = MeshProximity(points, triangles)
+    ptree = cKDTree(parting_points) if parting_points is not None and len(parting_points) else None
     curves = [np.asarray(c, dtype=np.float64) for c in guides.curves]
     ends = np.array([[c[0], c[-1]] for c in curves]).reshape(-1, 3)
     back = np.array([[_point_back(c, 4.0), _point_back(c[::-1], 4.0)] for c in curves]).reshape(-1, 3)
@@ -306,7 +311,7 @@ def extend_along_grooves(guides: Guides, points: np.ndarray, triangles: np.ndarr
             break
         c, _, tri = prox.query(p[idx] + step * t[idx])
         f = triangles[tri]
-        concave = k_min[f].mean(axis=1) < 0.5 * threshold
+        concave = k_min[f].mean(axis=1) < 0.15 * threshold
         # the face's groove direction (its corners' line directions made to agree first)
         a0 = along[f[:, 0]]
         a = sum(along[f[:, k]] * np.sign(np.einsum('ij,ij->i', along[f[:, k]], a0))[:, None] for k in range(3))
@@ -316,6 +321,8 @@ def extend_along_grooves(guides: Guides, points: np.ndarray, triangles: np.ndarr
         ok = concave & straight
         if outer is not None:
             ok &= np.all(outer[f], axis=1)
+        if ptree is not None:
+            ok &= ptree.query(c)[0] > PARTING_CLEAR
         for j in np.flatnonzero(ok):
             added[idx[j]].append(c[j])
         new_t = 0.7 * t[idx] + 0.3 * a_n
@@ -338,3 +345,53 @@ def _point_back(c: np.ndarray, distance: float) -> np.ndarray:
     s = np.concatenate([[0.0], np.cumsum(seg)])
     j = min(int(np.searchsorted(s, distance)), len(c) - 1)
     return c[j]
+
+
+def extend_roots_to_parting(guides: Guides, points: np.ndarray, triangles: np.ndarray, parting_points: np.ndarray,
+                            *, reach: float, stop: float, step: float = 0.5, max_turn: float = 40.0) -> tuple[Guides, int]:
+    """Carry each root within ``reach`` mm of the painted parting on towards it, over the
+    sculpt along the guide's own direction, until ``stop`` mm from the parting line (or the
+    surface turns by more than ``max_turn`` degrees: the crease's wall).
+
+    Beyond the paper: hair leaves the scalp at the parting, but its groove only starts a few mm
+    beside the crease and is shallow there, so curvature finds the guide's root late; the
+    growth to the scalp then starts from the wrong place. Returns the guides and mm added.
+    """
+    from ..geometry import MeshProximity
+
+    if not len(guides) or parting_points is None or not len(parting_points):
+        return guides, 0
+    ptree = cKDTree(parting_points)
+    curves = [np.asarray(c, dtype=np.float64) for c in guides.curves]
+    roots = np.array([c[0] for c in curves])
+    d0, _ = ptree.query(roots)
+    sel = np.flatnonzero(d0 < reach)
+    if len(sel) == 0:
+        return guides, 0
+    prox = MeshProximity(points, triangles)
+    p = roots[sel].copy()
+    t = p - np.array([_point_back(curves[i], 4.0) for i in sel])
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
+    _, _, tri0 = prox.query(p)
+    n0 = prox.face_normals[tri0]
+    added: list[list[np.ndarray]] = [[] for _ in sel]
+    active = np.ones(len(sel), dtype=bool)
+    cos_turn = np.cos(np.radians(max_turn))
+    for _ in range(int(reach / step)):
+        idx = np.flatnonzero(active)
+        if len(idx) == 0:
+            break
+        c, _, tri = prox.query(p[idx] + step * t[idx])
+        d, _ = ptree.query(c)
+        ok = (d > stop) & (np.einsum("ij,ij->i", prox.face_normals[tri], n0[idx]) >= cos_turn)
+        for k in np.flatnonzero(ok):
+            added[idx[k]].append(c[k])
+        p[idx[ok]] = c[ok]
+        active[idx[~ok]] = False
+    out = list(curves)
+    total = 0
+    for k, i in enumerate(sel):
+        if added[k]:
+            out[i] = np.concatenate([np.array(added[k][::-1]), curves[i]])
+            total += len(added[k])
+    return guides.replace(curves=out), int(total * step)

@@ -101,6 +101,14 @@ class HeadSDF:
             f[far] = np.where(inside, -d, d)
         return f
 
+    def exact_distance(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(P,) exact signed distance to the closed mesh (negative inside, by winding number)
+        and the closest points: the final word on whether a point is in the head (the 1 mm
+        field's zero level may stray from the mesh by a tenth of a millimetre)."""
+        p = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        c, d, _ = self.proximity.query(p)
+        return np.where(self.proximity.is_inside(p), -d, d), c
+
     def is_inside(self, points: np.ndarray) -> np.ndarray:
         """(P,) bool, cheaply: the sign of the level set (correct deep inside too, where its
         value is clamped); outside the crop, the winding number."""

@@ -124,6 +124,7 @@ def repulse_guides(guides: Guides, sdf: HeadSDF, params: RepulsionParams, *, seg
         moved[todo] = True
         inside = _inside_per_guide(out, sdf.distance(np.concatenate(out)), start)
     projected, truncated = _project_rest(out, inside, sdf, params.push_offset, segment_length, start, moved)
+    projected += _exact_clearance(out, sdf, params.push_offset, start, moved)
     f_all = sdf.distance(np.concatenate(out))
     if keep_first:
         firsts = np.cumsum([0] + [len(g) for g in out[:-1]])
@@ -135,6 +136,28 @@ def repulse_guides(guides: Guides, sdf: HeadSDF, params: RepulsionParams, *, seg
 def _inside_per_guide(curves: list[np.ndarray], f_all: np.ndarray, start: int) -> np.ndarray:
     splits = np.cumsum([len(g) for g in curves])[:-1]
     return np.array([bool(np.any(f[start:] < 0)) for f in np.split(f_all, splits)])
+
+
+def _exact_clearance(out: list[np.ndarray], sdf: HeadSDF, offset: float, start: int, moved: np.ndarray) -> int:
+    """Points the exact mesh puts inside (or within a tenth of the offset of) the head, moved
+    to the surface plus ``offset`` along the way out, all guides at once."""
+    body = np.concatenate([g[start:] for g in out])
+    d, c = sdf.exact_distance(body)
+    near = d < 0.5 * offset
+    if not near.any():
+        return 0
+    away = body[near] - c[near]
+    away *= np.where(d[near] < 0, -1.0, 1.0)[:, None]
+    n = np.linalg.norm(away, axis=1, keepdims=True)
+    flat = n[:, 0] < 1e-9
+    away[flat] = sdf.surface_normal_near(c[near][flat])
+    n[flat] = 1.0
+    body[near] = c[near] + offset * away / n
+    bounds = np.cumsum([0] + [len(g) - start for g in out])
+    for i in np.unique(np.searchsorted(bounds, np.flatnonzero(near), side="right") - 1):
+        out[i] = np.concatenate([out[i][:start], body[bounds[i]:bounds[i + 1]]])
+        moved[i] = True
+    return int(near.sum())
 
 
 def _project_rest(out: list[np.ndarray], inside: np.ndarray, sdf: HeadSDF, offset: float, segment_length: float,

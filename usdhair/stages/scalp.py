@@ -82,17 +82,26 @@ class Growth:
 
 def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | None, scalp: Scalp, rate: float,
          step: float, max_steps: int, slide: bool = False, offset: float = 0.2,
-         barrier: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> Growth:
+         barrier: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, volume=None) -> Growth:
     """Grow all guides at once (Eq. 6–7).
 
     With ``slide`` (steering), a step that enters the head off the scalp is pushed back onto
     the surface and growth goes on, so the guide slides over the head to the scalp. With
     ``barrier`` = (point, unit normal, (n,) side ±1) a guide may not cross that plane (the
     parting): a step that would is put back 0.5 mm on its side and loses its crossing component.
+    With ``volume`` (:class:`~usdhair.stages.volume.HairVolume`), beyond the paper, a step near
+    the hair's boundary loses its outward part: growth stays in the hair on its way down.
     """
     n = len(starts)
     p = starts.copy()
     d = _unit(d0)
+    trees = None
+    if barrier is not None:
+        # S towards the scalp on each guide's own side of the part: the nearest scalp point
+        # may lie just across it, and growth would then slide along the part
+        c0, nrm, _ = barrier
+        h = (scalp.points - c0) @ nrm
+        trees = {sgn: (cKDTree(scalp.points[m]), scalp.points[m]) for sgn, m in ((1.0, h >= 0), (-1.0, h < 0)) if m.any()}
     track = np.zeros((n, max_steps, 3))
     used = np.zeros(n, dtype=np.int64)
     active = np.ones(n, dtype=bool)
@@ -102,10 +111,26 @@ def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | 
         if len(idx) == 0:
             break
         pa = p[idx]
-        _, near = scalp.tree.query(pa)
-        S = _unit(scalp.points[near] - pa)
+        S = np.zeros_like(pa)
+        if trees:
+            side = barrier[2][idx]
+            for sgn, (tree, pts) in trees.items():
+                m = side == sgn
+                if m.any():
+                    S[m] = pts[tree.query(pa[m])[1]] - pa[m]
+            other = ~np.isin(side, list(trees))
+            if other.any():
+                S[other] = scalp.points[scalp.tree.query(pa[other])[1]] - pa[other]
+        else:
+            S = scalp.points[scalp.tree.query(pa)[1]] - pa
+        S = _unit(S)
         target = S - 0.5 * flow.sample(pa) if (flow is not None and rate < 1.0) else S
         d[idx] = _unit(rate * target + (1.0 - rate) * d[idx])
+        if volume is not None:
+            ds, _, nu = volume.signed_distance(pa)
+            near = ds > -1.0
+            out_part = np.maximum(np.einsum("ij,ij->i", d[idx], nu), 0.0) * near
+            d[idx] = _unit(d[idx] - out_part[:, None] * nu)
         q = pa + step * d[idx]
         if barrier is not None:
             q = _keep_side(q, idx, d, barrier)
@@ -179,7 +204,8 @@ class ScalpConnection:
 
 def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, scalp: Scalp, params: ScalpParams,
                      segment_length: float, push_offset: float,
-                     parting_plane: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Guides, ScalpConnection]:
+                     parting_plane: tuple[np.ndarray, np.ndarray] | None = None,
+                     volume=None) -> tuple[Guides, ScalpConnection]:
     """Grow guides backwards to the scalp (see the module docstring).
 
     Parameters
@@ -192,6 +218,7 @@ def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, sc
         ``attach_distance``: a root already this close to the scalp is attached where it is.
     parting_plane : (point, unit normal) of the part; beyond the paper, growth keeps each guide
         on the side of it where the guide lies (the paper's growth carries roots across it).
+    volume : the hair volume; beyond the paper, growth does not leave it (see :func:`grow`).
     """
     n = len(guides)
     curves = guides.curves
@@ -211,7 +238,7 @@ def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, sc
     todo = np.flatnonzero(~attached)
     if len(todo):
         g1 = grow(roots[todo], d0[todo], sdf=sdf, flow=flow, scalp=scalp, rate=params.rate, step=params.step,
-                  max_steps=max_steps, barrier=barrier(todo))
+                  max_steps=max_steps, barrier=barrier(todo), volume=volume)
         ok = g1.entered & on_scalp(sdf, scalp, g1.track[np.arange(len(todo)), np.maximum(g1.used - 1, 0)])
         for k in np.flatnonzero(ok):
             grown[todo[k]] = g1.path(k)

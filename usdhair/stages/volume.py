@@ -55,10 +55,12 @@ class HairVolume:
         c_h, _, _ = self.head.proximity.query(p)
         to_s = c_s - p
         between = np.einsum("ij,ij->i", c_h - p, to_s) < 0
-        # and under the sculpt, not beside its edge: the nearest sculpt point lies ahead along
-        # its own normal (a point past an open shell's hem is between the neck and the hem
-        # edge, but the hair ends there)
-        under = np.einsum("ij,ij->i", to_s, n_s) > UNDER * np.linalg.norm(to_s, axis=1)
+        # and under the sculpt, not beside its edge: seen from the nearest sculpt point, the
+        # point lies on the head's side of it, along its normal (a point past an open shell's
+        # hem is between the neck and the hem edge, but the hair ends there); a closed
+        # sculpt's inner shell faces the head, an open shell faces away from it
+        side = -np.einsum("ij,ij->i", to_s, n_s) / np.maximum(np.linalg.norm(to_s, axis=1), 1e-12)
+        under = side > UNDER if self.closed else side < -UNDER
         between &= under | (np.abs(d) <= margin)
         if self.closed:
             return (d <= margin) | between
