@@ -192,6 +192,21 @@ def stray_distances(points: np.ndarray, hair_points: np.ndarray, hair_triangles:
     return np.where(inside, 0.0, d_hair)
 
 
+def _field_metrics(flow_sampler, vp: np.ndarray, vt: np.ndarray) -> dict:
+    """The flow field's angle to the visible strands' tangents ``vt`` at their points ``vp``
+    (degrees; 90 where the field is not defined)."""
+    if flow_sampler is None or not len(vp):
+        return {"vdb_flow_dir_err_deg_median": float("nan"), "vdb_flow_dir_err_deg_p90": float("nan"),
+                "vdb_flow_defined_share": 0.0}
+    v, active = flow_sampler(vp)
+    n = np.linalg.norm(v, axis=1)
+    good = active & (n > 1e-6)
+    a = np.full(len(vp), 90.0)
+    a[good] = _angles(v[good] / n[good, None], vt[good])
+    return {"vdb_flow_dir_err_deg_median": float(np.median(a)), "vdb_flow_dir_err_deg_p90": float(np.percentile(a, 90)),
+            "vdb_flow_defined_share": float(good.mean())}
+
+
 def zoo_metrics(curves: list[np.ndarray], kinds: np.ndarray, truth: Truth, *, hair_points: np.ndarray,
                 hair_triangles: np.ndarray, flow_sampler=None) -> dict:
     """The metrics of the module docstring for one shot's written guides.
@@ -232,18 +247,7 @@ def zoo_metrics(curves: list[np.ndarray], kinds: np.ndarray, truth: Truth, *, ha
     else:
         out.update(flow_dir_err_deg_median=float("nan"), flow_dir_err_deg_p90=float("nan"),
                    dir_reversed_frac=float("nan"))
-    if flow_sampler is not None and len(vp):
-        v, active = flow_sampler(vp)
-        n = np.linalg.norm(v, axis=1)
-        good = active & (n > 1e-6)
-        a = np.full(len(vp), 90.0)
-        a[good] = _angles(v[good] / n[good, None], vt[good])
-        out["vdb_flow_dir_err_deg_median"] = float(np.median(a))
-        out["vdb_flow_dir_err_deg_p90"] = float(np.percentile(a, 90))
-        out["vdb_flow_defined_share"] = float(good.mean())
-    else:
-        out.update(vdb_flow_dir_err_deg_median=float("nan"), vdb_flow_dir_err_deg_p90=float("nan"),
-                   vdb_flow_defined_share=0.0)
+    out.update(_field_metrics(flow_sampler, vp, vt))
     written = np.concatenate(curves) if curves else np.zeros((0, 3))
     stray = stray_distances(written, hair_points, hair_triangles, truth.head_points, truth.head_triangles)
     out["stray_points_5mm"] = int(np.sum(stray > 5.0))

@@ -83,11 +83,11 @@ class CurvatureParams:
         then stays one group instead of breaking into fragments at every noisy vertex).
     """
 
-    measure: str = "gaussian"
-    threshold: float = 0.001
-    scale: float = 0.0
-    outer_only: bool = False
-    kept: str = "all"
+    measure: str = "min_principal"
+    threshold: float = -0.03
+    scale: float = 1.5
+    outer_only: bool = True
+    kept: str = "majority"
 
     def __post_init__(self) -> None:
         _choice("curvature", "measure", self.measure, ("gaussian", "mean", "min_principal"))
@@ -129,13 +129,13 @@ class GuidesParams:
         :mod:`usdhair.stages.grooves`).
     """
 
-    strategy: str = "shortest"
+    strategy: str = "groove"
     spline_order: int = 6
     smoothing: float = 0.5
     centring: float = 1.0
-    branches: bool = False
+    branches: bool = True
     min_branch_length: float = 15.0
-    extend: float = 0.0
+    extend: float = 20.0
     groove_step: float = 0.75
     groove_gap: float = 20.0
 
@@ -174,7 +174,7 @@ class DirectionParams:
 
     flow: str = "falling"
     parting_influence: float = 110.0
-    method: str = "paper"
+    method: str = "flow"
 
     def __post_init__(self) -> None:
         _choice("direction", "flow", self.flow, ("falling", "rising"))
@@ -196,7 +196,7 @@ class ConnectionParams:
     max_end_distance: float = 30.0
     end_points: int = 10
     max_rms: float = 1.0
-    method: str = "circle"
+    method: str = "flow"
     max_angle: float = 30.0
     max_offset: float = 2.5
 
@@ -249,7 +249,7 @@ class ScalpParams:
     the scalp (mm)."""
 
     max_triangle_area: float = 8.0
-    rate: float = 0.15
+    rate: float = 1.0
     step: float = 2.0
     max_growth: float = 200.0
     attach_distance: float = 1.0

@@ -87,21 +87,10 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
         if len(idx) == 0:
             break
         pa = p[idx]
-        h = flow.sample(pa)
         ds, _, nu = volume.signed_distance(pa)
         entered[idx] |= ds < -0.5 * DEPTH if volume.closed else ds > -1.5 * DEPTH
         rise = ~entered[idx]
-        d = h.copy()
-        if rise.any():
-            # hair leaves the scalp at a shallow angle, lying along the flow
-            d[rise] = RISE * sdf.outward(pa[rise]) + h[rise]
-        # near the boundary, no step outwards
-        near = entered[idx] & (ds > -1.0)
-        out_part = np.maximum(np.einsum("ij,ij->i", d, nu), 0.0)
-        d[near] -= out_part[near, None] * nu[near]
-        size = np.linalg.norm(d, axis=1)
-        ends = entered[idx] & (size < 0.3)
-        d /= np.maximum(size, 1e-12)[:, None]
+        d, ends = _trace_direction(pa, flow.sample(pa), rise, ds, nu, sdf)
         q = pa + step * d
         # keep the depth: a trace runs DEPTH mm inside the nearest sculpt surface, so traces
         # neither pile up against the surface nor sag to the scalp
@@ -124,6 +113,24 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
         guides.append(resample(g, segment_length))
         seeds.append(i)
     return Traces(guides, np.array(seeds, dtype=np.int64), short)
+
+
+def _trace_direction(pa: np.ndarray, h: np.ndarray, rise: np.ndarray, ds: np.ndarray, nu: np.ndarray,
+                     sdf: HeadSDF) -> tuple[np.ndarray, np.ndarray]:
+    """(P, 3) unit step directions of the traces at ``pa`` (flow ``h``; ``ds``, ``nu``: signed
+    distance to and normal of the nearest sculpt surface) and (P,) whether each trace ends:
+    rising traces leave the scalp at a shallow angle along the flow; traces in the hair lose
+    the outward part of the flow near the boundary, and end where little is left (the flow
+    points out of the hair: the strands end there)."""
+    d = h.copy()
+    if rise.any():
+        d[rise] = RISE * sdf.outward(pa[rise]) + h[rise]
+    near = ~rise & (ds > -1.0)
+    out_part = np.maximum(np.einsum("ij,ij->i", d, nu), 0.0)
+    d[near] -= out_part[near, None] * nu[near]
+    size = np.linalg.norm(d, axis=1)
+    ends = ~rise & (size < 0.3)
+    return d / np.maximum(size, 1e-12)[:, None], ends
 
 
 #: traced guides run this deep (mm) inside the nearest sculpt surface

@@ -139,6 +139,23 @@ def shepard(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, *, pow
     return np.divide(out, n, out=np.zeros_like(out), where=n > 0)
 
 
+def _ball_sums(rel: np.ndarray, values: np.ndarray, shape: tuple, ball: np.ndarray, r: int) -> np.ndarray:
+    """(V, 3) sum of ``values`` over the ball around each voxel, by FFT convolution with the
+    ball (zero padding: no wrap-around)."""
+    full = tuple(fft.next_fast_len(n + 2 * r, real=True) for n in shape)
+    kernel = np.zeros(full)
+    kernel[: 2 * r + 1, : 2 * r + 1, : 2 * r + 1] = ball
+    k_hat = fft.rfftn(kernel)
+    s = np.zeros((len(rel), 3))
+    for c in range(3):
+        dense = np.zeros(full)
+        dense[rel[:, 0] + r, rel[:, 1] + r, rel[:, 2] + r] = values[:, c]
+        conv = fft.irfftn(fft.rfftn(dense) * k_hat, s=full)
+        # the ball is centred at (r, r, r): output (x + 2r) holds the sum around input x + r
+        s[:, c] = conv[rel[:, 0] + 2 * r, rel[:, 1] + 2 * r, rel[:, 2] + 2 * r]
+    return s
+
+
 def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: float, radius: float,
                   angle: float, only: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """Eq. 4–5 on a sparse voxel field; returns the filtered directions and how many changed.
@@ -154,18 +171,7 @@ def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: floa
     ax = np.arange(-r, r + 1)
     X, Y, Z = np.meshgrid(ax, ax, ax, indexing="ij")
     ball = ((X ** 2 + Y ** 2 + Z ** 2) * voxel_size ** 2 < radius ** 2).astype(np.float64)
-    # Neighbourhood sums by FFT convolution with the ball (zero padding: no wrap-around).
-    full = tuple(fft.next_fast_len(n + 2 * r, real=True) for n in shape)
-    kernel = np.zeros(full)
-    kernel[: 2 * r + 1, : 2 * r + 1, : 2 * r + 1] = ball
-    k_hat = fft.rfftn(kernel)
-    s = np.zeros((len(index), 3))
-    for c in range(3):
-        dense = np.zeros(full)
-        dense[rel[:, 0] + r, rel[:, 1] + r, rel[:, 2] + r] = directions[:, c]
-        conv = fft.irfftn(fft.rfftn(dense) * k_hat, s=full)
-        # the ball is centred at (r, r, r): output (x + 2r) holds the sum around input x + r
-        s[:, c] = conv[rel[:, 0] + 2 * r, rel[:, 1] + 2 * r, rel[:, 2] + 2 * r]
+    s = _ball_sums(rel, directions, shape, ball, r)
     sn = s / np.maximum(np.linalg.norm(s, axis=1, keepdims=True), 1e-12)
     cos_half = np.cos(np.radians(angle / 2))
     cand = np.flatnonzero(((directions * sn).sum(axis=1) < cos_half) & (True if only is None else only))

@@ -312,11 +312,7 @@ def extend_along_grooves(guides: Guides, points: np.ndarray, triangles: np.ndarr
         c, _, tri = prox.query(p[idx] + step * t[idx])
         f = triangles[tri]
         concave = k_min[f].mean(axis=1) < 0.15 * threshold
-        # the face's groove direction (its corners' line directions made to agree first)
-        a0 = along[f[:, 0]]
-        a = sum(along[f[:, k]] * np.sign(np.einsum('ij,ij->i', along[f[:, k]], a0))[:, None] for k in range(3))
-        a_n = a / np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
-        a_n *= np.sign(np.einsum("ij,ij->i", a_n, t[idx]))[:, None]
+        a_n = _face_line(along, f, t[idx])
         straight = np.einsum("ij,ij->i", a_n, t[idx]) >= cos_turn
         ok = concave & straight
         if outer is not None:
@@ -329,14 +325,18 @@ def extend_along_grooves(guides: Guides, points: np.ndarray, triangles: np.ndarr
         t[idx] = new_t / np.maximum(np.linalg.norm(new_t, axis=1, keepdims=True), 1e-12)
         p[idx[ok]] = c[ok]
         active[idx[~ok]] = False
-    out = []
-    total = 0
-    for i, cv in enumerate(curves):
-        head = np.array(added[2 * i][::-1]).reshape(-1, 3)
-        tail = np.array(added[2 * i + 1]).reshape(-1, 3)
-        total += len(head) + len(tail)
-        out.append(np.concatenate([head, cv, tail]))
-    return guides.replace(curves=out), int(total * step)
+    out = [np.concatenate([np.array(added[2 * i][::-1]).reshape(-1, 3), cv, np.array(added[2 * i + 1]).reshape(-1, 3)])
+           for i, cv in enumerate(curves)]
+    return guides.replace(curves=out), int(sum(len(a) for a in added) * step)
+
+
+def _face_line(along: np.ndarray, faces: np.ndarray, towards: np.ndarray) -> np.ndarray:
+    """(P, 3) unit groove direction of each face, pointing along ``towards``: the mean of its
+    corners' line directions, made to agree in sign first (a line field has no sign)."""
+    a0 = along[faces[:, 0]]
+    a = sum(along[faces[:, k]] * np.sign(np.einsum('ij,ij->i', along[faces[:, k]], a0))[:, None] for k in range(3))
+    a_n = a / np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
+    return a_n * np.sign(np.einsum("ij,ij->i", a_n, towards))[:, None]
 
 
 def _point_back(c: np.ndarray, distance: float) -> np.ndarray:

@@ -95,13 +95,7 @@ def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | 
     n = len(starts)
     p = starts.copy()
     d = _unit(d0)
-    trees = None
-    if barrier is not None:
-        # S towards the scalp on each guide's own side of the part: the nearest scalp point
-        # may lie just across it, and growth would then slide along the part
-        c0, nrm, _ = barrier
-        h = (scalp.points - c0) @ nrm
-        trees = {sgn: (cKDTree(scalp.points[m]), scalp.points[m]) for sgn, m in ((1.0, h >= 0), (-1.0, h < 0)) if m.any()}
+    trees = _side_trees(scalp, barrier)
     track = np.zeros((n, max_steps, 3))
     used = np.zeros(n, dtype=np.int64)
     active = np.ones(n, dtype=bool)
@@ -111,19 +105,7 @@ def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | 
         if len(idx) == 0:
             break
         pa = p[idx]
-        S = np.zeros_like(pa)
-        if trees:
-            side = barrier[2][idx]
-            for sgn, (tree, pts) in trees.items():
-                m = side == sgn
-                if m.any():
-                    S[m] = pts[tree.query(pa[m])[1]] - pa[m]
-            other = ~np.isin(side, list(trees))
-            if other.any():
-                S[other] = scalp.points[scalp.tree.query(pa[other])[1]] - pa[other]
-        else:
-            S = scalp.points[scalp.tree.query(pa)[1]] - pa
-        S = _unit(S)
+        S = _toward_scalp(pa, scalp, trees, None if barrier is None else barrier[2][idx])
         target = S - 0.5 * flow.sample(pa) if (flow is not None and rate < 1.0) else S
         d[idx] = _unit(rate * target + (1.0 - rate) * d[idx])
         if volume is not None:
@@ -151,6 +133,32 @@ def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | 
         used[idx] += 1
         p[idx] = q
     return Growth(track, used, entered)
+
+
+def _side_trees(scalp: Scalp, barrier) -> dict | None:
+    """Scalp points on each side of the part: S points to the scalp on each guide's own side,
+    since the nearest scalp point may lie just across the part and growth would then slide
+    along it."""
+    if barrier is None:
+        return None
+    c0, nrm, _ = barrier
+    h = (scalp.points - c0) @ nrm
+    return {sgn: (cKDTree(scalp.points[m]), scalp.points[m]) for sgn, m in ((1.0, h >= 0), (-1.0, h < 0)) if m.any()}
+
+
+def _toward_scalp(pa: np.ndarray, scalp: Scalp, trees: dict | None, side: np.ndarray | None) -> np.ndarray:
+    """(P, 3) unit S of Eq. 6: towards the nearest scalp point (on the guide's side)."""
+    if not trees:
+        return _unit(scalp.points[scalp.tree.query(pa)[1]] - pa)
+    S = np.zeros_like(pa)
+    for sgn, (tree, pts) in trees.items():
+        m = side == sgn
+        if m.any():
+            S[m] = pts[tree.query(pa[m])[1]] - pa[m]
+    other = ~np.isin(side, list(trees))
+    if other.any():
+        S[other] = scalp.points[scalp.tree.query(pa[other])[1]] - pa[other]
+    return _unit(S)
 
 
 def _keep_side(q: np.ndarray, idx: np.ndarray, d: np.ndarray, barrier) -> np.ndarray:
@@ -251,7 +259,19 @@ def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, sc
             ok2 = g2.entered & on_scalp(sdf, scalp, last)
             for k, i in enumerate(retry):
                 grown[i] = g2.path(k) if ok2[k] else _straight_to_scalp(roots[i], sdf, scalp, params.step, push_offset)
-    out, lengths = [], np.zeros(n)
+    out, lengths = _prepend_growth(curves, grown, segment_length)
+    final_roots = np.array([g[0] for g in out]).reshape(-1, 3)
+    rdist = scalp.distance(final_roots)
+    conn = ScalpConnection(rdist <= params.attach_distance, steered, lengths, rdist, len(scalp.points))
+    new = guides.replace(curves=out, rootOnScalp=conn.on_scalp.astype(np.int64),
+                         steered=guides.get("steered") | steered.astype(np.int64), rootDistance=rdist)
+    return new, conn
+
+
+def _prepend_growth(curves, grown: list[np.ndarray], segment_length: float) -> tuple[list[np.ndarray], np.ndarray]:
+    """Each guide with its growth (grown from the root outwards) put before it, resampled;
+    and the length grown (mm)."""
+    out, lengths = [], np.zeros(len(curves))
     for i, g in enumerate(curves):
         extra = grown[i]
         if len(extra):
@@ -263,12 +283,7 @@ def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, sc
         full = resample(full, segment_length)
         full[0] = root  # resampling keeps the ends, but be exact about the root
         out.append(full)
-    final_roots = np.array([g[0] for g in out]).reshape(-1, 3)
-    rdist = scalp.distance(final_roots)
-    conn = ScalpConnection(rdist <= params.attach_distance, steered, lengths, rdist, len(scalp.points))
-    new = guides.replace(curves=out, rootOnScalp=conn.on_scalp.astype(np.int64),
-                         steered=guides.get("steered") | steered.astype(np.int64), rootDistance=rdist)
-    return new, conn
+    return out, lengths
 
 
 def _straight_to_scalp(root: np.ndarray, sdf: HeadSDF, scalp: Scalp, step: float, offset: float) -> np.ndarray:

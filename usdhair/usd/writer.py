@@ -168,12 +168,16 @@ def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None
         for t in (tmp_layer, tmp_vdb):
             if t is not None and t.exists():
                 t.unlink()
-    # A previous run in this process may have left the old file's layer in USD's registry.
-    cached = Sdf.Layer.Find(str(out.resolve()))
-    if cached is not None:
-        cached.Reload(force=True)
+    _reload_cached(out)
     log.info("wrote %s (%d guides)%s", out, len(guides), f" and {vdb_out}" if vdb_out else "")
     return OutputPaths(out, vdb_out, str(gpath), str(vpath) if vpath else None)
+
+
+def _reload_cached(path: Path) -> None:
+    """A previous run in this process may have left the old file's layer in USD's registry."""
+    cached = Sdf.Layer.Find(str(path.resolve()))
+    if cached is not None:
+        cached.Reload(force=True)
 
 
 def _write_vdb(path: Path, grids: Mapping[str, Any], shot: Shot, parent_xf: np.ndarray, to_local: np.ndarray) -> None:
