@@ -39,6 +39,8 @@ SNAP_HALF, SNAP_SAMPLES, SNAP_MOVE = 3.0, 25, 0.5
 #: seeds of one round are at least this far apart (mm); none within ``TAKEN`` mm of a traced
 #: valley, and a trace stops when it comes within ``MERGE`` mm of one
 SEED_SPACING, TAKEN, MERGE = 30.0, 3.0, 1.2
+#: seed candidates of a round: the deepest vertex per cube of this side (mm)
+SEED_CELL = 5.0
 #: base normals average the normals of about BASE_NEIGHBOURS points BASE_SPACING mm apart
 #: (a disc of about 4.5 mm radius)
 BASE_SPACING, BASE_NEIGHBOURS = 1.0, 64
@@ -217,7 +219,7 @@ def groove_guides(points: np.ndarray, triangles: np.ndarray, curv: Curvature, pa
     (mm⁻¹, negative); min_length : shorter traces are dropped (mm); parting_points : the
     painted parting (mm), whose crease is not traced.
     """
-    q = SurfaceQuery(curv)
+    q = SurfaceQuery(curv, parting_points)
     # seeds where the groove is clear: twice the threshold's concavity
     cand = np.flatnonzero((curv.k_min < 2.0 * threshold) & q.outer)
     order = cand[np.argsort(curv.k_min[cand], kind="stable")]
@@ -229,10 +231,15 @@ def groove_guides(points: np.ndarray, triangles: np.ndarray, curv: Curvature, pa
             break
         if taken.tree is not None:
             order = order[~taken.near(q.p[order], TAKEN)]
-        seeds = blue_noise(q.p[order], SEED_SPACING, priority=np.arange(len(order)))
+        # one candidate (the deepest) per SEED_CELL voxel: the pairs within SEED_SPACING of
+        # every candidate vertex would take memory growing with the sculpt's resolution
+        # squared (8 GB at 1M triangles, measured)
+        _, first = np.unique(np.floor(q.p[order] / SEED_CELL).astype(np.int64), axis=0, return_index=True)
+        cand_r = order[np.sort(first)]
+        seeds = blue_noise(q.p[cand_r], SEED_SPACING, priority=np.arange(len(cand_r)))
         if len(seeds) == 0:
             break
-        s_idx = order[seeds]
+        s_idx = cand_r[seeds]
         x0 = q.p[s_idx]
         a = q.along[s_idx]
         both = np.concatenate([x0, x0])
