@@ -221,7 +221,19 @@ def bind(guides: Guides, shot, sculpt: Sculpt, timer: _Timer) -> Guides:
 
 
 def run(shot, p: PipelineParams, *, progress: Progress | None = None, budget: MemoryBudget | None = None) -> RunResult:
-    """Every stage on a shot read by :func:`usdhair.usd.reader.read_shot`."""
+    """Every stage on a shot read by :func:`usdhair.usd.reader.read_shot`.
+
+    BLAS runs on one thread: its multi-threaded reductions sum in an order that depends on
+    the thread count, which moved guide points by 0.1 mm between a workstation and a Dask
+    worker (which sets OMP_NUM_THREADS=1); the same input must give the same bytes anywhere.
+    """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run(shot, p, progress=progress, budget=budget)
+
+
+def _run(shot, p: PipelineParams, *, progress: Progress | None, budget: MemoryBudget | None) -> RunResult:
     from .stages.headsdf import HeadSDF
     from .stages.scalp import Scalp
 

@@ -111,10 +111,11 @@ def report_data(*, shot_summary: Mapping[str, Any], summary: Mapping[str, Any], 
     """The report's content as plain data."""
     warnings = []
     n = len(next(iter(primvars.values()))) if primvars else 0
-    off = int(n - np.sum(primvars.get("rootOnScalp", np.ones(n))))
+    # the names the guides are written with (Guides.primvars())
+    off = int(n - np.sum(primvars.get("usdhair:rootOnScalp", np.ones(n))))
     if off:
         warnings.append(f"{off} of {n} guide roots are not on the scalp")
-    steered = int(np.sum(primvars.get("steered", np.zeros(n))))
+    steered = int(np.sum(primvars.get("usdhair:steered", np.zeros(n))))
     if steered:
         warnings.append(f"{steered} guide(s) needed steering to reach the scalp (flagged usdhair:steered)")
     warnings += list(shot_summary.get("warnings", []))

@@ -23,10 +23,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdVol, Vt
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdVol, Vt
 
 from .. import __version__
-from ..errors import OutputError
+from ..errors import InputError, OutputError
 from ..guides import Guides
 from ..params import OutputParams, PipelineParams
 from .reader import Shot
@@ -387,7 +387,12 @@ def read_guides(path: str | Path, guides_path: str | None = None) -> dict[str, A
     "dcc_primvars", "prim", "type", "wrap", "basis", "widths", "purpose", "custom"
     (customLayerData['usdhair'])}``.
     """
-    stage = Usd.Stage.Open(str(path))
+    if not Path(path).is_file():
+        raise InputError(f"{path} does not exist (give a layer written by usdhair process)")
+    try:
+        stage = Usd.Stage.Open(str(path))
+    except Tf.ErrorException as exc:
+        raise InputError(f"{path}: not a USD layer USD can open ({str(exc).strip().splitlines()[-1]})") from None
     if guides_path is None:
         found = [p for p in stage.Traverse() if HAIR_GUIDES_API in p.GetAppliedSchemas()]
         if not found:
