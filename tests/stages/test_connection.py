@@ -1,4 +1,5 @@
-"""§3.5 connection: circles connect, crossings do not, direction is respected."""
+"""§3.5 connection: circles connect, crossings do not, direction is respected; the ``flow``
+test (the default, beyond the paper) on lines, offsets, angles and the flow's direction."""
 
 from __future__ import annotations
 
@@ -6,7 +7,12 @@ import numpy as np
 import pytest
 
 from usdhair.curves import resample
+from usdhair.guides import Guides
+from usdhair.params import ConnectionParams
 from usdhair.stages.connection import circle_fit_rms, connect_guides
+
+CIRCLE = ConnectionParams(method="circle")
+FLOW = ConnectionParams(method="flow")
 
 
 def arc(a0, a1, r=80.0, centre=(0.0, 0.0, 0.0)):
@@ -14,51 +20,140 @@ def arc(a0, a1, r=80.0, centre=(0.0, 0.0, 0.0)):
     return resample(np.stack([r * np.cos(a), r * np.sin(a), np.zeros_like(a)], 1) + centre, 2.0)
 
 
+def line(a, b):
+    return resample(np.array([a, b], dtype=float), 2.0)
+
+
+def connect(curves, params, **kw):
+    """The stage on curves whose ``group`` attribute is their input index (to follow them)."""
+    guides = Guides.make(list(curves), "shortest", group=np.arange(len(curves)))
+    out, summary = connect_guides(guides, params, segment_length=2.0, order=6, smoothing=0.5, **kw)
+    return out, summary
+
+
 def test_circle_fit_is_exact_on_a_circle_and_a_line():
     a = np.linspace(0, 1, 20)
     pts = np.stack([30 * np.cos(a), 30 * np.sin(a), np.zeros(20)], 1)
     assert circle_fit_rms(pts) < 1e-9
     assert circle_fit_rms(np.stack([a * 40, 2 * a, 3 * a], 1)) < 1e-9
+    # a point 1 mm off the circle gives an RMS of about 1/sqrt(20) (the fit shares the error)
+    off = pts.copy()
+    off[10] *= 31.0 / 30.0
+    assert 0.05 < circle_fit_rms(off) < 1.0 / np.sqrt(20) + 1e-9
 
 
-def test_two_arcs_of_one_circle_connect():
+@pytest.mark.parametrize("params", [CIRCLE, FLOW], ids=["circle", "flow"])
+def test_two_arcs_of_one_circle_connect(params):
     first, second = arc(np.pi / 2, np.pi / 4), arc(np.pi / 4 - 0.15, 0.0)  # a 12 mm gap
-    res = connect_guides([first, second])
-    assert res.links == 1 and res.members == [[0, 1]]
-    (joined,) = res.guides
+    before = [first.copy(), second.copy()]
+    out, summary = connect([first, second], params)
+    assert summary["connections"] == 1 and len(out) == 1
+    (joined,) = out.curves
     np.testing.assert_allclose(joined[0], first[0], atol=0.5)
     np.testing.assert_allclose(joined[-1], second[-1], atol=0.5)
     r = np.linalg.norm(joined[:, :2], axis=1)
     assert np.max(np.abs(r - 80.0)) < 0.5  # the refitted guide follows the circle over the gap
     seg = np.linalg.norm(np.diff(joined, axis=0), axis=1)
     assert seg.max() <= 2.0 + 1e-9
-    assert res.connected.tolist() == [True]
+    assert out.get("connected").tolist() == [1]
+    assert out.get("group").tolist() == [0]  # the chain keeps its first member's attributes
+    np.testing.assert_array_equal(first, before[0])  # inputs untouched
+    np.testing.assert_array_equal(second, before[1])
 
 
-def test_crossing_lines_do_not_connect():
-    a = resample(np.array([[0, 0, 0], [40, 0, 0]], dtype=float), 2.0)
-    b = resample(np.array([[45, -20, 0], [45, 20, 0]], dtype=float), 2.0)
-    res = connect_guides([a, b])
-    assert res.links == 0 and len(res.guides) == 2
+@pytest.mark.parametrize("params", [CIRCLE, FLOW], ids=["circle", "flow"])
+def test_crossing_lines_do_not_connect(params):
+    a = line([0, 0, 0], [40, 0, 0])
+    b = line([45, -20, 0], [45, 20, 0])
+    out, summary = connect([a, b], params)
+    assert summary["connections"] == 0 and len(out) == 2
+    assert out.get("connected").tolist() == [0, 0]
+    np.testing.assert_array_equal(out.curves[0], a)  # unconnected guides are passed through
+    np.testing.assert_array_equal(out.curves[1], b)
 
 
-def test_tip_joins_root_only():
+@pytest.mark.parametrize("params", [CIRCLE, FLOW], ids=["circle", "flow"])
+def test_tip_joins_root_only(params):
     first, second = arc(np.pi / 2, np.pi / 4), arc(np.pi / 4 - 0.15, 0.0)
     # second reversed: its root is now far away, its tip meets first's tip
-    res = connect_guides([first, second[::-1]])
-    assert res.links == 0
+    _, summary = connect([first, second[::-1]], params)
+    assert summary["connections"] == 0
+    # and the other way round: second's tip 12 mm before first's root (first reversed)
+    _, summary = connect([first[::-1], second], params)
+    assert summary["connections"] == 0
 
 
-def test_greedy_order_and_no_double_use():
+@pytest.mark.parametrize("params", [CIRCLE, FLOW], ids=["circle", "flow"])
+def test_greedy_order_and_no_double_use(params):
     first = arc(np.pi / 2, np.pi / 4)
     good = arc(np.pi / 4 - 0.1, 0.0)
     worse = arc(np.pi / 4 - 0.1, 0.0, r=81.0)
-    res = connect_guides([first, good, worse])
-    assert res.links == 1
-    assert [0, 1] in res.members and [2] in res.members
+    out, summary = connect([first, good, worse], params)
+    assert summary["connections"] == 1 and summary["candidates"] >= 2
+    assert out.get("group").tolist() == [0, 2] and out.get("connected").tolist() == [1, 0]
+    np.testing.assert_allclose(out.curves[0][-1], good[-1], atol=0.5)  # it took the better one
+    np.testing.assert_array_equal(out.curves[1], worse)
+
+
+@pytest.mark.parametrize("params", [CIRCLE, FLOW], ids=["circle", "flow"])
+def test_a_closed_chain_never_loops(params):
+    # a whole circle in four arcs with 7 mm gaps: every tip may join the next root, but the
+    # fourth link would close a loop
+    step = np.pi / 2
+    arcs = [arc(k * step + 0.045, (k + 1) * step - 0.045) for k in range(4)]
+    out, summary = connect(arcs, params)
+    assert summary["candidates"] == 4
+    assert summary["connections"] == 3 and len(out) == 1 and out.get("connected").tolist() == [1]
+    r = np.linalg.norm(out.curves[0][:, :2], axis=1)
+    assert np.max(np.abs(r - 80.0)) < 0.5
 
 
 @pytest.mark.parametrize("n", [0, 1])
-def test_trivial_inputs(n):
-    res = connect_guides([arc(0, 1)] * n)
-    assert res.links == 0 and len(res.guides) == n
+@pytest.mark.parametrize("params", [CIRCLE, FLOW], ids=["circle", "flow"])
+def test_trivial_inputs(n, params):
+    out, summary = connect([arc(0, 1)] * n, params)
+    assert summary["connections"] == 0 and len(out) == n
+
+
+def test_flow_joins_a_straight_continuation_and_respects_the_reach():
+    a = line([0, 0, 0], [40, 0, 0])
+    b = line([60, 0, 0], [100, 0, 0])  # a 20 mm gap straight ahead
+    out, summary = connect([a, b], FLOW)
+    assert summary["connections"] == 1
+    (joined,) = out.curves
+    np.testing.assert_allclose(joined[[0, -1]], [[0, 0, 0], [100, 0, 0]], atol=0.5)
+    assert np.abs(joined[:, 1:]).max() < 0.5
+    _, summary = connect([a, b], ConnectionParams(method="flow", max_end_distance=15.0))
+    assert summary["connections"] == 0
+
+
+def test_flow_limits_the_sideways_offset():
+    a = line([0, 0, 0], [40, 0, 0])
+    b = line([50, 5, 0], [90, 5, 0])  # parallel, 10 mm on and 5 mm to the side
+    # the gap turns atan(5/10) = 27° from the tangents (under 30°) but is 5 mm to the side of
+    # the tip's line: more than max_offset + 10 % of the gap (2.5 + 1.1 mm)
+    assert connect([a, b], FLOW)[1]["connections"] == 0
+    assert connect([a, b], ConnectionParams(method="flow", max_offset=4.0))[1]["connections"] == 1
+
+
+def test_flow_limits_the_angle_between_the_ends():
+    a = line([0, 0, 0], [40, 0, 0])
+    t = np.radians(40.0)
+    b = line([44, 0, 0], [44 + 40 * np.cos(t), 40 * np.sin(t), 0])  # turns 40° after a 4 mm gap
+    assert connect([a, b], FLOW)[1]["connections"] == 0
+    assert connect([a, b], ConnectionParams(method="flow", max_angle=45.0))[1]["connections"] == 1
+
+
+def test_flow_direction_must_agree_with_the_ends():
+    a = line([0, 0, 0], [40, 0, 0])
+    b = line([50, 0, 0], [90, 0, 0])
+
+    def along(q):
+        return np.tile([-1.0, 0.0, 0.0], (len(q), 1))  # a line field: its sign does not matter
+
+    def across(q):
+        return np.tile([0.0, 1.0, 0.0], (len(q), 1))
+    assert connect([a, b], FLOW, flow_direction=along)[1]["connections"] == 1
+    assert connect([a, b], FLOW, flow_direction=across)[1]["connections"] == 0
+    # the paper's circle test ignores the flow
+    assert connect([a, b], CIRCLE, flow_direction=across)[1]["connections"] == 1

@@ -1,13 +1,22 @@
-"""§3.1 curvature: analytic spheres and cylinders."""
+"""§3.1 curvature: analytic spheres, cylinders and grooves.
+
+Per vertex (``scale = 0``, the paper's) the estimates are checked against the analytic
+values; at the default geometric scale (1.5 mm, beyond the paper) against the same values
+with the attenuation a low-pass filter must cause, and for what the scale is for: the same
+groove measured alike at two resolutions and through vertex noise."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from usdhair.params import CurvatureParams
 from usdhair.stages.curvature import kept_triangles, vertex_curvature
 
 from ..stagekit import sphere
+from .test_groups import plane
+
+PER_VERTEX = CurvatureParams(scale=0.0)
 
 
 def cylinder(radius: float, height: float = 200.0, nt: int = 96, nz: int = 60):
@@ -25,7 +34,7 @@ def cylinder(radius: float, height: float = 200.0, nt: int = 96, nz: int = 60):
 @pytest.mark.parametrize("radius", [20.0, 50.0, 120.0])
 def test_sphere_curvatures(radius):
     pts, tris = sphere(radius, 4)
-    c = vertex_curvature(pts, tris)
+    c = vertex_curvature(pts, tris, PER_VERTEX)
     np.testing.assert_allclose(c.gaussian, 1 / radius ** 2, rtol=0.15)
     assert np.mean(c.gaussian) == pytest.approx(1 / radius ** 2, rel=0.01)
     # The icosphere's 12 five-valent vertices are the worst (6-7%); the rest are within 5%.
@@ -38,7 +47,7 @@ def test_sphere_curvatures(radius):
 @pytest.mark.parametrize("radius", [5.0, 20.0])
 def test_cylinder_curvatures(radius):
     pts, tris = cylinder(radius)
-    c = vertex_curvature(pts, tris)
+    c = vertex_curvature(pts, tris, PER_VERTEX)
     inner = np.abs(pts[:, 2]) < 80  # away from the open ends
     np.testing.assert_allclose(c.gaussian[inner], 0.0, atol=1e-6 / radius ** 2)
     np.testing.assert_allclose(c.mean[inner], 1 / (2 * radius), rtol=0.01)
@@ -48,21 +57,138 @@ def test_cylinder_curvatures(radius):
 
 def test_inward_normals_flip_mean_but_not_gaussian():
     pts, tris = sphere(40.0, 3)
-    out = vertex_curvature(pts, tris)
-    inv = vertex_curvature(pts, tris[:, ::-1])
-    np.testing.assert_allclose(inv.gaussian, out.gaussian, rtol=1e-9, atol=1e-15)
-    np.testing.assert_allclose(inv.mean, -out.mean, rtol=1e-9)
+    for params in (PER_VERTEX, CurvatureParams()):
+        out = vertex_curvature(pts, tris, params)
+        inv = vertex_curvature(pts, tris[:, ::-1], params)
+        np.testing.assert_allclose(inv.gaussian, out.gaussian, rtol=1e-6, atol=1e-12)
+        np.testing.assert_allclose(inv.mean, -out.mean, rtol=1e-6)
+        # seen from inside the sphere is concave: the principal curvatures swap and change sign
+        np.testing.assert_allclose(inv.k_min, -out.k_max, rtol=1e-6)
+        np.testing.assert_allclose(inv.k_max, -out.k_min, rtol=1e-6)
+        assert np.all(inv.k_min < 0) and np.all(out.k_min > 0)
+
+
+@pytest.mark.parametrize("radius", [20.0, 50.0, 120.0])
+def test_sphere_curvatures_at_the_default_scale(radius):
+    pts, tris = sphere(radius, 4)
+    c = vertex_curvature(pts, tris, CurvatureParams())
+    assert CurvatureParams().scale > 0 and CurvatureParams().measure == "min_principal"
+    # Taubin smoothing hardly shrinks a sphere and the averaged tensors are those of a sphere:
+    # within 4 % at every vertex (per vertex: 7 %), the Gaussian curvature 2.5 % on average
+    np.testing.assert_allclose(c.k_min, 1 / radius, rtol=0.04)
+    np.testing.assert_allclose(c.k_max, 1 / radius, rtol=0.04)
+    np.testing.assert_allclose(c.measure("min_principal"), c.k_min)
+    assert np.mean(c.gaussian) == pytest.approx(1 / radius ** 2, rel=0.025)
+    # the measured points are the denoised ones, within a few µm of the sphere
+    np.testing.assert_allclose(np.linalg.norm(c.points, axis=1), radius, rtol=2e-3)
+    np.testing.assert_allclose(np.linalg.norm(c.normals, axis=1), 1.0, atol=1e-9)
+
+
+def test_outer_marks_the_faces_turned_away_from_the_head():
+    pts, tris = sphere(30.0, 2)
+    away = lambda q: q / np.linalg.norm(q, axis=1, keepdims=True)  # noqa: E731
+    assert vertex_curvature(pts, tris, CurvatureParams(), outward=away).outer.all()
+    assert not vertex_curvature(pts, tris[:, ::-1], CurvatureParams(), outward=away).outer.any()
+    assert vertex_curvature(pts, tris, CurvatureParams()).outer is None
+
+
+def wavy(lam=15.0, amp=1.0, step=0.5, noise=0.0, half=(30.0, 20.0)):
+    """z = -amp cos(2πx/λ) on a grid: valleys along y at x = kλ, crests at x = (k + ½)λ."""
+    x = np.arange(-half[0], half[0] + 1e-9, step)
+    y = np.arange(-half[1], half[1] + 1e-9, step)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    pts = np.stack([X.ravel(), Y.ravel(), -amp * np.cos(2 * np.pi * X.ravel() / lam)], 1)
+    pts[:, 2] += np.random.default_rng(0).normal(scale=noise, size=len(pts)) if noise else 0.0
+    g = np.arange(X.size).reshape(X.shape)
+    q = np.stack([g[:-1, :-1].ravel(), g[1:, :-1].ravel(), g[1:, 1:].ravel(), g[:-1, 1:].ravel()], 1)
+    return pts, np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+
+
+def _valleys(pts, lam, step, half=(20.0, 10.0)):
+    inner = (np.abs(pts[:, 0]) < half[0]) & (np.abs(pts[:, 1]) < half[1])  # away from the border
+    phase = np.mod(pts[:, 0] + lam / 2, lam) - lam / 2                     # 0 at a valley bottom
+    return inner & (np.abs(phase) < step / 2), inner & (np.abs(np.abs(phase) - lam / 2) < step / 2)
+
+
+def test_groove_curvature_per_vertex_is_the_analytic_one():
+    lam, amp = 15.0, 1.0
+    pts, tris = wavy(lam, amp)
+    c = vertex_curvature(pts, tris, PER_VERTEX)
+    valley, crest = _valleys(pts, lam, 0.5)
+    k0 = amp * (2 * np.pi / lam) ** 2  # |z''| at a valley's bottom and a crest's top (z' = 0)
+    np.testing.assert_allclose(c.k_min[valley], -k0, rtol=0.03)   # concave across the groove
+    np.testing.assert_allclose(c.k_max[valley], 0.0, atol=1e-3 * k0)  # straight along it
+    np.testing.assert_allclose(c.k_max[crest], k0, rtol=0.03)
+    along, strength = c.along()
+    np.testing.assert_allclose(np.abs(along[valley, 1]), 1.0, atol=1e-6)  # the groove runs along y
+    np.testing.assert_allclose(strength[valley], k0, rtol=0.03)
+
+
+def test_default_scale_measures_the_groove_not_the_triangles_or_the_noise():
+    lam, amp = 15.0, 1.0
+    k0 = amp * (2 * np.pi / lam) ** 2
+    fine_p, fine_t = wavy(lam, amp, step=0.25, half=(30.0, 14.0))
+    coarse_p, coarse_t = wavy(lam, amp, step=0.5)
+    noisy_p, noisy_t = wavy(lam, amp, step=0.5, noise=0.05)
+    fine = vertex_curvature(fine_p, fine_t, CurvatureParams())
+    coarse = vertex_curvature(coarse_p, coarse_t, CurvatureParams())
+    noisy = vertex_curvature(noisy_p, noisy_t, CurvatureParams())
+    vf, _ = _valleys(fine_p, lam, 0.25, half=(20.0, 6.0))
+    vc, cc = _valleys(coarse_p, lam, 0.5)
+    # a low-pass estimate: attenuated (a 1.5 mm scale on a 15 mm groove keeps about 3/4 of it)
+    # but never amplified, and concave at the bottom
+    assert np.all(coarse.k_min[vc] < -0.6 * k0) and np.all(coarse.k_min[vc] > -1.0 * k0)
+    # the same groove at twice the resolution measures the same, within 3 %
+    assert np.mean(fine.k_min[vf]) == pytest.approx(np.mean(coarse.k_min[vc]), rel=0.03)
+    # vertex noise of 0.05 mm: per vertex the curvature at the bottom is anything (its sign
+    # flips); at the default scale it stays within 5 % of the clean value everywhere
+    raw = vertex_curvature(noisy_p, noisy_t, PER_VERTEX)
+    assert raw.k_min[vc].max() > 0 or raw.k_min[vc].min() < -2 * k0
+    np.testing.assert_allclose(noisy.k_min[vc], coarse.k_min[vc], rtol=0.05)
+    np.testing.assert_allclose(noisy.k_max[cc], coarse.k_max[cc], rtol=0.05)
+    # the strand direction is along the groove, through the noise too
+    assert np.abs(noisy.along()[0][vc, 1]).min() > 0.98
+    # and the groove passes the default threshold where the crest does not
+    p = CurvatureParams()
+    assert np.all(noisy.measure(p.measure)[vc] < p.threshold) and np.all(noisy.measure(p.measure)[cc] > p.threshold)
 
 
 def test_kept_triangles_need_all_three_vertices_below():
     values = np.array([0.0, 0.0, 1.0, 0.0])
     tris = np.array([[0, 1, 3], [0, 1, 2]])
     np.testing.assert_array_equal(kept_triangles(values, tris, threshold=0.5), [True, False])
+    np.testing.assert_array_equal(kept_triangles(values, tris, threshold=0.5, mask=[True, True, True, False]),
+                                  [False, False])
+
+
+def test_majority_rule_bridges_a_noisy_vertex_in_a_groove():
+    pts, tris = plane(40.0, 40.0)
+    x, y = pts[:, 0], pts[:, 1]
+    band = (x >= 10) & (x <= 20)
+    values = np.where(band, -1.0, 0.0)
+    noisy = np.flatnonzero((x == 15) & (y == 20))[0]
+    values[noisy] = 1.0  # one vertex in the groove's middle fails the test
+    strict = kept_triangles(values, tris, threshold=-0.5, rule="all")
+    loose = kept_triangles(values, tris, threshold=-0.5, rule="majority", points=pts)
+    touches = np.any(tris == noisy, axis=1)
+    inside = np.all(band[tris], axis=1)
+    assert not strict[touches].any() and strict[inside & ~touches].all()
+    # the vertex passes with its neighbours: the whole groove is kept, nothing far from it
+    assert loose[inside].all()
+    extra = loose & ~strict  # beyond the strict rule: the noisy vertex's, and the band's edge
+    assert np.all((touches | (np.sum(band[tris], axis=1) == 2))[extra])
+    assert not loose[np.all((x[tris] < 8) | (x[tris] > 22), axis=1)].any()
+    assert np.all(loose[strict])
+    # vertices outside the mask never pass, whatever their neighbours
+    mask = ~((x >= 14) & (x <= 16))
+    masked = kept_triangles(values, tris, threshold=-0.5, rule="majority", points=pts, mask=mask)
+    assert not masked[np.sum(~mask[tris], axis=1) >= 2].any()
 
 
 def test_inputs_are_not_mutated():
     pts, tris = sphere(30.0, 2)
     p0, t0 = pts.copy(), tris.copy()
     vertex_curvature(pts, tris)
+    vertex_curvature(pts, tris, PER_VERTEX, outward=lambda q: q)
     np.testing.assert_array_equal(pts, p0)
     np.testing.assert_array_equal(tris, t0)

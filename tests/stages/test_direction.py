@@ -1,24 +1,37 @@
-"""§3.4 root choice: parting first, else the highest end; rising reverses."""
+"""§3.4 root choice. The paper's rule (``method = paper``): parting first, else the highest
+end; rising reverses. The ``flow`` rule (the default, beyond the paper): the scalp, the reach,
+the parting and gravity as evidence, and neighbours running side by side agreeing."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from usdhair.guides import Guides
+from usdhair.params import DirectionParams
 from usdhair.stages.direction import orient_guides
 
 G = np.array([0.0, -1.0, 0.0])
+PAPER = DirectionParams(method="paper")
 
 
 def line(a, b, n=20):
     return np.linspace(a, b, n)
 
 
+def record(curves):
+    return Guides.make(curves, "shortest", group=np.arange(len(curves)))
+
+
 def test_gravity_roots_at_the_highest_end():
-    guides = [line([0, 0, 0], [0, 50, 0]), line([5, 80, 0], [5, 10, 0])]
-    out, by_parting = orient_guides(guides, G)
-    assert out[0][0][1] == 50 and out[1][0][1] == 80
-    assert not by_parting.any()
-    assert guides[0][0][1] == 0  # inputs untouched
+    guides = record([line([0, 0, 0], [0, 50, 0]), line([5, 80, 0], [5, 10, 0])])
+    out, summary = orient_guides(guides, G, PAPER)
+    assert out.curves[0][0][1] == 50 and out.curves[1][0][1] == 80
+    assert not out.get("byParting").any()
+    assert summary["reversed"] == 1 and summary["rooted_by_gravity"] == 2
+    assert guides.curves[0][0][1] == 0  # inputs untouched
+    assert out.get("group").tolist() == [0, 1]  # attributes stay with their guides
+    np.testing.assert_array_equal(out.curves[0], guides.curves[0][::-1])  # reversed, not changed
 
 
 def test_parting_roots_at_the_end_nearest_the_line():
@@ -26,22 +39,115 @@ def test_parting_roots_at_the_end_nearest_the_line():
     # A guide rising away from the parting (hair combed up and over): root at its low end.
     near = line([10, 0, 0], [60, 40, 0])
     far = line([400, 300, 0], [400, 100, 0])
-    out, by_parting = orient_guides([near, far], G, parting_points=parting, parting_influence=110.0)
-    np.testing.assert_allclose(out[0][0], [10, 0, 0])
-    assert by_parting.tolist() == [True, False]
-    np.testing.assert_allclose(out[1][0], [400, 300, 0])  # out of reach: gravity decides
+    out, summary = orient_guides(record([near, far]), G, PAPER, parting_points=parting)
+    np.testing.assert_allclose(out.curves[0][0], [10, 0, 0])
+    assert out.get("byParting").tolist() == [1, 0] and summary["rooted_by_parting"] == 1
+    np.testing.assert_allclose(out.curves[1][0], [400, 300, 0])  # out of reach: gravity decides
 
 
 def test_influence_distance_is_respected():
     parting = np.array([[0.0, 0.0, 0.0]])
-    g = line([120, 0, 0], [120, 50, 0])
-    _, by = orient_guides([g], G, parting_points=parting, parting_influence=110.0)
-    assert not by[0]
-    _, by = orient_guides([g], G, parting_points=parting, parting_influence=130.0)
-    assert by[0]
+    g = record([line([120, 0, 0], [120, 50, 0])])
+    out, _ = orient_guides(g, G, DirectionParams(method="paper", parting_influence=110.0), parting_points=parting)
+    assert not out.get("byParting")[0]
+    out, _ = orient_guides(g, G, DirectionParams(method="paper", parting_influence=130.0), parting_points=parting)
+    assert out.get("byParting")[0] and out.curves[0][0][1] == 0  # rooted at the end nearest the part
 
 
 def test_rising_reverses_and_ignores_the_parting():
     parting = np.array([[0.0, 50.0, 0.0]])
-    out, by = orient_guides([line([0, 50, 0], [0, 0, 0])], G, parting_points=parting, flow="rising")
-    assert out[0][0][1] == 0 and not by.any()
+    out, _ = orient_guides(record([line([0, 50, 0], [0, 0, 0])]), G, DirectionParams(method="paper", flow="rising"),
+                           parting_points=parting)
+    assert out.curves[0][0][1] == 0 and not out.get("byParting").any()
+
+
+def test_flow_without_a_scalp_is_the_papers_rule():
+    guides = record([line([0, 0, 0], [0, 50, 0]), line([5, 80, 0], [5, 10, 0])])
+    a, _ = orient_guides(guides, G, DirectionParams(method="flow"))
+    b, _ = orient_guides(guides, G, PAPER)
+    for x, y in zip(a.curves, b.curves):
+        np.testing.assert_array_equal(x, y)
+
+
+# ------------------------------------------------------------------ the flow rule
+R = 90.0
+
+
+def to_sphere(q):
+    """Distance (mm) to a sphere "scalp" of radius R about the origin."""
+    return np.abs(np.linalg.norm(np.atleast_2d(q), axis=1) - R)
+
+
+def test_flow_roots_hair_rising_to_a_tie_at_the_scalp():
+    # a strand pulled up from the nape (on the scalp) to a tie 40 mm off the head, 30 mm higher:
+    # gravity says root at the top, the scalp says root at the nape
+    nape = np.array([0.0, -40.0, -np.sqrt(R ** 2 - 40.0 ** 2)])
+    tie = np.array([0.0, -10.0, -R - 40.0])
+    guides = record([line(tie, nape)])
+    paper, _ = orient_guides(guides, G, PAPER)
+    np.testing.assert_allclose(paper.curves[0][0], tie)
+    flow, summary = orient_guides(guides, G, DirectionParams(method="flow"), scalp_distance=to_sphere)
+    np.testing.assert_allclose(flow.curves[0][0], nape)
+    assert summary["method"] == "flow" and summary["reversed"] == 1
+    # rising hair reverses every hint: the root is then where the scalp is far
+    rising, _ = orient_guides(guides, G, DirectionParams(method="flow", flow="rising"), scalp_distance=to_sphere)
+    np.testing.assert_allclose(rising.curves[0][0], tie)
+
+
+def test_flow_reach_outweighs_the_scalp_and_gravity():
+    # a strand lying on the head, its two ends as near the scalp; the reach potential rises
+    # towards +x (where the hair gathers far from the scalp): the tip is at +x
+    guides = record([line([40, 10, 0], [-40, 30, 0])])   # first end lower
+    zero = lambda q: np.zeros(len(np.atleast_2d(q)))  # noqa: E731
+    reach = lambda q: np.atleast_2d(q)[:, 0] / 10.0  # noqa: E731
+    no_reach, _ = orient_guides(guides, G, DirectionParams(method="flow"), scalp_distance=zero)
+    np.testing.assert_allclose(no_reach.curves[0][0], [-40, 30, 0])  # gravity alone: the high end
+    out, _ = orient_guides(guides, G, DirectionParams(method="flow"), scalp_distance=zero, reach=reach)
+    np.testing.assert_allclose(out.curves[0][0], [-40, 30, 0])
+    out, _ = orient_guides(guides, G, DirectionParams(method="flow"), scalp_distance=zero,
+                           reach=lambda q: -reach(q))
+    np.testing.assert_allclose(out.curves[0][0], [40, 10, 0])  # tip towards -x: the low end is the root
+
+
+def test_flow_parting_roots_at_the_end_nearest_the_part():
+    parting = np.array([[0.0, 100.0, z] for z in np.linspace(-50, 50, 21)])
+    # both ends equally far from the scalp; the end nearer the part (41 mm, the other 81 mm)
+    # is the lower one (hair combed up and over): the parting outweighs gravity
+    guides = record([line([80, 90, 0], [10, 60, 0])])
+    zero = lambda q: np.zeros(len(np.atleast_2d(q)))  # noqa: E731
+    alone, _ = orient_guides(guides, G, DirectionParams(method="flow"), scalp_distance=zero)
+    np.testing.assert_allclose(alone.curves[0][0], [80, 90, 0])  # gravity alone: the high end
+    out, summary = orient_guides(guides, G, DirectionParams(method="flow"), scalp_distance=zero,
+                                 parting_points=parting)
+    np.testing.assert_allclose(out.curves[0][0], [10, 60, 0])
+    assert summary["rooted_by_parting"] == 1 and out.get("byParting").tolist() == [1]
+    # out of the parting's influence, gravity decides again
+    far, summary = orient_guides(guides, G, DirectionParams(method="flow", parting_influence=30.0),
+                                 scalp_distance=zero, parting_points=parting)
+    np.testing.assert_allclose(far.curves[0][0], [80, 90, 0])
+    assert summary["rooted_by_parting"] == 0
+
+
+@pytest.mark.parametrize("with_neighbours", [False, True])
+def test_flow_neighbours_side_by_side_agree(with_neighbours):
+    # horizontal strands along x (gravity says nothing); the scalp is near x = 0 for the first
+    # four (clear evidence: root at x = 0), while the last one's weak evidence points the other
+    # way. Alone it is reversed; beside the others (5 mm apart) it agrees with them.
+    zs = [0.0, 5.0, 10.0, 15.0, 20.0] if with_neighbours else [20.0]
+
+    def scalp(q):
+        q = np.atleast_2d(q)
+        return np.where(q[:, 2] < 17.5, q[:, 0], 0.1 * (60.0 - q[:, 0]))
+    guides = record([line([0, 0, z], [60, 0, z], n=31) for z in zs])
+    out, summary = orient_guides(guides, G, DirectionParams(method="flow"), scalp_distance=scalp)
+    last = out.curves[-1]
+    if with_neighbours:
+        assert all(c[0][0] == 0.0 for c in out.curves)
+        assert summary["overruled_evidence"] == 1
+    else:
+        assert last[0][0] == 60.0 and summary["overruled_evidence"] == 0
+
+
+def test_empty_input():
+    out, summary = orient_guides(Guides(), G, DirectionParams())
+    assert len(out) == 0 and summary["reversed"] == 0

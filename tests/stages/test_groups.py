@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from usdhair.params import GroupsParams
 from usdhair.stages.groups import boundary_vertices, obb, strand_groups, triangle_components
 
 from ..stagekit import grid_quads
@@ -22,7 +23,7 @@ def test_strip_survives_and_wide_disk_does_not():
     sheet_p, sheet_t = plane(80.0, 80.0, origin=(50.0, 0.0))
     pts = np.concatenate([strip_p, sheet_p])
     tris = np.concatenate([strip_t, sheet_t + len(strip_p)])
-    g = strand_groups(pts, tris, np.ones(len(tris), dtype=bool))
+    g = strand_groups(pts, tris, np.ones(len(tris), dtype=bool), GroupsParams())
     assert g.before == 2 and g.after_size == 2 and g.count == 1
     np.testing.assert_array_equal(g.labels[: len(strip_t)], 0)
     np.testing.assert_array_equal(g.labels[len(strip_t):], -1)
@@ -30,7 +31,7 @@ def test_strip_survives_and_wide_disk_does_not():
 
 def test_small_groups_are_dropped():
     small_p, small_t = plane(5.0, 8.0)  # diagonal 9.4 mm < 15 mm
-    g = strand_groups(small_p, small_t, np.ones(len(small_t), dtype=bool))
+    g = strand_groups(small_p, small_t, np.ones(len(small_t), dtype=bool), GroupsParams())
     assert g.before == 1 and g.after_size == 0 and g.count == 0
 
 
@@ -38,7 +39,36 @@ def test_width_threshold_is_a_geodesic_distance():
     # A strip 44 mm wide: its centre line is 22 mm from the boundary; 36 mm wide: 18 mm.
     for width, survives in ((44.0, False), (36.0, True)):
         p, t = plane(width, 120.0)
-        assert strand_groups(p, t, np.ones(len(t), dtype=bool)).count == int(survives)
+        assert strand_groups(p, t, np.ones(len(t), dtype=bool), GroupsParams()).count == int(survives)
+
+
+def test_filters_follow_their_parameters():
+    small_p, small_t = plane(5.0, 8.0)   # OBB diagonal sqrt(5² + 8²) = 9.43 mm
+    keep = np.ones(len(small_t), dtype=bool)
+    assert strand_groups(small_p, small_t, keep, GroupsParams(min_obb_diagonal=9.0)).count == 1
+    assert strand_groups(small_p, small_t, keep, GroupsParams(min_obb_diagonal=9.9)).count == 0
+    # 36 mm wide: the centre line is 18 mm from the boundary along the mesh
+    p, t = plane(36.0, 120.0)
+    keep = np.ones(len(t), dtype=bool)
+    assert strand_groups(p, t, keep, GroupsParams(max_boundary_distance=18.5)).count == 1
+    assert strand_groups(p, t, keep, GroupsParams(max_boundary_distance=17.5)).count == 0
+
+
+def test_boundary_distance_and_submeshes_of_a_strip():
+    p, t = plane(8.0, 100.0)
+    pts0, tris0 = p.copy(), t.copy()
+    g = strand_groups(p, t, np.ones(len(t), dtype=bool), GroupsParams())
+    np.testing.assert_array_equal(p, pts0)
+    np.testing.assert_array_equal(t, tris0)
+    # along grid edges, a vertex's distance to the strip's boundary is its distance to the
+    # nearest side (the ends are farther for every vertex more than 4 mm from them)
+    x, y = p[:, 0], p[:, 1]
+    middle = (y > 5.0) & (y < 95.0)
+    np.testing.assert_allclose(g.boundary_distance[middle], np.minimum(x, 8.0 - x)[middle], atol=1e-9)
+    (sub,) = list(g.submeshes(t))
+    group, verts, local = sub
+    assert group == 0 and len(verts) == len(p) and len(local) == len(t)
+    np.testing.assert_array_equal(verts[local], t)
 
 
 def test_components_are_edge_connected_and_numbered_in_order():

@@ -1,4 +1,5 @@
-"""§3.6–3.8 on analytic cases: sphere SDF, repulsion, Shepard, the median rule, scalp growth."""
+"""§3.6–3.7 on analytic cases: sphere SDF, repulsion, Shepard, the median rule; hole closing
+and surface sampling. (Growth to the scalp, clearance and completion: test_scalp.py.)"""
 
 from __future__ import annotations
 
@@ -6,21 +7,19 @@ import numpy as np
 import pytest
 
 from usdhair.curves import resample
-from usdhair.geometry import MeshProximity, close_holes, sample_triangles
-from usdhair.stages.flowfield import FlowField, median_filter, shepard
-from usdhair.stages.headsdf import HeadSDF
+from usdhair.geometry import close_holes, sample_triangles
+from usdhair.guides import Guides
+from usdhair.params import RepulsionParams
+from usdhair.stages.flowfield import median_filter, shepard
 from usdhair.stages.repulsion import repulse_guides
-from usdhair.stages.scalp import connect_to_scalp, scalp_point_cloud
 
 from ..stagekit import sphere
+from .conftest import R, head_sdf, inside_convex
 
-R = 80.0
 
-
-@pytest.fixture(scope="module")
-def ball():
-    pts, tris = sphere(R, 5)
-    return pts, tris, HeadSDF(pts, tris, voxel_size=1.0)
+def repulse(curves, sdf, push_offset=0.2, **kw):
+    return repulse_guides(Guides.make(list(curves), "shortest"), sdf, RepulsionParams(push_offset=push_offset),
+                          segment_length=2.0, order=6, **kw)
 
 
 def test_sphere_sdf_value_and_gradient(ball):
@@ -38,13 +37,22 @@ def test_sphere_sdf_value_and_gradient(ball):
     assert np.percentile(cos, 5) > np.cos(np.radians(3.0))
     from usdhair import vdb
     assert vdb.is_level_set(sdf.grid) and sdf.grid.name == "headSdf"
+    # the exact distance, the inside test and the outward direction agree with the sphere
+    exact, closest = sdf.exact_distance(p)
+    np.testing.assert_allclose(exact, radii[:, 0] - R, atol=0.05)
+    np.testing.assert_allclose(np.linalg.norm(closest, axis=1), R, atol=0.05)
+    clear = np.abs(radii[:, 0] - R) > 0.2
+    np.testing.assert_array_equal(sdf.is_inside(p)[clear], radii[clear, 0] < R)
+    out = sdf.outward(p)
+    assert np.percentile(np.einsum("ij,ij->i", out, dirs), 1) > np.cos(np.radians(3.0))
+    assert sdf.holes_closed == 0 and sdf.own_triangles == len(sdf.triangles)
 
 
 def test_open_head_is_closed_before_voxelising():
     pts, tris = sphere(R, 4)
     keep = pts[tris].mean(axis=1)[:, 1] > -60.0  # cut the "neck" off
-    sdf = HeadSDF(pts, tris[keep])
-    assert sdf.holes_closed == 1
+    sdf = head_sdf(pts, tris[keep], voxel_size=1.0)
+    assert sdf.holes_closed == 1 and sdf.own_triangles == int(keep.sum()) < len(sdf.triangles)
     # inside near the cut, and deep inside, are negative; outside below the cut is positive;
     # the centre is 60 mm from the patch that closes the cut, nearer than the sphere
     f = sdf.distance(np.array([[0.0, -50.0, 0.0], [0.0, 0.0, 0.0], [0.0, -90.0, 0.0]]))
@@ -54,12 +62,17 @@ def test_open_head_is_closed_before_voxelising():
 def test_repulsion_of_a_line_through_a_sphere(ball):
     _, _, sdf = ball
     line = resample(np.array([[-150.0, 20.0, 0.0], [150.0, 20.0, 0.0]]), 2.0)
-    rep = repulse_guides([line], sdf, push_offset=0.2)
-    (out,) = rep.guides
-    assert rep.moved[0] and rep.inside_after == 0
+    before = line.copy()
+    guides, rep = repulse([line], sdf, push_offset=0.2)
+    (out,) = guides.curves
+    assert rep.moved[0] and rep.inside_after == 0 and guides.get("repelled").tolist() == [1]
     assert rep.max_penetration_before == pytest.approx(R - 20.0, abs=0.2)
+    assert rep.summary()["guides_moved"] == 1
     f = sdf.distance(out)
     assert f.min() >= 0.0
+    # exactly: no point inside the sphere's polyhedron (a half-space test per face)
+    assert not inside_convex(out, sdf).any()
+    np.testing.assert_array_equal(line, before)  # the input is untouched
     # Shape kept away from the head: the ends are where they were.
     np.testing.assert_allclose(out[0], line[0], atol=1.0)
     np.testing.assert_allclose(out[-1], line[-1], atol=1.0)
@@ -70,9 +83,23 @@ def test_repulsion_of_a_line_through_a_sphere(ball):
 def test_guides_outside_are_untouched(ball):
     _, _, sdf = ball
     arc = np.stack([np.linspace(-50, 50, 51), np.full(51, R + 10.0), np.zeros(51)], 1)
-    rep = repulse_guides([arc], sdf)
-    assert not rep.moved.any()
-    np.testing.assert_array_equal(rep.guides[0], arc)
+    guides, rep = repulse([arc], sdf)
+    assert not rep.moved.any() and rep.max_penetration_before == 0.0
+    assert guides.get("repelled").tolist() == [0]
+    np.testing.assert_array_equal(guides.curves[0], arc)
+
+
+def test_keep_first_leaves_the_root_where_it_is(ball):
+    _, _, sdf = ball
+    # a root 1 mm inside the head (as growth may leave it), the guide dipping 15 mm in
+    a = np.linspace(0.0, 1.0, 40)
+    root = np.array([0.0, R - 1.0, 0.0])
+    body = np.stack([60 * a, R - 1.0 - 15 * np.sin(np.pi * a), np.zeros_like(a)], 1)
+    g = resample(np.concatenate([root[None], body[1:]]), 2.0)
+    guides, rep = repulse([g], sdf, keep_first=True)
+    (out,) = guides.curves
+    np.testing.assert_array_equal(out[0], g[0])
+    assert rep.inside_after == 0 and not inside_convex(out[1:], sdf).any()
 
 
 def test_shepard_with_two_known_voxels():
@@ -123,31 +150,6 @@ def test_median_is_the_neighbour_most_aligned_with_the_sum():
         np.testing.assert_allclose(out[i], want, atol=1e-5)
 
 
-def test_growth_on_a_sphere_lands_every_root_on_the_cap(ball):
-    pts, tris, sdf = ball
-    cap = pts[sdf.triangles].mean(axis=1)[:, 1] > 50.0  # a cap on top of the sphere
-    cloud = scalp_point_cloud(sdf.points, sdf.triangles, cap, max_triangle_area=8.0)
-    guides = []
-    for phi in np.linspace(0, 2 * np.pi, 12, endpoint=False):
-        for elev in (1.0, 0.3, -0.5):   # roots above the cap, beside it, and by the "cheeks"
-            # guides 12 mm off the sphere, falling along its meridians
-            e = np.linspace(elev, elev - 0.6, 31)[:, None]
-            guides.append((R + 12.0) * np.hstack([np.cos(e) * np.cos(phi), np.sin(e), np.cos(e) * np.sin(phi)]))
-    flow = FlowField(3.0, np.round(np.concatenate(guides) / 3.0).astype(np.int64),
-                     np.tile([0.0, -1.0, 0.0], (sum(len(g) for g in guides), 1)),
-                     np.ones(sum(len(g) for g in guides), dtype=bool))
-    res = connect_to_scalp(guides, sdf=sdf, flow=flow, scalp_points=cloud, scalp_triangle=cap)
-    assert res.on_scalp.all()
-    assert np.all(res.root_distance < 1.0)
-    mp = MeshProximity(sdf.points, sdf.triangles)
-    _, d, tri = mp.query(np.array([g[0] for g in res.guides]))
-    assert np.all(d < 1.0) and cap[tri].all()
-    assert res.steered[[i for i in range(len(guides)) if i % 3 == 2]].any()  # cheek roots were steered
-    for g in res.guides:
-        assert np.linalg.norm(np.diff(g, axis=0), axis=1).max() <= 2.0 + 1e-6
-        assert sdf.distance(g[1:]).min() > -0.5  # growth stays outside (the clearance pass does the rest)
-
-
 def test_sample_triangles_respects_area():
     tri = np.array([[0, 0, 0], [20, 0, 0], [0, 20, 0]], dtype=float)
     pts = sample_triangles(tri, np.array([[0, 1, 2]]), max_area=8.0)
@@ -164,28 +166,3 @@ def test_close_holes_keeps_orientation():
     P, T, holes = close_holes(pts, tris[keep])
     m = trimesh.Trimesh(P, T, process=False)
     assert holes == 1 and m.is_watertight and m.is_winding_consistent and m.volume > 0
-
-
-def test_tracing_in_a_uniform_field_gives_straight_guides_of_the_expected_length(ball):
-    from usdhair.stages.tracing import blue_noise, trace_from_scalp
-
-    _, _, sdf = ball
-    # a slab of voxels 120 mm long in x, well away from the sphere, flowing along +x
-    ijk = np.argwhere(np.ones((41, 3, 3), dtype=bool)) + np.array([0, 50, -1])
-    flow = FlowField(3.0, ijk, np.tile([1.0, 0.0, 0.0], (len(ijk), 1)), np.zeros(len(ijk), dtype=bool))
-    seeds = np.array([[0.0, 150.0, 0.0], [0.0, 153.0, 0.0]])
-    tr = trace_from_scalp(seeds, flow=flow, sdf=sdf, step=2.0, max_length=400.0, min_length=20.0)
-    assert len(tr.guides) == 2 and tr.dropped_short == 0
-    for g in tr.guides:
-        d = np.diff(g, axis=0)
-        assert np.allclose(d[:, 1:], 0.0, atol=1e-9) and np.all(d[:, 0] > 0)       # straight, along +x
-        # the slab ends at x = 120; a trace stops once it is more than 2 voxels (6 mm) beyond
-        assert 120.0 <= g[-1, 0] <= 128.0 + 1e-9
-    short = trace_from_scalp(seeds[:1], flow=flow, sdf=sdf, step=2.0, max_length=30.0)
-    assert np.linalg.norm(short.guides[0][-1] - short.guides[0][0]) == pytest.approx(30.0, abs=1e-6)
-    # blue noise keeps points apart and is deterministic
-    pts = np.random.default_rng(0).uniform(0, 50, size=(2000, 3))
-    idx = blue_noise(pts, 6.0)
-    from scipy.spatial import cKDTree
-    d, _ = cKDTree(pts[idx]).query(pts[idx], k=2)
-    assert d[:, 1].min() >= 6.0 and np.array_equal(idx, blue_noise(pts, 6.0))

@@ -7,9 +7,10 @@ import pytest
 from scipy.spatial import Delaunay
 
 from usdhair.curves import length
+from usdhair.params import GroupsParams, GuidesParams
 from usdhair.stages.groups import strand_groups
-from usdhair.stages.guides import generate_guides
-from usdhair.stages.skeleton import contract, skeleton_bones, thicken
+from usdhair.stages.guides import generate_guides, shortest_path_guides
+from usdhair.stages.skeleton import contract, skeleton_bones, skeleton_guides, thicken
 
 from .test_groups import plane
 
@@ -86,10 +87,17 @@ def test_thicken_makes_a_closed_shell():
 
 def test_skeleton_strategy_follows_a_strip_and_auto_keeps_the_larger():
     p, t = plane(6.0, 120.0)
-    groups = strand_groups(p, t, np.ones(len(t), dtype=bool))
-    (g,) = generate_guides(p, t, groups, strategy="skeleton")
+    groups = strand_groups(p, t, np.ones(len(t), dtype=bool), GroupsParams())
+    (g,) = skeleton_guides(p, t, groups, GuidesParams(strategy="skeleton"))
     dense = g.spline.evaluate(np.linspace(0, 1, 200))
-    assert g.strategy == "skeleton"
+    assert g.strategy == "skeleton" and g.group == 0
     assert np.abs(dense[:, 0] - 3.0).max() < 1.0 and length(dense) > 0.8 * 120
-    auto = generate_guides(p, t, groups, strategy="auto")
-    assert len(auto) == max(len(generate_guides(p, t, groups, strategy=s)) for s in ("shortest", "skeleton"))
+    rec = generate_guides(p, t, groups, GuidesParams(strategy="skeleton"))
+    assert rec.kind.tolist() == ["skeleton"] and rec.get("group").tolist() == [0]
+    np.testing.assert_allclose(rec.curves[0], g.dense())
+    # auto: the strategy with more guides, on a tie the longer ones (the paper's rule)
+    auto = generate_guides(p, t, groups, GuidesParams(strategy="auto"))
+    results = {"shortest": shortest_path_guides(p, t, groups, GuidesParams(strategy="auto")), "skeleton": [g]}
+    score = {k: (len(v), sum(c.spline.length_estimate() for c in v)) for k, v in results.items()}
+    best = max(score, key=score.get)
+    assert len(auto) == score[best][0] and set(auto.kind.tolist()) == {best}

@@ -1,0 +1,251 @@
+"""§3.8 and beyond on a sphere head: growth to the scalp (roots land on the scalp, checked by
+brute-force point-triangle distances), clearance (no point but the root in the head, checked
+by the sphere polyhedron's face planes), and coverage completion (traces from the bare scalp
+through the hair volume)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from usdhair.curves import length, resample
+from usdhair.guides import Guides
+from usdhair.params import CompletionParams, RepulsionParams, ScalpParams
+from usdhair.stages.clearance import clear_head
+from usdhair.stages.completion import bare_seeds, combing_field, complete_coverage, trace_from_scalp
+from usdhair.stages.flowfield import FlowField
+from usdhair.stages.scalp import Scalp, connect_to_scalp
+from usdhair.stages.volume import HairVolume
+
+from ..stagekit import hair_cap
+from ..test_geometry import brute_force
+from .conftest import R, inside_convex
+
+G = np.array([0.0, -1.0, 0.0])
+CAP_Y = 50.0  # scalp: the sphere's triangles whose centroid is above this height
+HAIR_R, HAIR_RIM = 95.0, 1.2  # the hair: stagekit's cap of this radius, to this polar angle (rad)
+
+
+@pytest.fixture(scope="module")
+def head(ball):
+    pts, tris, sdf = ball
+    cap = pts[tris].mean(axis=1)[:, 1] > CAP_Y
+    scalp = Scalp.build(sdf, cap, ScalpParams().max_triangle_area)
+    return sdf, cap, scalp
+
+
+@pytest.fixture(scope="module")
+def hair(head):
+    """An open hair shell over the top of the head (oriented away from it), its combing field
+    (gravity along the shell) and its volume."""
+    sdf, _, _ = head
+    hp, quads = hair_cap(HAIR_R, 40)
+    ht = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    n = np.cross(hp[ht[:, 1]] - hp[ht[:, 0]], hp[ht[:, 2]] - hp[ht[:, 0]])
+    if np.mean(np.einsum("ij,ij->i", n, hp[ht].mean(axis=1)) > 0) < 0.5:
+        ht = ht[:, ::-1]
+    flow = combing_field(hp, ht, G, closed=False, voxel_size=3.0, flow="falling")
+    return hp, ht, flow, HairVolume(hp, ht, closed=False, head=sdf)
+
+
+def scalp_triangles(sdf, cap):
+    return sdf.points, sdf.triangles[cap]
+
+
+def meridian_guides(offset=12.0, elevations=(1.0, 0.3, -0.5), count=12):
+    """Guides ``offset`` mm off the sphere, falling along its meridians, their roots above the
+    cap, beside it, and by the "cheeks"."""
+    guides = []
+    for phi in np.linspace(0, 2 * np.pi, count, endpoint=False):
+        for elev in elevations:
+            e = np.linspace(elev, elev - 0.6, 31)[:, None]
+            guides.append((R + offset) * np.hstack([np.cos(e) * np.cos(phi), np.sin(e), np.cos(e) * np.sin(phi)]))
+    return guides
+
+
+def falling_flow(guides):
+    pts = np.concatenate(guides)
+    return FlowField(3.0, np.round(pts / 3.0).astype(np.int64), np.tile(G, (len(pts), 1)),
+                     np.ones(len(pts), dtype=bool))
+
+
+# --------------------------------------------------------------------------- scalp
+def test_scalp_is_its_triangles_and_their_subdivision(head):
+    sdf, cap, scalp = head
+    assert scalp.triangle.sum() == cap.sum() and len(scalp.triangle) == len(sdf.triangles)
+    # the point cloud lies on the scalp triangles, dense enough for 8 mm² pieces
+    _, _, d, _ = brute_force(scalp.points[::7], *scalp_triangles(sdf, cap))
+    assert d.max() < 1e-9
+    tri = sdf.points[sdf.triangles[cap]]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+    assert len(scalp.points) >= area / ScalpParams().max_triangle_area
+    # distance to the scalp against brute force, above and beside it
+    rng = np.random.default_rng(2)
+    q = rng.normal(size=(300, 3))
+    q = q / np.linalg.norm(q, axis=1, keepdims=True) * rng.uniform(60, 120, size=(300, 1))
+    _, _, d, _ = brute_force(q, *scalp_triangles(sdf, cap))
+    assert np.max(np.abs(scalp.distance(q) - d)) <= 1e-6
+
+
+@pytest.mark.parametrize("rate", [0.15, 1.0])
+def test_growth_on_a_sphere_lands_every_root_on_the_cap(head, rate):
+    sdf, cap, scalp = head
+    guides = meridian_guides()
+    before = [g.copy() for g in guides]
+    flow = falling_flow(guides)
+    params = ScalpParams(rate=rate)
+    rec = Guides.make(guides, "groove", group=np.arange(len(guides)))
+    out, res = connect_to_scalp(rec, sdf=sdf, flow=flow, scalp=scalp, params=params, segment_length=2.0,
+                                push_offset=0.2)
+    for g, b in zip(rec.curves, before):
+        np.testing.assert_array_equal(g, b)  # the input record is untouched
+    assert res.on_scalp.all() and len(out) == len(guides)
+    roots = out.roots
+    # the roots are on the scalp: exact distance to its triangles (brute force)
+    tri, _, d, _ = brute_force(roots, *scalp_triangles(sdf, cap))
+    assert np.all(d <= params.attach_distance)
+    np.testing.assert_allclose(res.root_distance, d, atol=1e-6)
+    np.testing.assert_allclose(out.get("rootDistance"), d, atol=1e-6)
+    assert out.get("rootOnScalp").tolist() == [1] * len(guides)
+    assert out.get("group").tolist() == list(range(len(guides)))  # attributes kept in order
+    # each guide kept its own path: its old root is still on it (growth was put before it)
+    for g, old in zip(out.curves, guides):
+        assert np.linalg.norm(g - old[0], axis=1).min() < 1.0
+        np.testing.assert_allclose(g[-1], old[-1], atol=1e-9)
+    cheeks = [i for i in range(len(guides)) if i % 3 == 2]
+    assert res.steered[cheeks].any()  # cheek roots were steered
+    np.testing.assert_array_equal(out.get("steered"), res.steered.astype(np.int64))
+    assert np.all(res.grown_length[[i for i in range(len(guides)) if i % 3 == 0]] >= 12.0 - 1.0)
+    for g in out.curves:
+        assert np.linalg.norm(np.diff(g, axis=0), axis=1).max() <= 2.0 + 1e-6
+        assert sdf.distance(g[1:]).min() > -0.5  # growth stays outside (the clearance pass does the rest)
+    assert res.summary()["roots_on_scalp"] == len(guides)
+
+
+def test_roots_already_on_the_scalp_stay_where_they_are(head):
+    sdf, cap, scalp = head
+    e = np.linspace(1.2, 0.6, 40)[:, None]
+    on = (R + 0.0) * np.hstack([np.cos(e), np.sin(e), np.zeros_like(e)])
+    on[1:] *= (R + 8.0) / R  # its root on the sphere, the rest of it 8 mm off
+    on = resample(on, 2.0)
+    out, res = connect_to_scalp(Guides.make([on], "groove"), sdf=sdf, flow=None, scalp=scalp, params=ScalpParams(),
+                                segment_length=2.0, push_offset=0.2)
+    np.testing.assert_array_equal(out.curves[0][0], on[0])
+    assert res.grown_length[0] == 0.0 and not res.steered[0] and res.on_scalp[0]
+
+
+def test_growth_keeps_each_guide_on_its_side_of_the_parting(head):
+    sdf, cap, scalp = head
+    # guides just either side of a part along the crown (the plane x = 0), their roots falling
+    # away from it: the nearest scalp may be across the part, growth must not cross it
+    guides = []
+    for side in (-1.0, 1.0):
+        for z in np.linspace(-30, 30, 5):
+            a = np.linspace(0.0, 0.5, 20)
+            x = side * (3.0 + 40.0 * a)
+            y = np.sqrt(np.maximum((R + 10.0) ** 2 - x ** 2 - z ** 2, 0))
+            guides.append(np.stack([x, y, np.full_like(x, z)], 1))
+    plane = (np.zeros(3), np.array([1.0, 0.0, 0.0]))
+    params = ScalpParams(rate=0.15)  # the paper's blend: growth carries on the way it came
+
+    def worst(pp):
+        out, res = connect_to_scalp(Guides.make(guides, "groove"), sdf=sdf, flow=None, scalp=scalp, params=params,
+                                    segment_length=2.0, push_offset=0.2, parting_plane=pp)
+        assert res.on_scalp.all()
+        return min((np.sign(old[:, 0].mean()) * g[:, 0]).min() for g, old in zip(out.curves, guides))
+    assert worst(None) < -5.0   # the paper's growth carries roots across the part
+    assert worst(plane) > 0.0   # a step that would cross is put back 0.5 mm on its side
+
+
+# --------------------------------------------------------------------------- clearance
+def test_clearance_keeps_roots_and_clears_the_rest(head):
+    sdf, cap, scalp = head
+    out, _ = connect_to_scalp(Guides.make(meridian_guides(offset=3.0), "groove"), sdf=sdf, flow=None, scalp=scalp,
+                              params=ScalpParams(), segment_length=2.0, push_offset=0.2)
+    # sag every guide's middle into the head, as a coarse head's growth may
+    sagged = []
+    for g in out.curves:
+        t = np.linspace(0.0, 1.0, len(g))[:, None]
+        sagged.append(g * (1.0 - 0.12 * np.sin(np.pi * t)))
+    rec = out.replace(curves=sagged)
+    assert inside_convex(np.concatenate([g[1:] for g in sagged]), sdf).any()
+    cleared, summary = clear_head(rec, sdf, RepulsionParams(), segment_length=2.0, order=6)
+    assert summary["points_inside_after"] == 0 and summary["guides_moved"] > 0
+    body = np.concatenate([g[1:] for g in cleared.curves])
+    assert not inside_convex(body, sdf).any()                  # exactly outside the polyhedron
+    assert np.linalg.norm(body, axis=1).min() >= R - 0.05       # (inscribed in the sphere)
+    for g, before in zip(cleared.curves, sagged):
+        np.testing.assert_array_equal(g[0], before[0])          # roots stay on the scalp
+    np.testing.assert_array_equal(cleared.get("rootOnScalp"), rec.get("rootOnScalp"))
+    assert cleared.get("repelled").sum() == summary["guides_moved"]
+
+
+# --------------------------------------------------------------------------- completion
+def test_traces_rise_into_the_hair_and_follow_it_to_its_edge(head, hair):
+    sdf, cap, scalp = head
+    _, _, flow, volume = hair
+    seeds = bare_seeds(scalp.points, np.zeros((0, 3)), spacing=10.0, radius=10.0)
+    tr = trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=400.0, min_length=20.0,
+                          push_offset=0.2, segment_length=2.0)
+    assert len(tr.guides) > 40 and len(tr.guides) + tr.dropped_short == len(seeds)
+    rim = np.degrees(HAIR_RIM)
+    for g, s in zip(tr.guides, tr.seeds):
+        np.testing.assert_allclose(g[0], seeds[s], atol=1e-9)   # rooted at its seed, on the scalp
+        assert length(g) >= 20.0 and np.linalg.norm(np.diff(g, axis=0), axis=1).max() <= 2.0 + 1e-9
+        assert g[-1, 1] < g[0, 1] - 10.0                        # the combing field falls
+        tip = np.degrees(np.arccos(g[-1, 1] / np.linalg.norm(g[-1])))
+        assert rim - 5.0 < tip < rim + 5.0                      # it ends where the hair does
+    body = np.concatenate([g[1:] for g in tr.guides])
+    assert not inside_convex(body, sdf).any()
+    assert volume.contains(body, margin=1.0).all()              # and stays in the hair
+    assert np.linalg.norm(body, axis=1).max() <= HAIR_R + 1.0
+    # a trace rises about 30 mm before it is in the hair: a shorter one is dropped
+    short = trace_from_scalp(seeds[tr.seeds[:5]], flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=50.0,
+                             min_length=5.0, push_offset=0.2, segment_length=2.0)
+    # 25 steps of 2 mm (each step's depth correction adds a few hundredths of a mm)
+    lengths = [length(g) for g in short.guides]
+    assert len(short.guides) == 5 and max(lengths) <= 50.0 * 1.01 and min(lengths) > 40.0
+    for g, full in zip(short.guides, tr.guides[:5]):
+        assert np.linalg.norm(full - g[-1], axis=1).min() < 1.0  # the same path, cut short
+
+
+def test_seeds_are_blue_noise_on_the_bare_scalp(head):
+    _, _, scalp = head
+    roots = scalp.points[:: max(1, len(scalp.points) // 5)]
+    seeds = bare_seeds(scalp.points, roots, spacing=6.0, radius=10.0)
+    assert len(seeds) > 10
+    d = np.linalg.norm(seeds[:, None, :] - seeds[None, :, :], axis=2) + np.eye(len(seeds)) * 1e9
+    assert d.min() >= 6.0
+    assert np.linalg.norm(seeds[:, None, :] - roots[None, :, :], axis=2).min() > 10.0
+    assert np.all(np.isin(seeds.view([("", seeds.dtype)] * 3), scalp.points.view([("", seeds.dtype)] * 3)))
+
+
+def test_completion_adds_field_guides_where_no_root_is(head, hair):
+    sdf, cap, scalp = head
+    _, _, flow, volume = hair
+    # two guides already rooted on the crown
+    crown = np.array([[0.0, R, 0.0], [10.0, np.sqrt(R ** 2 - 100.0), 0.0]])
+    existing = Guides.make([resample(np.array([c, c * 1.1 + [0, -20, 0]]), 2.0) for c in crown], "groove",
+                           group=[4, 5], rootOnScalp=[1, 1])
+    params = CompletionParams()
+    clear = lambda g: clear_head(g, sdf, RepulsionParams(), segment_length=2.0, order=6)[0]  # noqa: E731
+    out, summary = complete_coverage(existing, flow=flow, sdf=sdf, volume=volume, scalp=scalp, params=params,
+                                     step=2.0, segment_length=2.0, push_offset=0.2, attach_distance=1.0, clear=clear)
+    n = len(existing)
+    assert summary["traced"] == len(out) - n > 20
+    for a, b in zip(out.curves[:n], existing.curves):
+        np.testing.assert_array_equal(a, b)                     # the guides it had come first, as they were
+    assert out.kind[:n].tolist() == ["groove", "groove"] and set(out.kind[n:].tolist()) == {"field"}
+    assert out.get("group")[:n].tolist() == [4, 5] and np.all(out.get("group")[n:] == -1)
+    new = out.select(np.arange(n, len(out)))
+    # new roots on the bare scalp only, every one attached (brute-force distance to the scalp)
+    assert np.linalg.norm(new.roots[:, None, :] - crown[None, :, :], axis=2).min() > params.radius
+    _, _, d, _ = brute_force(new.roots, *scalp_triangles(sdf, cap))
+    assert np.all(d <= 1.0) and new.get("rootOnScalp").tolist() == [1] * len(new)
+    np.testing.assert_allclose(new.get("rootDistance"), d, atol=1e-6)
+    assert not inside_convex(np.concatenate([g[1:] for g in new.curves]), sdf).any()
+    assert all(length(g) >= params.min_length for g in new.curves)
+    off, summary = complete_coverage(existing, flow=flow, sdf=sdf, volume=volume, scalp=scalp,
+                                     params=CompletionParams(enabled=False), step=2.0, segment_length=2.0,
+                                     push_offset=0.2, attach_distance=1.0, clear=clear)
+    assert off is existing and summary["traced"] == 0

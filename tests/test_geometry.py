@@ -1,0 +1,320 @@
+"""usdhair.geometry against brute force: exact closest points (libigl's AABB tree) and inside
+tests (fast winding numbers) on the real heads in ../shared/data, and the blue-noise subset.
+
+The brute force is written here in NumPy: every point against every triangle (Ericson's
+closest point on a triangle, in chunks), and the sign of the distance from the angle-weighted
+pseudo-normal of the closest feature (Bærentzen & Aanæs 2005), which is exact on a closed
+mesh. The heads are read and closed the way the sculpt zoo and the pipeline do:
+``samples/zoolib/heads.py`` reads and scales them, :func:`usdhair.geometry.close_holes`
+closes them (as :class:`usdhair.stages.headsdf.HeadSDF` does).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+
+import numpy as np
+import pytest
+from scipy.spatial.distance import cdist, pdist
+
+from usdhair.geometry import MeshProximity, blue_noise, close_holes
+
+from .conftest import SAMPLES
+
+
+def _zoo_heads():
+    name = "usdhair_samples_zoolib_heads"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, SAMPLES / "zoolib" / "heads.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[name]
+
+
+HEADS = tuple(_zoo_heads().REAL_HEADS)
+
+
+def real_head(name: str, data_dir) -> tuple[np.ndarray, np.ndarray, int]:
+    """A real head in mm (the zoo's scale: 120 mm from the eye line to the crown), closed:
+    points, triangles, and how many of the triangles are the head's own (the rest close its
+    holes). The zoo's canonical placement is skipped (its radial field costs seconds per head)."""
+    heads = _zoo_heads()
+    rel, mm, eye, _ = heads.REAL_HEADS[name]
+    src, faces = heads.read_obj(data_dir / rel)
+    tris, _ = heads.fan_triangles(faces)
+    p = src * mm
+    p = (p - [0.0, eye * mm, 0.0]) * (heads.EYE_TO_CROWN / (p[:, 1].max() - eye * mm))
+    p -= 0.5 * (p.max(axis=0) + p.min(axis=0))
+    pts, closed, _ = close_holes(p, tris)
+    return pts, closed, len(tris)
+
+
+# --------------------------------------------------------------------------- brute force
+def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray):
+    """Closest points of points ``p`` on triangles ``(a, b, c)`` (all (..., 3), broadcast):
+    (closest, squared distance, feature) with feature 0 the face, 1-3 the vertices a, b, c,
+    4 the edge ab, 5 bc, 6 ca (Ericson, Real-Time Collision Detection §5.1.5)."""
+    ab, ac, ap = b - a, c - a, p - a
+    bp, cp = p - b, p - c
+    dot = lambda x, y: np.einsum("...i,...i->...", x, y)  # noqa: E731
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    vc = d1 * d4 - d3 * d2
+    vb = d5 * d2 - d1 * d6
+    va = d3 * d6 - d5 * d4
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_ab = d1 / (d1 - d3)
+        t_ca = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        den = va + vb + vc
+        v_f, w_f = vb / den, vc / den
+    conds = [(d1 <= 0) & (d2 <= 0),
+             (d3 >= 0) & (d4 <= d3),
+             (vc <= 0) & (d1 >= 0) & (d3 <= 0),
+             (d6 >= 0) & (d5 <= d6),
+             (vb <= 0) & (d2 >= 0) & (d6 <= 0),
+             (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)]
+    feature = np.select(conds, [1, 2, 4, 3, 6, 5], default=0)
+    # barycentric (v, w) of the closest point a + v ab + w ac in each case
+    v = np.select(conds, [0.0, 1.0, t_ab, 0.0, 0.0, 1.0 - t_bc], default=v_f)
+    w = np.select(conds, [0.0, 0.0, 0.0, 1.0, t_ca, t_bc], default=w_f)
+    q = a + v[..., None] * ab + w[..., None] * ac
+    return q, dot(p - q, p - q), feature
+
+
+def brute_force(points: np.ndarray, V: np.ndarray, F: np.ndarray, chunk: int = 256):
+    """Every point against every triangle: the nearest triangle, closest point, distance and
+    feature of each point.
+
+    Exact, with a conservative cut: a triangle lies entirely within its bounding sphere
+    (centroid, farthest corner), so one whose sphere is farther from the point than the
+    point's nearest vertex cannot hold the closest point; Ericson's test runs on the others.
+    """
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    centre = (a + b + c) / 3.0
+    radius = np.max(np.stack([np.linalg.norm(x - centre, axis=1) for x in (a, b, c)]), axis=0)
+    used = V[np.unique(F)]
+    n = len(points)
+    tri, q, d, feat = np.zeros(n, dtype=np.int64), np.zeros((n, 3)), np.zeros(n), np.zeros(n, dtype=np.int64)
+    for lo in range(0, n, chunk):
+        p = points[lo:lo + chunk]
+        bound = cdist(p, used).min(axis=1)                       # >= the distance to the mesh
+        rows, cols = np.nonzero(cdist(p, centre) - radius[None, :] <= bound[:, None] + 1e-9)
+        qq, d2, ff = closest_on_triangles(p[rows], a[cols], b[cols], c[cols])
+        order = np.lexsort((cols, d2, rows))                     # per point: nearest, then lowest index
+        first = order[np.concatenate([[True], np.diff(rows[order]) > 0])]
+        k = lo + rows[first]
+        tri[k], q[k], d[k], feat[k] = cols[first], qq[first], np.sqrt(d2[first]), ff[first]
+    return tri, q, d, feat
+
+
+def winding_numbers(points: np.ndarray, V: np.ndarray, F: np.ndarray, chunk: int = 32) -> np.ndarray:
+    """Exact generalized winding numbers: the solid angles of all triangles seen from each
+    point, summed (van Oosterom & Strackee 1983), over 4π."""
+    A, B, C = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    out = np.zeros(len(points))
+    for lo in range(0, len(points), chunk):
+        p = points[lo:lo + chunk, None, :]
+        (ax, ay, az), (bx, by, bz), (cx, cy, cz) = ((X[None] - p).transpose(2, 0, 1) for X in (A, B, C))
+        la, lb, lc = np.sqrt(ax * ax + ay * ay + az * az), np.sqrt(bx * bx + by * by + bz * bz), \
+            np.sqrt(cx * cx + cy * cy + cz * cz)
+        det = ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
+        den = la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (bx * cx + by * cy + bz * cz) * la \
+            + (cx * ax + cy * ay + cz * az) * lb
+        out[lo:lo + chunk] = 2.0 * np.arctan2(det, den).sum(axis=1) / (4.0 * np.pi)
+    return out
+
+
+def pseudo_normals(V: np.ndarray, F: np.ndarray):
+    """Face normals; the pseudo-normals of the edges (the sum of the adjacent faces' normals),
+    as sorted edge keys and their normals; and those of the vertices (the incident faces'
+    normals weighted by their angles there)."""
+    e1, e2 = V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]
+    fn = np.cross(e1, e2)
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    vn = np.zeros_like(V)
+    for k in range(3):
+        u = V[F[:, (k + 1) % 3]] - V[F[:, k]]
+        w = V[F[:, (k + 2) % 3]] - V[F[:, k]]
+        cos = np.einsum("ij,ij->i", u, w) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1), 1e-300)
+        np.add.at(vn, F[:, k], np.arccos(np.clip(cos, -1, 1))[:, None] * fn)
+    keys = edge_keys(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), len(V))
+    uniq, inv = np.unique(keys, return_inverse=True)
+    en = np.zeros((len(uniq), 3))
+    np.add.at(en, inv.ravel(), np.tile(fn, (3, 1)))
+    return fn, (uniq, en), vn
+
+
+def edge_keys(pairs: np.ndarray, n: int) -> np.ndarray:
+    s = np.sort(pairs, axis=1)
+    return s[:, 0] * n + s[:, 1]
+
+
+def brute_signed(points, V, F):
+    """Brute-force signed distances (negative inside, by the pseudo-normal of the closest
+    feature), the closest points and triangles."""
+    tri, q, d, feat = brute_force(points, V, F)
+    fn, (keys, en), vn = pseudo_normals(V, F)
+    f = F[tri]
+    normal = fn[tri].copy()
+    for kind, corner in ((1, 0), (2, 1), (3, 2)):
+        m = feat == kind
+        normal[m] = vn[f[m, corner]]
+    for kind, (i, j) in ((4, (0, 1)), (5, (1, 2)), (6, (2, 0))):
+        m = feat == kind
+        normal[m] = en[np.searchsorted(keys, edge_keys(f[m][:, [i, j]], len(V)))]
+    sign = np.where(np.einsum("ij,ij->i", points - q, normal) < 0, -1.0, 1.0)
+    return sign * d, q, tri
+
+
+def near_points(V, F, n, seed):
+    """Points within ±12 mm of the surface (area-weighted, along the face normals), and a few
+    over the whole bounding box."""
+    rng = np.random.default_rng(seed)
+    tri = V[F]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    f = rng.choice(len(F), size=n, p=area / area.sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    s = np.sqrt(r1)
+    on = (1 - s)[:, None] * tri[f, 0] + (s * (1 - r2))[:, None] * tri[f, 1] + (s * r2)[:, None] * tri[f, 2]
+    nrm = np.cross(tri[f, 1] - tri[f, 0], tri[f, 2] - tri[f, 0])
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+    near = on + rng.uniform(-12.0, 12.0, size=(n, 1)) * nrm
+    box = rng.uniform(V.min(axis=0) - 10, V.max(axis=0) + 10, size=(n // 8, 3))
+    return np.concatenate([near, box])
+
+
+def test_brute_force_is_right_on_a_single_triangle():
+    a, b, c = np.array([0.0, 0, 0]), np.array([4.0, 0, 0]), np.array([0.0, 3, 0])
+    cases = [([1.0, 1.0, 2.0], [1.0, 1.0, 0.0], 0),     # over the face
+             ([-1.0, -2.0, 0.0], [0.0, 0.0, 0.0], 1),   # beyond a
+             ([6.0, -1.0, 1.0], [4.0, 0.0, 0.0], 2),    # beyond b
+             ([-1.0, 5.0, 0.0], [0.0, 3.0, 0.0], 3),    # beyond c
+             ([2.0, -3.0, 0.0], [2.0, 0.0, 0.0], 4),    # beside ab
+             ([-2.0, 1.0, 1.0], [0.0, 1.0, 0.0], 6)]    # beside ca
+    for p, want, feature in cases:
+        q, d2, feat = closest_on_triangles(np.array(p), a, b, c)
+        np.testing.assert_allclose(q, want, atol=1e-12)
+        assert d2 == pytest.approx(np.sum((np.array(p) - want) ** 2)) and int(feat) == feature
+    # beside bc: the foot of the perpendicular from p on the hypotenuse
+    p = np.array([4.0, 3.0, 0.0])
+    q, _, feat = closest_on_triangles(p, a, b, c)
+    t = np.dot(p - b, c - b) / np.dot(c - b, c - b)
+    np.testing.assert_allclose(q, b + t * (c - b), atol=1e-12)
+    assert int(feat) == 5
+
+
+@pytest.mark.parametrize("name", HEADS)
+def test_closest_points_on_real_heads_match_brute_force(name, shared_data):
+    V, F, own = real_head(name, shared_data)
+    assert len(F) >= own > 4000
+    points = near_points(V, F, 720, seed=len(name))
+    prox = MeshProximity(V, F)
+    closest, dist, tri = prox.query(points)
+    b_tri, b_closest, b_dist, _ = brute_force(points, V, F)
+    assert np.max(np.abs(dist - b_dist)) <= 1e-4
+    # the closest points agree too, and lie on the triangle reported, at the distance reported
+    assert np.max(np.linalg.norm(closest - b_closest, axis=1)) <= 1e-3
+    np.testing.assert_allclose(np.linalg.norm(points - closest, axis=1), dist, atol=1e-9)
+    q, d2, _ = closest_on_triangles(closest, V[F[tri, 0]], V[F[tri, 1]], V[F[tri, 2]])
+    assert np.sqrt(d2).max() <= 1e-6
+    # the face normals are the triangles' unit normals
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    good = np.linalg.norm(n, axis=1) > 1e-9
+    np.testing.assert_allclose(prox.face_normals[good], n[good] / np.linalg.norm(n[good], axis=1, keepdims=True),
+                               atol=1e-9)
+
+
+@pytest.mark.parametrize("name", HEADS)
+def test_winding_numbers_on_real_heads_match_the_solid_angles(name, shared_data):
+    V, F, _ = real_head(name, shared_data)
+    points = near_points(V, F, 96, seed=3 + len(name))
+    _, _, d, _ = brute_force(points, V, F)
+    clear = d > 0.5
+    exact = winding_numbers(points, V, F)
+    prox = MeshProximity(V, F)
+    assert np.max(np.abs(prox.winding(points)[clear] - exact[clear])) < 0.01
+    np.testing.assert_array_equal(prox.is_inside(points)[clear], exact[clear] > 0.5)
+
+
+#: heads whose closed mesh is a solid. The VALID crops are open over the scalp along one
+#: boundary loop of 180 vertices (153 x 265 x 136 mm); the fan that closes it cuts through the
+#: head, so that their closed mesh intersects itself, and the sign of a distance to it is not
+#: defined everywhere (a tenth of the points near it get a sign their winding number denies).
+SOLID_HEADS = ("makehuman", "ict", "leeperrysmith")
+
+
+@pytest.mark.parametrize("name", SOLID_HEADS)
+def test_inside_agrees_with_the_sign_of_the_distance(name, shared_data):
+    V, F, own = real_head(name, shared_data)
+    points = near_points(V, F, 720, seed=7 + len(name))
+    sd, _, tri = brute_signed(points, V, F)
+    # not too close to the surface, and nearest to the head's own triangles: a fan closing a
+    # non-planar opening may fold over itself (MakeHuman's neck), and beside a fold the sign
+    # of the distance is not defined either
+    clear = (np.abs(sd) > 0.5) & (tri < own)
+    prox = MeshProximity(V, F)
+    inside = prox.is_inside(points)
+    w = prox.winding(points)
+    assert clear.sum() > 500 and (sd[clear] < 0).sum() > 100 and (sd[clear] > 0).sum() > 100
+    np.testing.assert_array_equal(inside[clear], sd[clear] < 0)
+    # on a closed mesh the winding number is about 1 inside and 0 outside
+    assert np.all(np.abs(w[clear] - (sd[clear] < 0)) < 0.05)
+
+
+def test_empty_queries():
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    prox = MeshProximity(V, np.array([[0, 1, 2]]))
+    c, d, t = prox.query(np.zeros((0, 3)))
+    assert c.shape == (0, 3) and d.shape == (0,) and t.shape == (0,)
+    assert prox.winding(np.zeros((0, 3))).shape == (0,)
+    c, d, t = MeshProximity(V, np.zeros((0, 3), dtype=np.int64)).query(np.ones((2, 3)))
+    assert np.all(np.isinf(d))
+
+
+# --------------------------------------------------------------------------- blue noise
+def greedy(points: np.ndarray, spacing: float, order: np.ndarray) -> np.ndarray:
+    """Sequential dart throwing in ``order``: the reference maximal subset."""
+    kept: list[int] = []
+    for i in order:
+        if not kept or np.min(np.linalg.norm(points[kept] - points[i], axis=1)) > spacing:
+            kept.append(int(i))
+    return np.sort(np.array(kept, dtype=np.int64))
+
+
+@pytest.mark.parametrize("spacing", [3.0, 6.0])
+def test_blue_noise_is_a_maximal_separated_subset(spacing):
+    pts = np.random.default_rng(0).uniform(0, 50, size=(2500, 3))
+    before = pts.copy()
+    idx = blue_noise(pts, spacing)
+    np.testing.assert_array_equal(pts, before)
+    assert len(np.unique(idx)) == len(idx) and np.all(np.diff(idx) > 0)
+    kept = pts[idx]
+    assert pdist(kept).min() >= spacing                # separated
+    assert cdist(pts, kept).min(axis=1).max() <= spacing  # maximal: no point could be added
+    np.testing.assert_array_equal(idx, blue_noise(pts, spacing))  # deterministic
+    assert not np.array_equal(idx, blue_noise(pts, spacing, seed=1))
+
+
+def test_blue_noise_with_a_priority_is_greedy_in_that_order():
+    rng = np.random.default_rng(4)
+    pts = rng.uniform(0, 40, size=(1500, 3))
+    priority = rng.permutation(len(pts)).astype(np.float64)
+    idx = blue_noise(pts, 5.0, priority=priority)
+    np.testing.assert_array_equal(idx, greedy(pts, 5.0, np.argsort(priority)))  # lower first
+    assert int(np.argmin(priority)) in idx
+    # points on a line 1 mm apart, spacing 2.5: every third from the first in priority
+    line = np.stack([np.arange(11.0), np.zeros(11), np.zeros(11)], axis=1)
+    assert blue_noise(line, 2.5, priority=np.arange(11)).tolist() == [0, 3, 6, 9]
+    assert blue_noise(line, 2.5, priority=-np.arange(11)).tolist() == [1, 4, 7, 10]
+
+
+def test_blue_noise_edge_cases():
+    assert blue_noise(np.zeros((0, 3)), 1.0).shape == (0,)
+    assert blue_noise(np.zeros((1, 3)), 1.0).tolist() == [0]
+    assert blue_noise(np.zeros((5, 3)), 1.0).shape == (1,)  # coincident points: one kept
+    far = np.eye(3) * 100
+    assert blue_noise(far, 1.0).tolist() == [0, 1, 2]
