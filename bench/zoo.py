@@ -267,13 +267,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--docs", action="store_true", help="write docs/zoo.md and docs/zoo.png")
     parser.add_argument("--usdhair", type=Path, help="run the shots with the usdhair package of this checkout "
                         "(e.g. an older commit's worktree) instead of this one")
+    parser.add_argument("--summary-only", action="store_true",
+                        help="run nothing: summarise the zoo.jsonl already in --out (with --docs, write the docs)")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     seeds = zoo.parse_seeds(args.seeds)
     jobs = [(s, args.out, args.data, args.max_triangles, args.sets, args.usdhair) for s in seeds]
     rows: list[dict] = []
     t0 = time.perf_counter()
-    if args.jobs > 1:
+    if args.summary_only:
+        rows = [json.loads(line) for line in open(args.out / "zoo.jsonl", encoding="utf-8")]
+        rows = [r for r in rows if r.get("seed") in set(seeds)]
+        jobs = []
+    elif args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as pool:
             for res in pool.map(_job, jobs):
                 rows += res
@@ -284,11 +290,13 @@ def main(argv: list[str] | None = None) -> int:
             for r in _job(j):
                 rows.append(r)
                 print(_line(r), flush=True)
-    pair_metrics(rows, args.out)
+    if not args.summary_only:
+        pair_metrics(rows, args.out)
     rows.sort(key=lambda r: r["name"])
-    with open(args.out / "zoo.jsonl", "w", encoding="utf-8") as f:
-        for r in rows:
-            f.write(json.dumps(r, sort_keys=True, default=str) + "\n")
+    if not args.summary_only:
+        with open(args.out / "zoo.jsonl", "w", encoding="utf-8") as f:
+            for r in rows:
+                f.write(json.dumps(r, sort_keys=True, default=str) + "\n")
     table, misses = summarise(rows)
     failed = [f"{r['name']}: exit {r['exit_code']}: {r.get('error', '')}" for r in rows if r.get("exit_code")]
     text = (f"{len(rows)} shots from seeds {args.seeds}, {time.perf_counter() - t0:.0f} s\n\n{table}\n\n"

@@ -1,186 +1,316 @@
-"""The whole extraction on the bundled samples: quality against ground truth, determinism,
-the per-sculpt attributes, and the zero-guide explanation."""
+"""The whole pipeline on the bundled samples: quality against their ground truth, what the
+written guides and grids promise (roots on the scalp by the exact query, nothing inside the
+head, coverage completion, the flow field), determinism, the per-sculpt settings, the flow
+direction, and the zero-guide explanation."""
 
 from __future__ import annotations
 
+import re
 import shutil
 
 import numpy as np
 import pytest
+from pxr import Sdf, Usd, UsdVol
+from scipy.spatial import cKDTree
 
+from usdhair import vdb
+from usdhair.curves import length, resample
 from usdhair.errors import ProcessingError
 from usdhair.evaluate import guide_quality
-from usdhair.params import PipelineParams
-from usdhair.pipeline import GuideResult, extract_guides, process, sculpt_params
+from usdhair.geometry import MeshProximity
+from usdhair.mesh import vertex_normals
+from usdhair.params import PipelineParams, load_params, with_sculpt_settings
+from usdhair.pipeline import Sculpt, _Timer, extract, process, run, why_empty
+from usdhair.stages.scalp import Scalp
 from usdhair.usd.reader import read_shot
+from usdhair.usd.writer import read_guides
 
+from . import runs
+from .conftest import SAMPLES
 from .test_samples import gen
 
-SAMPLES = ["tiny_groove.usda", "short_groove.usdc", "long_groove.usdc"]
+# long_groove takes 100 s (the zoo benchmark runs it); short_groove 20 s, tiny_groove 5 s
+PROCESSED = ["tiny_groove.usda", "short_groove.usdc"]
 
 
-@pytest.fixture(scope="module", params=SAMPLES)
-def processed(request, samples_dir, tmp_path_factory):
-    out = tmp_path_factory.mktemp("out") / (request.param.split(".")[0] + ".hair.usda")
-    res = process(samples_dir / request.param, output=out)
-    shot = read_shot(samples_dir / request.param)
-    truth, _ = gen.load_truth(samples_dir / (request.param.split(".")[0] + ".truth.npz"))
-    return request.param, shot, res, truth
+def _processed(tmp_path_factory, name):
+    res = runs.processed(tmp_path_factory, name)
+    shot = read_shot(res.output.parent / name)
+    truth, _ = gen.load_truth(SAMPLES / (name.split(".")[0] + ".truth.npz"))
+    assert len(res.result.guides) and len(res.result.extracted) and truth
+    return name, shot, res, truth
+
+
+@pytest.fixture(scope="module", params=PROCESSED)
+def processed(request, tmp_path_factory):
+    return _processed(tmp_path_factory, request.param)
 
 
 @pytest.fixture(scope="module")
-def extracted(processed):
-    name, shot, res, truth = processed
-    n = len(res.result.extracted)  # the extracted guides come first, the traced ones after
-    pv = {k: v[:n] for k, v in res.result.primvars.items()}
-    return name, shot, GuideResult(res.result.extracted, pv, res.result.summary, params=res.result.params), truth
+def tiny(tmp_path_factory):
+    return _processed(tmp_path_factory, "tiny_groove.usda")
 
 
-def test_quality_targets(extracted):
-    name, _, res, truth = extracted
-    q = guide_quality(res.curves, truth)
+def test_quality_targets(processed):
+    name, _, res, truth = processed
+    q = guide_quality(list(res.result.extracted.curves), truth)
     assert q["coverage"] >= 0.9, q
     assert q["precision"] >= 0.9, q
     assert q["direction_median_deg"] <= 10.0, q
     assert q["reversed_share"] <= 0.02, q
+    # the final guides (grown to the scalp, completed) still cover the truth and run its way
+    q = guide_quality(list(res.result.guides.curves), truth)
+    assert q["coverage"] >= 0.9, q
+    assert q["direction_median_deg"] <= 10.0, q
+    assert q["reversed_share"] <= 0.02, q
 
 
-def test_guide_invariants(extracted):
-    _, shot, res, _ = extracted
-    p = res.params
-    for c in res.curves:
+def test_guide_invariants(processed):
+    _, shot, res, _ = processed
+    g, p = res.result.guides, res.result.params
+    assert len(g)
+    shortest_kept = min(p.plausibility.min_guide_length, p.completion.min_length)
+    for c in g.curves:
+        assert len(c) >= 2 and np.all(np.isfinite(c))
         seg = np.linalg.norm(np.diff(c, axis=0), axis=1)
-        assert len(c) >= 2 and seg.max() <= p.plausibility.segment_length + 1e-6
-        assert seg.sum() >= p.plausibility.min_guide_length - 1e-6
-        assert np.all(np.isfinite(c))
-    n = len(res.curves)
-    assert all(len(v) == n for v in res.primvars.values())
-    np.testing.assert_array_equal(res.primvars["guideId"], np.arange(n))
-    # Roots come first: with the parting painted, the root is the end nearest the parting.
-    part = shot.hair.points[shot.parting]
-    from scipy.spatial import cKDTree
-    tree = cKDTree(part)
-    d_root, _ = tree.query(np.array([c[0] for c in res.curves]))
-    d_tip, _ = tree.query(np.array([c[-1] for c in res.curves]))
-    assert np.all(d_root < d_tip)
+        assert seg.max() <= p.plausibility.segment_length + 1e-6
+        assert seg.min() > 1e-6  # no repeated points
+        assert length(c) >= shortest_kept - 1e-6
+    assert set(g.kind.tolist()) <= {p.guides.strategy, "field"}
+    for name, values in g.attrs.items():
+        assert len(values) == len(g), name
+    # the traced guides come after the curvature ones, so that guideId orders them so too
+    kinds = g.kind.tolist()
+    first_field = kinds.index("field") if "field" in kinds else len(kinds)
+    assert set(kinds[first_field:]) <= {"field"}
 
 
-def test_sculpt_attributes_apply_unless_set_explicitly():
-    base = PipelineParams()
-    p = sculpt_params(base, flow="rising", parting_influence=150.0)
+def test_written_layer_holds_the_guides(processed):
+    _, shot, res, _ = processed
+    g = res.result.guides
+    written = read_guides(res.output)
+    assert written["path"] == res.guides_path and written["prim"] == "BasisCurves"
+    assert list(written["counts"]) == [len(c) for c in g.curves]
+    xf = written["parent_to_world"]
+    world_mm = (written["points"] @ xf[:3, :3] + xf[3, :3]) * written["mm_per_unit"]
+    np.testing.assert_allclose(world_mm, g.points, atol=1e-3)  # float32 in stage units
+    assert list(written["primvars"]["strategy"]) == g.kind.tolist()
+    np.testing.assert_array_equal(written["primvars"]["guideId"], np.arange(len(g)))
+    np.testing.assert_array_equal(written["primvars"]["rootOnScalp"], g.get("rootOnScalp"))
+
+
+def test_sculpt_settings_apply_unless_set_explicitly(tmp_path):
+    sculpt = {"direction.flow": "rising", "direction.parting_influence": 150.0}
+    p = with_sculpt_settings(PipelineParams(), sculpt)
     assert p.direction.flow == "rising" and p.direction.parting_influence == 150.0
-    p = sculpt_params(base, flow="rising", parting_influence=150.0, explicit={"direction.flow": "falling"})
+    p = with_sculpt_settings(PipelineParams(), sculpt, {"direction.flow": "falling"})
     assert p.direction.flow == "falling" and p.direction.parting_influence == 150.0
+    # None (not authored on the prim) changes nothing
+    assert with_sculpt_settings(PipelineParams(), {"direction.flow": None}) == PipelineParams()
+    # the loader's precedence: defaults < TOML < the prim's settings < --set
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[direction]\nflow = "rising"\nparting_influence = 90.0\n[curvature]\nthreshold = -0.05\n')
+    p, explicit = load_params(cfg, ["direction.parting_influence=70"], {"direction.flow": "falling",
+                                                                         "direction.parting_influence": 150.0})
+    assert (p.direction.flow, p.direction.parting_influence, p.curvature.threshold) == ("falling", 70.0, -0.05)
+    assert explicit == {"direction.parting_influence": "70"}
 
 
-def test_process_is_deterministic(samples_dir, tmp_path):
-    src = tmp_path / "tiny_groove.usda"
-    shutil.copy(samples_dir / "tiny_groove.usda", src)
-    a = process(src, output=tmp_path / "a.hair.usda")
-    b = process(src, output=tmp_path / "b.hair.usda")
-    # identical but for the name of the VDB file each layer points to
-    assert a.output.read_bytes().replace(b"a.hair.vdb", b"X") == b.output.read_bytes().replace(b"b.hair.vdb", b"X")
-    assert a.vdb.read_bytes() == b.vdb.read_bytes()
-    c = process(src, output=tmp_path / "a.hair.usda")  # again, over the first output
-    assert tmp_path.joinpath("a.hair.usda").read_bytes().replace(b"a.hair.vdb", b"X") == \
-        b.output.read_bytes().replace(b"b.hair.vdb", b"X")
+def test_process_is_deterministic(tiny, tmp_path):
+    name, _, a, _ = tiny
+    src = tmp_path / name
+    shutil.copy(SAMPLES / name, src)
+    b = process(src)
+    assert b.output.name == a.output.name and b.output.parent != a.output.parent
+    assert b.output.read_bytes() == a.output.read_bytes()
+    assert b.vdb.read_bytes() == a.vdb.read_bytes()
 
 
-def test_rising_flow_reverses_every_guide(samples_dir):
-    shot = read_shot(samples_dir / "tiny_groove.usda")
-    falling = extract_guides(shot.hair.points, shot.hair.triangles, gravity=shot.gravity)
-    rising = extract_guides(shot.hair.points, shot.hair.triangles, gravity=shot.gravity,
-                            params=PipelineParams().replace({"direction.flow": "rising"}))
+@pytest.fixture(scope="module")
+def extraction(tiny):
+    """What ``extract`` needs, from the shared run: the sculpt, the head's field, the scalp."""
+    _, shot, res, _ = tiny
+    sdf = res.result.sdf
+    scalp = Scalp.build(sdf, shot.head.face_mask_to_triangles(shot.scalp_faces),
+                        res.result.params.scalp.max_triangle_area)
+    parting = shot.hair.points[shot.parting] if shot.parting is not None else None
+    return Sculpt(shot.hair.points, shot.hair.triangles, shot.gravity, parting), sdf, scalp, res
+
+
+def _extract(extraction, sets):
+    sculpt, sdf, scalp, res = extraction
+    p = res.result.params.replace(sets) if sets else res.result.params
+    summary: dict = {}
+    guides, _ = extract(sculpt, p, _Timer(None), summary, sdf=sdf, scalp=scalp)
+    return guides, summary, p
+
+
+def test_extract_repeats_the_runs_extraction(extraction):
+    guides, _, _ = _extract(extraction, {})
+    run_guides = extraction[3].result.extracted
+    assert len(guides) == len(run_guides) > 0
+    for a, b in zip(guides.curves, run_guides.curves):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_rising_flow_reverses_every_guide(extraction):
+    """``direction.flow=rising`` roots every guide at the other end of the same path. Only
+    falling guides have their roots carried on towards the parting (``guides.extend``): a
+    rising guide is its falling twin reversed, less that extension."""
+    falling, _, p = _extract(extraction, {})
+    rising, summary, _ = _extract(extraction, {"direction.flow": "rising"})
+    assert summary["direction"]["flow"] == "rising"
+    assert len(falling) == len(rising) > 0
     for f, r in zip(falling.curves, rising.curves):
-        np.testing.assert_allclose(f[::-1], r, atol=1e-9)
+        np.testing.assert_allclose(r[0], f[-1], atol=1e-9)  # the falling tip is the rising root
+        # every rising point lies on the falling path (within the chords of resampling)
+        d, _ = cKDTree(_dense(f)).query(r)
+        assert d.max() <= 0.05, d.max()
+        extra = length(f) - length(r)
+        assert -0.05 <= extra <= p.guides.extend + 0.05, extra
+        if extra > 0.05:  # the falling twin goes on beyond the rising tip: at its root, to the parting
+            parting = cKDTree(extraction[0].parting_points)
+            assert parting.query(f[0])[0] < parting.query(r[-1])[0]
 
 
-def test_zero_guides_explains_which_stage(samples_dir):
-    shot = read_shot(samples_dir / "tiny_groove.usda")
-    with pytest.raises(ProcessingError, match="curvature kept 0.00% of the triangles"):
-        extract_guides(shot.hair.points, shot.hair.triangles, gravity=shot.gravity,
-                       params=PipelineParams().replace({"curvature.threshold": -1.0}))
-    # A threshold above every curvature keeps the whole sculpt: two sheets, both too wide.
-    with pytest.raises(ProcessingError, match="all 2 groups are wider than 20 mm"):
-        extract_guides(shot.hair.points, shot.hair.triangles, gravity=shot.gravity,
-                       params=PipelineParams().replace({"curvature.threshold": 1.0}))
+def _dense(curve, step=0.05):
+    return np.concatenate([np.linspace(a, b, max(2, int(np.ceil(np.linalg.norm(b - a) / step))), endpoint=False)
+                           for a, b in zip(curve[:-1], curve[1:])] + [curve[-1:]])
+
+
+def test_zero_guides_explains_which_stage(tiny, extraction):
+    _, shot, res, _ = tiny
+    p = res.result.params.replace({"curvature.threshold": -1.0, "completion.enabled": False})
+    with pytest.raises(ProcessingError, match=r"no guides: curvature kept 0\.00% of the triangles"):
+        run(shot, p)
+    # A threshold above every curvature keeps the whole outer shell: sheets far too wide for a strand.
+    guides, summary, p = _extract(extraction, {"curvature.threshold": 1.0, "guides.strategy": "shortest"})
+    assert len(guides) == 0
+    assert re.search(r"no guides: all \d+ groups are wider than 20 mm", why_empty(summary, p))
+
+
+def _summary(kept_share, groups_found, groups_narrow):
+    return {"curvature": {"kept_triangles": int(kept_share * 1000), "kept_share": kept_share},
+            "groups": {"found": groups_found, "after_size_filter": groups_found, "after_width_filter": groups_narrow},
+            "guides": {"count": 0}}
+
+
+def test_zero_guide_advice_for_the_paper_measure():
+    """With the paper's Gaussian measure (kept below a small positive threshold) the advice
+    moves the threshold the right way: up when nothing was kept, down when groups merge."""
+    p = PipelineParams().replace({"curvature.measure": "gaussian", "curvature.threshold": 0.001})
+    assert "--set curvature.threshold=0.003 " in why_empty(_summary(0.0, 0, 0), p)
+    assert "--set curvature.threshold=0.000333333," in why_empty(_summary(0.5, 2, 0), p)
+    assert "are wider than 20 mm" in why_empty(_summary(0.5, 2, 0), p)
+
+
+@pytest.mark.parametrize("case", ["nothing kept", "groups too wide"])
+def test_zero_guide_advice_moves_a_negative_threshold_the_right_way(case):
+    p = PipelineParams()
+    assert p.curvature.measure == "min_principal" and p.curvature.threshold < 0
+    summary = _summary(0.0, 0, 0) if case == "nothing kept" else _summary(0.5, 2, 0)
+    suggested = float(re.search(r"--set curvature\.threshold=(-?[0-9.e+-]*[0-9])", why_empty(summary, p)).group(1))
+    # a triangle is kept where the measure is below the threshold: a larger one keeps more
+    if case == "nothing kept":
+        assert suggested > p.curvature.threshold
+    else:
+        assert suggested < p.curvature.threshold
 
 
 def test_completion_adds_traced_guides_only_where_roots_are_missing(processed):
-    from scipy.spatial import cKDTree
-
-    name, shot, res, _ = processed
-    strat = res.result.primvars["strategy"]
-    traced = strat == "field"
-    assert traced.sum() == res.result.summary["completion"]["traced"]
-    assert list(strat[: len(strat) - traced.sum()]) == ["shortest"] * int(len(strat) - traced.sum())
-    roots = np.array([c[0] for c in res.result.curves])
+    _, shot, res, _ = processed
+    g, p = res.result.guides, res.result.params
+    traced = g.kind == "field"
+    assert traced.any() and (~traced).any()
+    roots = g.roots
     # every traced root is at least the completion radius from every curvature-guide root
     d, _ = cKDTree(roots[~traced]).query(roots[traced])
-    assert np.all(d > res.result.params.guides.complete_radius)
-    np.testing.assert_array_equal(res.result.primvars["guideId"], np.arange(len(roots)))
+    assert np.all(d > p.completion.radius), d.min()
+    # and the scalp under the hair is covered: most of it has a root within the radius, all of
+    # it within radius + spacing (the curvature guides alone leave 25 mm gaps on the tiny sample)
+    scalp = shot.head.triangles[shot.head.face_mask_to_triangles(shot.scalp_faces)]
+    centres = shot.head.points[scalp].mean(axis=1)
+    under = MeshProximity(shot.hair.points, shot.hair.triangles).query(centres)[1] <= 30.0
+    assert under.sum() > 20
+    gap, _ = cKDTree(roots).query(centres[under])
+    assert np.percentile(gap, 90) <= p.completion.radius, np.percentile(gap, 90)
+    assert gap.max() <= p.completion.radius + p.completion.spacing, gap.max()
 
 
 def test_roots_on_scalp_and_nothing_inside_the_head(processed):
-    name, shot, res, truth = processed
-    head = res.head
-    sdf = head.sdf
-    from usdhair.geometry import MeshProximity
-
-    roots = np.array([c[0] for c in res.result.curves])
-    scalp = np.concatenate([shot.head.face_mask_to_triangles(shot.scalp_faces),
-                            np.zeros(len(sdf.triangles) - len(shot.head.triangles), dtype=bool)])
-    _, d, _ = MeshProximity(sdf.points, sdf.triangles[scalp]).query(roots)
-    on = d <= 1.0  # within 1 mm of the scalp surface
-    assert on.mean() >= 0.98, (name, on.mean())
-    assert res.result.primvars["rootOnScalp"].mean() >= 0.98
-    body = np.concatenate([c[1:] for c in res.result.curves])
-    assert sdf.distance(body).min() >= 0.0
-    assert res.result.summary["clearance"]["points_inside_after"] == 0
-    for c in res.result.curves:
-        assert np.linalg.norm(np.diff(c, axis=0), axis=1).max() <= 2.0 + 1e-6
+    name, shot, res, _ = processed
+    g, p = res.result.guides, res.result.params
+    # the exact distance from every root to the scalp's own triangles (not the written flag)
+    scalp = shot.head.triangles[shot.head.face_mask_to_triangles(shot.scalp_faces)]
+    _, d, _ = MeshProximity(shot.head.points, scalp).query(g.roots)
+    assert np.all(d <= p.scalp.attach_distance), (name, d.max())
+    # the flag written on each guide says the same
+    np.testing.assert_array_equal(g.get("rootOnScalp"), (d <= p.scalp.attach_distance).astype(int))
+    # no point after the root is inside the head: exact distance, signed by the winding number
+    body = np.concatenate([c[1:] for c in g.curves])
+    head = MeshProximity(res.result.sdf.points, res.result.sdf.triangles)
+    assert not head.is_inside(body).any()
+    _, dist, _ = head.query(body)
+    assert dist.min() > 0.0
 
 
 def test_flow_field_follows_the_true_strands(processed):
-    from usdhair.curves import resample
-
-    name, _, res, truth = processed
+    name, shot, res, truth = processed
     pts = np.concatenate([resample(t, 1.0) for t in truth])
     tan = np.concatenate([np.gradient(resample(t, 1.0), axis=0) for t in truth])
     tan /= np.linalg.norm(tan, axis=1, keepdims=True)
-    h = res.head.flow.sample(pts)
+    h = res.result.flow.sample(pts)
     ang = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", h, tan), -1, 1)))
     assert np.median(ang) <= 15.0, (name, np.median(ang))
+    # the written grid says the same, read back from the file in its own frame (stage units)
+    grids, _ = vdb.read_grids(res.vdb)
+    dense, lo = vdb.grid_to_dense(grids["flow"])
+    w2i = np.linalg.inv(vdb.grid_index_to_world(grids["flow"]))
+    inv = np.linalg.inv(shot.hair_parent_to_world)
+    local = (pts / shot.mm_per_unit) @ inv[:3, :3] + inv[3, :3]
+    v = vdb.sample_trilinear(dense, lo, w2i, local, outside=0.0)
+    v = v @ shot.hair_parent_to_world[:3, :3]  # directions back to world
+    n = np.linalg.norm(v, axis=1)
+    ok = n > 0.5  # inside the grid's active voxels
+    assert ok.mean() >= 0.9, ok.mean()
+    cos = np.einsum("ij,ij->i", v[ok] / n[ok, None], tan[ok])
+    assert np.median(np.degrees(np.arccos(np.clip(cos, -1, 1)))) <= 15.0
 
 
 def test_vdb_output(processed):
-    import shutil
-    import subprocess
-
-    from pxr import Usd, UsdVol
-
-    from usdhair import vdb
-
     name, shot, res, _ = processed
     assert res.vdb is not None and res.vdb.exists()
     grids, meta = vdb.read_grids(res.vdb)
     assert set(grids) == {"flow", "headSdf"} and meta["usdhair_version"]
     assert vdb.is_vector_grid(grids["flow"]) and vdb.is_level_set(grids["headSdf"])
-    # voxel sizes in the Volume's local space, stage units: 3 mm and 1 mm
+    assert grids["flow"].activeVoxelCount() > 0 and grids["headSdf"].activeVoxelCount() > 0
+    # voxel sizes in the Volume's local space, stage units: the parameters' 3 mm and 1 mm
     xf = shot.hair_parent_to_world
     scale = np.cbrt(abs(np.linalg.det(xf[:3, :3]))) * shot.mm_per_unit
-    assert grids["flow"].transform.voxelSize()[0] * scale == pytest.approx(3.0, rel=1e-6)
-    assert grids["headSdf"].transform.voxelSize()[0] * scale == pytest.approx(1.0, rel=1e-6)
+    p = res.result.params
+    assert grids["flow"].transform.voxelSize()[0] * scale == pytest.approx(p.flowfield.voxel_size, rel=1e-6)
+    assert grids["headSdf"].transform.voxelSize()[0] * scale == pytest.approx(p.repulsion.voxel_size, rel=1e-6)
     # the head SDF is ~0 on the head surface, in local stage units
     dense, lo = vdb.grid_to_dense(grids["headSdf"])
     w2i = np.linalg.inv(vdb.grid_index_to_world(grids["headSdf"]))
     inv = np.linalg.inv(xf)
     local = (shot.head.points[::97] / shot.mm_per_unit) @ inv[:3, :3] + inv[3, :3]
     vals = vdb.sample_trilinear(dense, lo, w2i, local)
-    assert np.nanmax(np.abs(vals)) * scale < 0.2
+    assert np.all(np.isfinite(vals)) and np.max(np.abs(vals)) * scale < 0.2
+    # ... and negative 2 mm inside, positive 2 mm outside
+    normals = vertex_normals(shot.head.points, shot.head.triangles)[::97]
+    for sign in (-1, 1):
+        q = (shot.head.points[::97] + sign * 2.0 * normals) / shot.mm_per_unit @ inv[:3, :3] + inv[3, :3]
+        assert np.mean(np.sign(vdb.sample_trilinear(dense, lo, w2i, q)) == sign) > 0.95
     stage = Usd.Stage.Open(str(res.output))
-    vol = UsdVol.Volume(stage.GetPrimAtPath(str(res.output and res.guides_path).rsplit("/", 1)[0] + "/HairFlow"))
-    assert set(vol.GetFieldPaths()) == {"flow", "headSdf"}
+    vol = UsdVol.Volume(stage.GetPrimAtPath(Sdf.Path(res.guides_path).GetParentPath().AppendChild("HairFlow")))
+    assert vol and set(vol.GetFieldPaths()) == {"flow", "headSdf"}
+    for field in ("flow", "headSdf"):
+        asset = UsdVol.OpenVDBAsset(stage.GetPrimAtPath(vol.GetFieldPath(field)))
+        assert asset.GetFieldNameAttr().Get() == field
+        assert asset.GetFilePathAttr().Get().path == "./" + res.vdb.name
     if shutil.which("vdb_print"):
+        import subprocess
+
         out = subprocess.run(["vdb_print", str(res.vdb)], capture_output=True, text=True, check=True).stdout
         assert "flow" in out and "headSdf" in out

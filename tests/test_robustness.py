@@ -1,5 +1,6 @@
-"""Bad inputs give exit 2 with one line naming what to fix; nothing is lost; runs are
-deterministic; a seeded fuzzer never gets a traceback or a hang."""
+"""Bad inputs give exit 2 with one line naming what to fix (unwritable outputs and inputs
+that would need huge grids included); nothing is lost; runs are deterministic; a seeded
+fuzzer never gets a traceback or a hang."""
 
 from __future__ import annotations
 
@@ -9,16 +10,24 @@ import json
 import os
 import random
 import re
+import resource
 import shutil
 import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
-from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+from pxr import Gf, Usd, UsdGeom, Vt
+from scipy.spatial import cKDTree
 
 from usdhair.cli import main
+from usdhair.geometry import MeshProximity
+from usdhair.usd.writer import read_guides
 
-from .stagekit import define_mesh, make_shot
+from . import runs
+from .stagekit import make_shot
 
 
 def run(argv):
@@ -128,9 +137,11 @@ def test_non_manifold_edges_are_tolerated(shot):
         hair.GetFaceVertexIndicesAttr().Set(Vt.IntArray(idx))
         UsdGeom.PrimvarsAPI(hair).GetPrimvar("usdhair:parting").Set(Vt.FloatArray([0.0] * len(pts)))
     edit(path, fin)
-    code, out, err = run(["process", path, "-q"])
+    code, out, err = run(["process", path, "--json"])
     assert code == 0, err
-    assert (path.parent / "s.hair.usda").exists()
+    data = json.loads(out)
+    assert data["summary"]["prepare"]["defects"]["non_manifold_edges"] >= 1  # seen, and tolerated
+    assert data["guides"] > 0 and (path.parent / "s.hair.usda").exists()
 
 
 def test_time_sampled_points_need_a_frame(shot):
@@ -151,49 +162,158 @@ def test_time_sampled_points_need_a_frame(shot):
 def test_zero_guides_exit_1_explains_and_writes_nothing(shot):
     path, _ = shot  # a smooth cap: curvature analysis finds no strands
     before = sorted(os.listdir(path.parent))
-    code, _, err = run(["process", path, "--set", "guides.complete=false"])
-    assert code == 1 and "no guides:" in err and "try --set" in err
+    code, _, err = run(["process", path, "--set", "completion.enabled=false"])
+    assert code == 1 and "try --set" in err
+    lines = [ln for ln in err.splitlines() if ln.startswith("usdhair: error:")]
+    assert len(lines) == 1 and lines[0].startswith("usdhair: error: no guides: curvature kept"), err
     assert sorted(os.listdir(path.parent)) == before
 
 
 def test_smooth_cap_is_covered_by_traced_guides(shot):
-    path, _ = shot  # no curvature guides, but completion traces the combing field from the scalp
+    path, truth = shot  # no curvature guides, but completion traces the combing field from the scalp
     code, out, err = run(["process", path, "--json"])
     assert code == 0, err
     data = json.loads(out)
     assert data["summary"]["flowfield"]["source"] == "combing (no guides)"
-    assert data["guides"] == data["summary"]["completion"]["traced"] > 20
     assert "tracing guides from the scalp instead" in err
+    written = read_guides(path.parent / "s.hair.usda")
+    assert data["guides"] == len(written["counts"]) > 20
+    assert set(written["primvars"]["strategy"].tolist()) == {"field"}
+    # every root on the scalp the test built (exact distance to its triangles, mm world)
+    xf = written["parent_to_world"]
+    roots = np.array([c[0] for c in written["curves"]]) @ xf[:3, :3] + xf[3, :3]
+    roots *= written["mm_per_unit"]
+    _, d, _ = MeshProximity(truth["head"], truth["head_tris"][truth["scalp"]]).query(roots)
+    assert d.max() <= 1.0, d.max()
+    # and they cover it: the scalp's triangle centres have a root within 10 mm (the completion radius)
+    centres = truth["head"][truth["head_tris"][truth["scalp"]]].mean(axis=1)
+    gap, _ = cKDTree(roots).query(centres)
+    assert np.percentile(gap, 90) <= 10.0, np.percentile(gap, 90)
 
 
-def test_existing_output_survives_a_failed_run(samples_dir, tmp_path):
-    src = tmp_path / "tiny.usda"
-    shutil.copy(samples_dir / "tiny_groove.usda", src)
-    assert run(["process", src])[0] == 0
-    layer, vdbf = tmp_path / "tiny.hair.usda", tmp_path / "tiny.hair.vdb"
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """The session's default run of the tiny sample (its input and both outputs)."""
+    res = runs.processed(tmp_path_factory)
+    return res.output.parent / "tiny_groove.usda", res.output, res.vdb
+
+
+def _copy_run(tiny_run, where):
+    for f in tiny_run:
+        shutil.copy(f, where / f.name)
+    return [where / f.name for f in tiny_run]
+
+
+def test_existing_output_survives_a_failed_run(tiny_run, tmp_path):
+    src, layer, vdbf = _copy_run(tiny_run, tmp_path)
     good = (layer.read_bytes(), vdbf.read_bytes())
     src_bytes, src_mtime = src.read_bytes(), os.stat(src).st_mtime_ns
-    code, _, _ = run(["process", src, "--set", "curvature.threshold=-1", "--set", "guides.complete=false"])
-    assert code == 1
+    code, _, err = run(["process", src, "--set", "curvature.threshold=-1", "--set", "completion.enabled=false"])
+    assert code == 1 and "no guides:" in err
     assert (layer.read_bytes(), vdbf.read_bytes()) == good
     assert (src.read_bytes(), os.stat(src).st_mtime_ns) == (src_bytes, src_mtime)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny.hair.usda", "tiny.hair.vdb", "tiny.usda"]
+    # no temporary file left behind either
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f.name for f in tiny_run)
 
 
-def test_cli_twice_is_byte_identical(samples_dir, tmp_path):
-    src = tmp_path / "tiny.usda"
-    shutil.copy(samples_dir / "tiny_groove.usda", src)
-    assert run(["process", src, "-q"])[0] == 0
-    first = ((tmp_path / "tiny.hair.usda").read_bytes(), (tmp_path / "tiny.hair.vdb").read_bytes())
-    assert run(["process", src, "-q"])[0] == 0
-    assert ((tmp_path / "tiny.hair.usda").read_bytes(), (tmp_path / "tiny.hair.vdb").read_bytes()) == first
+def test_cli_over_an_existing_output_is_byte_identical(tiny_run, tmp_path):
+    """The command line, writing over a previous output, writes the bytes the Python API wrote
+    (in another directory, another process run): runs are deterministic."""
+    src, layer, vdbf = _copy_run(tiny_run, tmp_path)
+    os.utime(layer, ns=(0, 0))
+    assert run(["process", src, "-q"]) == (0, "", "")
+    assert os.stat(layer).st_mtime_ns > 0  # it was written again
+    assert layer.read_bytes() == tiny_run[1].read_bytes()
+    assert vdbf.read_bytes() == tiny_run[2].read_bytes()
 
 
 def test_output_errors(shot, tmp_path):
     path, _ = shot
-    assert "is the input file" in run(["process", path, "-o", path])[2]
-    assert "does not exist" in run(["process", path, "-o", tmp_path / "missing" / "o.usda"])[2]
-    assert "USD extension" in run(["process", path, "-o", tmp_path / "o.abc"])[2]
+    for argv, message in [
+        (["-o", path], "is the input file"),
+        (["-o", tmp_path / "missing" / "o.usda"], f"output directory {tmp_path / 'missing'} does not exist"),
+        (["-o", tmp_path / "o.abc"], "use a USD extension"),
+        (["-o", tmp_path], "use a USD extension"),
+    ]:
+        code, _, err = run(["process", path, *argv])
+        assert code == 2, (argv, err)
+        lines = [ln for ln in err.splitlines() if ln.startswith("usdhair: error:")]
+        assert len(lines) == 1 and message in lines[0] and "Traceback" not in err, (argv, err)
+    (tmp_path / "dir.usda").mkdir()
+    code, _, err = run(["process", path, "-o", tmp_path / "dir.usda"])
+    assert code == 2 and f"output {tmp_path / 'dir.usda'} is a directory" in err
+
+
+def _unwritable(tmp_path):
+    """An output directory nobody can write, root included: a path through a regular file."""
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("not a directory")
+    return blocker, blocker / "out.usda"
+
+
+def test_unwritable_output_directory_exit_2(shot, tmp_path):
+    path, _ = shot
+    blocker, out = _unwritable(tmp_path)
+    code, _, err = run(["process", path, "-o", out])
+    assert code == 2, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("usdhair: error:")]
+    assert lines == [f"usdhair: error: output {out}: {blocker} is a file, not a directory; choose another path"], err
+    assert blocker.read_text() == "not a directory" and not (path.parent / "s.hair.usda").exists()
+
+
+def _set_vertex(prim, index, value):
+    def fn(s):
+        attr = _points(s, prim)
+        pts = list(attr.Get())
+        pts[index] = Gf.Vec3f(*value)
+        attr.Set(Vt.Vec3fArray(pts))
+    return fn
+
+
+def _limited_address_space():  # a regression that tries to allocate the grid fails, not the machine
+    resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
+
+
+@pytest.mark.parametrize("prim", ["/Char/Head", "/Char/Hair"])
+def test_a_far_vertex_is_refused_quickly(shot, prim):
+    """One vertex at 1e38 would make the head's (or hair's) bounds, and so every grid, huge:
+    the reader refuses it in one line that names the prim, before anything is allocated."""
+    path, _ = shot
+    edit(path, _set_vertex(prim, 5, (1e38, 0.0, 0.0)))
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-m", "usdhair", "process", str(path)], capture_output=True, text=True,
+                         timeout=60, preexec_fn=_limited_address_space)
+    elapsed = time.perf_counter() - t0
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"usdhair: error: {prim}: vertex 5 at "), res.stderr
+    assert "from the origin" in lines[0] and "Traceback" not in res.stderr
+    assert elapsed < 30.0, elapsed
+    assert not (path.parent / "s.hair.usda").exists()
+
+
+MEMORY_MESSAGE = re.compile(r"usdhair: error: the distance field of /Char/Head \(\d+ cm² at 1 mm\) would need "
+                            r"(\d+\.\d) (GiB|MiB), more than the 1 MiB allowed \(--memory-limit MIB, default the memory "
+                            r"available\); check the head's units and size, or raise repulsion\.voxel_size")
+
+
+def test_memory_limit_stops_before_the_first_grid(shot):
+    path, _ = shot
+    t0 = time.perf_counter()
+    code, out, err = run(["process", path, "--memory-limit", "1"])
+    assert code == 2, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("usdhair: error:")]
+    assert len(lines) == 1 and MEMORY_MESSAGE.fullmatch(lines[0]), err
+    assert "Traceback" not in err and time.perf_counter() - t0 < 30.0
+    assert not (path.parent / "s.hair.usda").exists()
+
+
+def test_memory_limit_message_states_a_need_above_the_limit(shot):
+    path, _ = shot
+    _, _, err = run(["process", path, "--memory-limit", "1"])
+    m = MEMORY_MESSAGE.search(err)
+    need_mib = float(m.group(1)) * (1024.0 if m.group(2) == "GiB" else 1.0)
+    assert need_mib > 1.0
 
 
 # ------------------------------------------------------------------------------- fuzzing
@@ -246,8 +366,9 @@ def test_fuzzed_shots_never_crash_or_hang(tmp_path):
         for i in range(300):
             mutated = tmp_path / f"m{i}.usda"
             mutated.write_text(_mutate(text, rng))
-            argv = ["inspect", mutated] if i % 12 else ["process", mutated, "-o", tmp_path / f"o{i}.usda"]
-            signal.alarm(30)
+            process = i % 30 == 0  # a run takes seconds: one mutation in 30 (10 of 300) is processed
+            argv = ["process", mutated, "-o", tmp_path / f"o{i}.usda"] if process else ["inspect", mutated]
+            signal.alarm(60 if process else 30)
             try:
                 code, out, err = run(argv)
             except _Hang:
@@ -258,7 +379,11 @@ def test_fuzzed_shots_never_crash_or_hang(tmp_path):
             assert "Traceback" not in err and "internal error" not in err, (i, err)
             if code != 0:
                 assert err.strip(), i
-            codes.append(code)
+                assert len([ln for ln in err.splitlines() if ln.startswith("usdhair: error:")]) == 1, (i, err)
+            codes.append((process, code))
     finally:
         signal.signal(signal.SIGALRM, old)
-    assert codes.count(0) > 10 and codes.count(2) > 10  # both kinds of outcome were exercised
+    # both kinds of outcome were exercised, by inspect and by process
+    for process in (False, True):
+        got = [c for p, c in codes if p == process]
+        assert got.count(0) >= (10 if not process else 2) and got.count(2) >= (10 if not process else 2), (process, got)

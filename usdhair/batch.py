@@ -117,8 +117,11 @@ def run_job(job: ShotJob) -> ShotResult:
     t0 = time.perf_counter()
     worker = socket.gethostname()
     try:
+        # one BLAS thread (the pipeline uses one anyway): under an address-space limit,
+        # OpenBLAS's thread server spins in its allocator at exit and the shot never ends
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"} if job.memory_limit_mib else None
         proc = subprocess.run(job.argv, capture_output=True, text=True, timeout=job.timeout,
-                              preexec_fn=_limit_memory(job.memory_limit_mib))
+                              preexec_fn=_limit_memory(job.memory_limit_mib), env=env)
     except subprocess.TimeoutExpired:
         return ShotResult(job.input, job.output, "timeout", None, f"no result after {job.timeout:g} s; killed",
                           seconds=time.perf_counter() - t0, worker=worker)

@@ -147,6 +147,10 @@ def _process(args: argparse.Namespace) -> int:
     from .pipeline import process
 
     sets = parse_set_options(args.sets)
+    if args.report:
+        from .report import check_report_path
+
+        check_report_path(args.report)
     progress = _Progress(sys.stderr.isatty() and not args.quiet and not args.json)
     t0 = time.perf_counter()
     try:

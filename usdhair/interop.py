@@ -66,9 +66,10 @@ def skin_binding(roots: np.ndarray, head: TriangleMesh, st: tuple[np.ndarray, st
 
     proximity : an exact query on ``head.triangles`` (built when not given).
     """
-    roots = np.atleast_2d(roots)
+    # the coordinates are those of the root's closest point on its face: a root beside the
+    # face (over a hole, past the head's edge) must not get coordinates outside it
     prox = proximity or MeshProximity(head.points, head.triangles)
-    _, _, tri = prox.query(roots)
+    roots, _, tri = prox.query(np.atleast_2d(roots))
     n = len(roots)
     face = head.tri_face[tri]
     uv = np.zeros((n, 2))

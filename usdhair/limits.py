@@ -55,6 +55,11 @@ class MemoryBudget:
         if mib > self.largest[1]:
             self.largest = (what, mib)
         if mib > self.limit_mib:
-            raise InputError(f"{what} would need {mib / 1024.0:.1f} GiB, more than the {self.limit_mib:.0f} MiB "
+            raise InputError(f"{what} would need {_size(mib)}, more than the {self.limit_mib:.0f} MiB "
                              f"allowed (--memory-limit MIB, default the memory available); {hint}")
         log.debug("%s: %.1f MiB", what, mib)
+
+
+def _size(mib: float) -> str:
+    """A memory size in words: GiB from 1 GiB up, MiB below."""
+    return f"{mib / 1024.0:.1f} GiB" if mib >= 1024.0 else f"{mib:.1f} MiB"

@@ -268,16 +268,19 @@ def _run(shot, p: PipelineParams, *, progress: Progress | None, budget: MemoryBu
 def why_empty(summary: Mapping[str, Any], p: PipelineParams) -> str:
     """Which stage removed every guide, and what to try."""
     c, g = summary["curvature"], summary["groups"]
+    t = p.curvature.threshold
+    # a triangle is kept below the threshold: a higher one keeps more, whatever its sign
+    more, fewer = (t / 3, t * 3) if t < 0 else (t * 3, t / 3) if t > 0 else (1e-3, -1e-3)
     if c["kept_triangles"] == 0 or c["kept_share"] < 0.01:
         return (f"no guides: curvature kept {100 * c['kept_share']:.2f}% of the triangles; is the sculpt too "
-                f"smooth or too coarse? try --set curvature.threshold={p.curvature.threshold * 3:g} or "
+                f"smooth or too coarse? try --set curvature.threshold={more:g} or "
                 f"--set curvature.measure=mean")
     if g["found"] == 0 or g["after_size_filter"] == 0:
         return (f"no guides: none of the {g['found']} groups of kept triangles is {p.groups.min_obb_diagonal:g} mm "
                 f"long; try a smaller --set groups.min_obb_diagonal")
     if g["after_width_filter"] == 0:
         return (f"no guides: all {g['after_size_filter']} groups are wider than {p.groups.max_boundary_distance:g} mm "
-                f"(the grooves merge into sheets); try --set curvature.threshold={p.curvature.threshold / 3:g}, "
+                f"(the grooves merge into sheets); try --set curvature.threshold={fewer:g}, "
                 f"--set curvature.measure=mean or a larger groups.max_boundary_distance")
     return (f"no guides: {summary['guides']['count']} guide(s) were made but none is longer than "
             f"{p.plausibility.min_guide_length:g} mm after splitting; try a smaller plausibility.min_guide_length")
@@ -328,12 +331,13 @@ def process(shot_path: str | Path, *, output: str | Path | None = None, config: 
     memory_limit_mib : the most one grid may take (default: the memory available).
     """
     from .usd.reader import read_shot
-    from .usd.writer import check_output_path, default_output, write_output
+    from .usd.writer import check_output_path, default_output, guides_prim_path, write_output
 
     budget = MemoryBudget(memory_limit_mib)
     t0 = time.perf_counter()
     shot = read_shot(shot_path, hair=hair, head=head, frame=frame)
     out = check_output_path(output or default_output(shot.path), shot.path)
+    guides_prim_path(shot, guides_path)  # a bad path is an error now, not after the whole run
     if params is None:
         base, explicit = load_params(config, sets or {})
     else:

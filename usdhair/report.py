@@ -124,6 +124,24 @@ def report_data(*, shot_summary: Mapping[str, Any], summary: Mapping[str, Any], 
             "warnings": warnings}
 
 
+def check_report_path(path: str | Path) -> Path:
+    """Raise :class:`~usdhair.errors.OutputError` when a report cannot be written at ``path``
+    (checked before a run, not after it)."""
+    import os
+
+    from .errors import OutputError
+
+    path = Path(path)
+    parent = path.resolve().parent
+    if path.is_dir():
+        raise OutputError(f"report {path} is a directory; give a file name like {path / 'report.html'}")
+    if not parent.is_dir():
+        raise OutputError(f"report {path}: the directory {parent} does not exist; create it first")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"report {path}: the directory {parent} is not writable")
+    return path
+
+
 def write_report(path: str | Path, data: Mapping[str, Any], png: bytes | None = None) -> Path:
     """Write the report as JSON (``.json``) or self-contained HTML (anything else)."""
     path = Path(path)

@@ -62,6 +62,8 @@ def check_output_path(output: str | Path, input_path: str | Path) -> Path:
         raise OutputError(f"output {out} is the input file; usdhair never modifies its input, choose another "
                           f"name with -o")
     parent = out.resolve().parent
+    if parent.exists() and not parent.is_dir():
+        raise OutputError(f"output {out}: {parent} is a file, not a directory; choose another path")
     if not parent.is_dir():
         raise OutputError(f"output directory {parent} does not exist; create it first")
     if not os.access(parent, os.W_OK | os.X_OK):
@@ -74,10 +76,8 @@ def check_output_path(output: str | Path, input_path: str | Path) -> Path:
 def guides_prim_path(shot: Shot, guides_path: str | None) -> Sdf.Path:
     """The guides prim's path: ``guides_path`` or a sibling of the hair mesh named Guides."""
     if guides_path:
-        try:
-            path = Sdf.Path(guides_path)
-        except Exception:  # Sdf raises Tf.ErrorException on malformed paths
-            path = Sdf.Path()
+        # checked first: Sdf.Path warns on stderr about an ill-formed string
+        path = Sdf.Path(guides_path) if Sdf.Path.IsValidPathString(guides_path) else Sdf.Path()
         if path.isEmpty or not path.IsAbsolutePath() or not path.IsPrimPath() or path == Sdf.Path.absoluteRootPath:
             raise OutputError(f"--guides-path {guides_path!r}: not an absolute prim path like /Char/Guides")
     else:
