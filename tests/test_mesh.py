@@ -48,3 +48,43 @@ def test_vertex_normals_of_a_tetrahedron_point_outwards():
     tris = np.array([[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]])
     n = vertex_normals(pts, tris)
     np.testing.assert_allclose(n, pts / np.sqrt(3), atol=1e-12)
+
+
+def test_fan_triangles_cover_each_polygon_exactly():
+    # a convex pentagon and an irregular quad: the fan triangles of each face tile it, whatever
+    # the winding asked for, and every triangle maps back to its own face
+    pts = np.array([[0, 0, 0], [4, 0, 0], [5, 3, 0], [2, 5, 0], [-1, 3, 0], [9, 0, 0], [8, 4, 0]], dtype=float)
+    counts, idx = [5, 4], [0, 1, 2, 3, 4, 1, 5, 6, 2]
+    shoelace = []
+    for start, n in ((0, 5), (5, 4)):
+        xy = pts[idx[start:start + n], :2]
+        shoelace.append(0.5 * abs(np.dot(xy[:, 0], np.roll(xy[:, 1], -1)) - np.dot(xy[:, 1], np.roll(xy[:, 0], -1))))
+    for left in (False, True):
+        tris, face = triangulate(np.array(counts, dtype=np.int32), np.array(idx, dtype=np.int32), len(pts),
+                                 left_handed=left)
+        m = TriangleMesh(pts, tris, face, 2, "/m", np.array(counts), np.array(idx))
+        area = np.bincount(face, weights=m.triangle_areas())
+        np.testing.assert_allclose(area, shoelace)
+        # right-handed: counter-clockwise seen from +z; left-handed input is turned round
+        normal_z = np.cross(pts[tris[:, 1]] - pts[tris[:, 0]], pts[tris[:, 2]] - pts[tris[:, 0]])[:, 2]
+        assert np.all(normal_z < 0) if left else np.all(normal_z > 0)
+        assert m.face_mask_to_triangles(np.array([False, True])).tolist() == (face == 1).tolist()
+
+
+@pytest.mark.parametrize("points,tris,match", [
+    (np.zeros((0, 3)), np.array([[0, 1, 2]]), "non-empty"),
+    (np.zeros((3, 2)), np.array([[0, 1, 2]]), r"shape \(3, 2\)"),
+    (np.eye(3), np.zeros((0, 3), dtype=np.int64), "no faces"),
+    (np.eye(3), np.array([[0, 1, 3]]), r"out of range 0\.\.2"),
+    (np.eye(3), np.array([[-1, 1, 2]]), "out of range"),
+])
+def test_mesh_rejects_bad_arrays_naming_the_mesh(points, tris, match):
+    with pytest.raises(MeshError, match=rf"^/m: .*{match}"):
+        TriangleMesh(points, tris, np.zeros(len(tris), dtype=np.int64), 1, "/m")
+
+
+def test_vertex_normals_of_an_isolated_vertex_are_zero():
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [5, 5, 5]], dtype=float)
+    n = vertex_normals(pts, np.array([[0, 1, 2]]))
+    np.testing.assert_allclose(n[:3], [[0, 0, 1]] * 3)
+    np.testing.assert_array_equal(n[3], 0.0)

@@ -46,11 +46,28 @@ def test_validation_strata_give_every_value_to_at_least_three_shots():
     assert zoo._block(50) is None
 
 
+#: the shot the generator tests look at (an open curly bob with a painted centre part on the
+#: ICT head, n-gons, uneven triangulation, Z-up mm); it is also the first floor shot below
+SMALL_SEED = 911
+
+
 @pytest.fixture(scope="module")
-def small_shot(tmp_path_factory, shared_data):
-    out = tmp_path_factory.mktemp("zoo")
-    paths = zoo.build(906, out, shared_data, {"triangles": TEST_TRIANGLES}, log=lambda *a: None)
-    return out, paths[0]
+def built(tmp_path_factory, shared_data):
+    """seed -> (folder, stage path) of small zoo shots, each built once per module."""
+    cache: dict[int, tuple] = {}
+
+    def get(seed: int):
+        if seed not in cache:
+            out = tmp_path_factory.mktemp(f"zoo{seed}")
+            (stage,) = zoo.build(seed, out, shared_data, {"triangles": TEST_TRIANGLES}, log=lambda *a: None)
+            cache[seed] = (out, stage)
+        return cache[seed]
+    return get
+
+
+@pytest.fixture(scope="module")
+def small_shot(built):
+    return built(SMALL_SEED)
 
 
 def _truth(out, name):
@@ -78,7 +95,7 @@ def test_visible_truth_lies_on_the_sculpt_and_strands_root_on_the_scalp(small_sh
 
 def test_the_same_seed_gives_byte_identical_files(small_shot, tmp_path, shared_data):
     out, stage = small_shot
-    zoo.build(906, tmp_path, shared_data, {"triangles": TEST_TRIANGLES}, log=lambda *a: None)
+    zoo.build(SMALL_SEED, tmp_path, shared_data, {"triangles": TEST_TRIANGLES}, log=lambda *a: None)
     for suffix in (".usdc", ".truth.npz"):
         assert (tmp_path / (stage.stem + suffix)).read_bytes() == (out / (stage.stem + suffix)).read_bytes()
 
@@ -123,3 +140,34 @@ def test_metrics_score_the_truth_perfectly_and_known_bad_guides_badly(small_shot
 def test_is_a_truth_record():
     assert {f for f in Truth.__dataclass_fields__} == {"visible", "whole", "layer", "head_points",
                                                        "head_triangles", "scalp_triangles"}
+
+
+#: today's figures of the default run on small zoo shots (40k triangles), as floors that only
+#: rise: (seed, features in words, {metric: floor}); a floor is a bound the metric must not
+#: fall below (coverage, precision, roots) or rise above (errors, counts)
+FLOORS = [
+    (911, "open curly bob, centre part, ICT head, n-gons", {
+        "truth_coverage_2mm_aligned": 0.88, "curv_precision_2mm": 0.65, "flow_dir_err_deg_median": 22.0,
+        "vdb_flow_dir_err_deg_median": 8.0, "dir_reversed_frac": 0.01, "stray_points_5mm": 6,
+        "roots_on_scalp": 1.0, "points_inside_head": 0}),
+    (912, "closed wavy long, fringe forward, Lee Perry-Smith head, quads, rotated and scaled rig", {
+        "truth_coverage_2mm_aligned": 0.88, "curv_precision_2mm": 0.65, "flow_dir_err_deg_median": 13.0,
+        "vdb_flow_dir_err_deg_median": 6.0, "dir_reversed_frac": 0.01, "stray_points_5mm": 3,
+        "roots_on_scalp": 1.0, "points_inside_head": 0}),
+]
+HIGHER_IS_BETTER = {"truth_coverage_2mm_aligned", "curv_precision_2mm", "roots_on_scalp"}
+
+
+@pytest.mark.parametrize("seed,what,floors", FLOORS, ids=[str(f[0]) for f in FLOORS])
+def test_default_run_keeps_its_figures_on_small_zoo_shots(seed, what, floors, built, tmp_path):
+    from usdhair.evaluate import score_layer
+    from usdhair.pipeline import process
+
+    out, stage = built(seed)
+    res = process(stage, output=tmp_path / "out.hair.usda")
+    truth, _ = _truth(out, stage.stem)
+    hair = read_shot(stage).hair
+    m = score_layer(str(res.output), truth, hair_points=hair.points, hair_triangles=hair.triangles)
+    worse = {k: (m[k], v) for k, v in floors.items()
+             if (m[k] < v if k in HIGHER_IS_BETTER else m[k] > v) or m[k] != m[k]}
+    assert not worse, f"zoo{seed} ({what}): metric (value, floor) {worse}"

@@ -100,11 +100,13 @@ def skin_binding(roots: np.ndarray, head: TriangleMesh, st: tuple[np.ndarray, st
                       for c in range(3)], axis=1) if len(t) else np.zeros((0, 3), dtype=np.int64)
         pos[other, :3] = k
         wts[other, :3] = w
-        tri_poly = nc[other] == 3
         full = np.zeros((int(other.sum()), max(3, int(counts.max()))))
         np.put_along_axis(full, k, w, axis=1)
-        # on triangles (u, v) weigh corners 1 and 2; on larger polygons the fan triangle's own
-        uv[other] = np.where(tri_poly[:, None], full[:, 1:3], w[:, 1:])
+        # (u, v) weigh the fan triangle's corners k and k + 1 of the polygon (v0, vk, vk+1):
+        # corners 1 and 2 on a triangle; whichever the winding the fan was cut with
+        kk = np.sort(k, axis=1)
+        rows = np.arange(len(kk))
+        uv[other] = np.stack([full[rows, kk[:, 1]], full[rows, kk[:, 2]]], axis=1)
     if st is not None:
         values, interp = st
         corner = starts[face][:, None] + pos

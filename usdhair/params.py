@@ -1,4 +1,10 @@
-"""Parameters of every pipeline stage, with the paper's defaults, in millimetres.
+"""Parameters of every pipeline stage, in millimetres.
+
+Defaults are the paper's thresholds, except where the sculpt zoo's tuning seeds (1–20,
+``bench/zoo.py``) chose another value or a method beyond the paper: ``curvature.measure``,
+``threshold``, ``scale``, ``outer_only`` and ``kept``; ``guides.strategy``, ``branches`` and
+``extend``; ``direction.method``; ``connection.method``; ``scalp.rate``. The README's table
+gives the paper's value beside each.
 
 One frozen dataclass per stage; :class:`PipelineParams` holds them all. Parameters come from,
 in increasing precedence: the defaults below, a TOML file (``--config``), the per-sculpt

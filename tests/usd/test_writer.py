@@ -3,19 +3,20 @@
 from __future__ import annotations
 
 import os
-import subprocess
 import shutil
+import subprocess
 
 import numpy as np
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdVol
 
 from usdhair import vdb
-from usdhair.errors import OutputError
+from usdhair.errors import InputError, OutputError
+from usdhair.guides import Guides
 from usdhair.params import PipelineParams
 from usdhair.usd.reader import read_shot
 from usdhair.usd.validate import validation_errors
-from usdhair.usd.writer import Guides, default_output, read_guides, write_output
+from usdhair.usd.writer import default_output, read_flow_volume, read_guides, write_output
 
 from ..stagekit import make_shot, sphere
 
@@ -28,6 +29,15 @@ def _curves(n=5):
         phi = 2 * np.pi * i / n
         out.append(np.stack([105 * np.sin(t) * np.cos(phi), 105 * np.cos(t), 105 * np.sin(t) * np.sin(phi)], 1))
     return out
+
+
+def _guides(n=5, kind="shortest", **attrs):
+    return Guides.make(_curves(n), kind, **attrs)
+
+
+def _to_world_mm(back, points):
+    xf = back["parent_to_world"]
+    return (points @ xf[:3, :3] + xf[3, :3]) * back["mm_per_unit"]
 
 
 @pytest.fixture
@@ -48,24 +58,50 @@ def _grids():
 
 def test_round_trip_points_in_parent_space_and_stage_units(shot, tmp_path):
     curves = _curves()
-    pv = {"guideId": np.arange(5), "strategy": np.array(["shortest"] * 5), "connected": np.array([0, 1, 0, 0, 1])}
-    out = write_output(shot, Guides(curves, pv), params=PipelineParams().to_dict())
+    guides = Guides.make(curves, ["shortest", "skeleton", "groove", "field", "shortest"],
+                         connected=[0, 1, 0, 0, 1], skinprim=[4, 3, 2, 1, 0],
+                         skinprimuv=[[0.1, 0.2], [0.3, 0.4], [0.5, 0.25], [0.0, 1.0], [0.6, 0.1]],
+                         rootDistance=[0.1, 0.2, 0.3, 0.4, 0.5], group=[7, 7, 8, 8, 9])
+    out = write_output(shot, guides, params=PipelineParams())
     assert out.layer == tmp_path / "shot.hair.usda" == default_output(tmp_path / "shot.usda")
     back = read_guides(out.layer)
     assert back["path"] == "/Char/Guides" and back["type"] == "linear" and back["wrap"] == "nonperiodic"
+    assert back["mm_per_unit"] == pytest.approx(shot.mm_per_unit)
+    np.testing.assert_allclose(back["parent_to_world"], shot.hair_parent_to_world, atol=1e-9)
     np.testing.assert_array_equal(back["counts"], [len(c) for c in curves])
-    # Back to mm world through the parent transform: equal within float32 precision.
-    xf = shot.hair_parent_to_world
-    world = (back["points"] @ xf[:3, :3] + xf[3, :3]) * shot.mm_per_unit
-    np.testing.assert_allclose(world, np.concatenate(curves), atol=2e-3)
-    np.testing.assert_array_equal(back["primvars"]["connected"], [0, 1, 0, 0, 1])
-    assert list(back["primvars"]["strategy"]) == ["shortest"] * 5
-    assert back["custom"]["params"]["curvature"]["threshold"] == 0.001
-    assert back["custom"]["hair"] == "/Char/Hair"
+    # Back to mm world through the parent transform: equal within float32 precision, root first.
+    np.testing.assert_allclose(_to_world_mm(back, back["points"]), np.concatenate(curves), atol=2e-3)
+    for got, want in zip(back["curves"], curves):
+        np.testing.assert_allclose(_to_world_mm(back, got[0]), want[0], atol=2e-3)
+    # The record's kind and attributes become per-curve primvars under their declared names.
+    pv, dcc = back["primvars"], back["dcc_primvars"]
+    assert list(pv["strategy"]) == ["shortest", "skeleton", "groove", "field", "shortest"]
+    np.testing.assert_array_equal(pv["guideId"], np.arange(5))
+    np.testing.assert_array_equal(pv["connected"], [0, 1, 0, 0, 1])
+    np.testing.assert_array_equal(dcc["skinprim"], [4, 3, 2, 1, 0])
+    np.testing.assert_allclose(dcc["skinprimuv"], guides.get("skinprimuv"), atol=1e-7)
+    # provenance-only attributes are not written
+    assert "group" not in pv and "rootDistance" not in pv and "group" not in dcc
+    assert back["custom"]["hair"] == "/Char/Hair" and back["custom"]["head"] == "/Char/Head"
+
+
+def test_custom_layer_data_records_the_params_used(shot, tmp_path):
+    p = PipelineParams().replace({"curvature.threshold": -0.07, "connection.end_points": 12,
+                                  "completion.enabled": False, "guides.strategy": "skeleton",
+                                  "output.width": 0.3, "output.tip_width": 0.5})
+    out = write_output(shot, _guides(), params=p)
+    recorded = read_guides(out.layer)["custom"]["params"]
+    flat = {f"{s}.{k}": v for s, kv in recorded.items() for k, v in kv.items()}
+    assert sorted(flat) == PipelineParams.valid_keys()
+    assert PipelineParams().replace(flat) == p
+    # ... and the curves are written as those params say: root width 0.3 mm, tip 0.5 of it
+    widths = read_guides(out.layer)["widths"] * shot.mm_per_unit
+    n0 = len(_curves()[0])
+    assert widths[0] == pytest.approx(0.3, rel=1e-6) and widths[n0 - 1] == pytest.approx(0.15, rel=1e-6)
 
 
 def test_layer_conventions_and_composition(shot, tmp_path):
-    out = write_output(shot, Guides(_curves()))
+    out = write_output(shot, _guides())
     layer = Sdf.Layer.FindOrOpen(str(out.layer))
     assert list(layer.subLayerPaths) == ["./shot.usda"]
     assert layer.defaultPrim == "Char"
@@ -79,6 +115,7 @@ def test_layer_conventions_and_composition(shot, tmp_path):
     curves = UsdGeom.BasisCurves(stage.GetPrimAtPath("/Char/Guides"))
     assert "HairGuidesAPI" in curves.GetPrim().GetAppliedSchemas()
     assert curves.GetPrim().GetRelationship("usdhair:head").GetTargets() == [Sdf.Path("/Char/Head")]
+    assert curves.GetPrim().GetRelationship("usdhair:sculpt").GetTargets() == [Sdf.Path("/Char/Hair")]
     ext = np.asarray(curves.GetExtentAttr().Get())
     pts = np.asarray(curves.GetPointsAttr().Get())
     assert np.all(ext[0] <= pts.min(axis=0)) and np.all(ext[1] >= pts.max(axis=0))
@@ -94,7 +131,7 @@ def test_validators_do_report_errors(tmp_path):
 
 
 def test_overlay_only_writes_only_new_opinions(shot):
-    out = write_output(shot, Guides(_curves()), overlay_only=True)
+    out = write_output(shot, _guides(), overlay_only=True)
     layer = Sdf.Layer.FindOrOpen(str(out.layer))
     assert list(layer.subLayerPaths) == []
     assert [p.name for p in layer.rootPrims] == ["Char"]
@@ -104,19 +141,35 @@ def test_overlay_only_writes_only_new_opinions(shot):
 def test_input_is_never_modified(shot, tmp_path):
     src = tmp_path / "shot.usda"
     before = (src.read_bytes(), os.stat(src).st_mtime_ns)
-    write_output(shot, Guides(_curves()), grids=_grids())
+    write_output(shot, _guides(), grids=_grids())
     assert (src.read_bytes(), os.stat(src).st_mtime_ns) == before
 
 
 def test_output_path_checks(shot, tmp_path):
     with pytest.raises(OutputError, match="is the input file"):
-        write_output(shot, Guides(_curves()), output=tmp_path / "shot.usda")
+        write_output(shot, _guides(), output=tmp_path / "shot.usda")
     with pytest.raises(OutputError, match="does not exist"):
-        write_output(shot, Guides(_curves()), output=tmp_path / "nope" / "out.usda")
+        write_output(shot, _guides(), output=tmp_path / "nope" / "out.usda")
     with pytest.raises(OutputError, match="USD extension"):
-        write_output(shot, Guides(_curves()), output=tmp_path / "out.txt")
+        write_output(shot, _guides(), output=tmp_path / "out.txt")
     with pytest.raises(OutputError, match="already exists in the input as a Mesh"):
-        write_output(shot, Guides(_curves()), guides_path="/Char/Hair")
+        write_output(shot, _guides(), guides_path="/Char/Hair")
+    with pytest.raises(OutputError, match="not an absolute prim path"):
+        write_output(shot, _guides(), guides_path="Guides")
+    with pytest.raises(OutputError, match="no guide curves"):
+        write_output(shot, Guides())
+    with pytest.raises(OutputError, match="at least 2 points"):
+        write_output(shot, Guides.make([np.zeros((1, 3))], "field"))
+    assert not list(tmp_path.glob("*.hair.*")) and not list(tmp_path.glob(".*tmp*"))
+
+
+def test_guides_path_elsewhere_gets_that_parents_transform(shot, tmp_path):
+    curves = _curves()
+    out = write_output(shot, Guides.make(curves, "groove"), guides_path="/Groom/Guides")
+    back = read_guides(out.layer)
+    assert back["path"] == "/Groom/Guides"
+    np.testing.assert_allclose(back["parent_to_world"], np.eye(4))
+    np.testing.assert_allclose(_to_world_mm(back, back["points"]), np.concatenate(curves), atol=2e-3)
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root may write anywhere")
@@ -125,18 +178,18 @@ def test_unwritable_directory(shot, tmp_path):  # pragma: no cover - CI runs as 
     ro.mkdir()
     ro.chmod(0o500)
     with pytest.raises(OutputError, match="not writable"):
-        write_output(shot, Guides(_curves()), output=ro / "out.usda")
+        write_output(shot, _guides(), output=ro / "out.usda")
 
 
 def test_failed_write_leaves_previous_output_and_no_temp_files(shot, tmp_path, monkeypatch):
-    good = write_output(shot, Guides(_curves()), grids=_grids())
+    good = write_output(shot, _guides(), grids=_grids())
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
 
     def boom(*a, **k):
         raise OSError(28, "No space left on device")
     monkeypatch.setattr(vdb, "write_grids", boom)
     with pytest.raises(OutputError, match="No space left"):
-        write_output(shot, Guides(_curves(3)), grids=_grids())
+        write_output(shot, _guides(3), grids=_grids())
     after = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     assert after == before
     assert good.layer.exists() and good.vdb.exists()
@@ -144,7 +197,7 @@ def test_failed_write_leaves_previous_output_and_no_temp_files(shot, tmp_path, m
 
 def test_volume_fields_reference_the_vdb(shot, tmp_path):
     grids = _grids()
-    out = write_output(shot, Guides(_curves()), grids=grids)
+    out = write_output(shot, _guides(), grids=grids)
     assert out.vdb == tmp_path / "shot.hair.vdb" and out.volume_path == "/Char/HairFlow"
     stage = Usd.Stage.Open(str(out.layer))
     vol = UsdVol.Volume(stage.GetPrimAtPath("/Char/HairFlow"))
@@ -175,16 +228,52 @@ def test_volume_fields_reference_the_vdb(shot, tmp_path):
     np.testing.assert_allclose(arr.reshape(-1, 3), np.tile(np.array(local_x), (arr.size // 3, 1)), atol=1e-6)
 
 
+def test_read_flow_volume_locates_the_field_and_its_frame(shot, tmp_path):
+    out = write_output(shot, _guides(), grids=_grids())
+    where = read_flow_volume(out.layer)
+    assert os.path.samefile(where["vdb"], out.vdb) and where["field"] == "flow"
+    assert where["mm_per_unit"] == pytest.approx(10.0)
+    np.testing.assert_allclose(where["parent_to_world"], shot.hair_parent_to_world, atol=1e-9)
+    # What it says is enough to get the field back in mm world: the flow was world +x at
+    # world (mm) positions -9..6 mm in x, 90..102 in y (index origin (-3, 30, -2), 3 mm voxels).
+    grids, _ = vdb.read_grids(where["vdb"])
+    grid = grids[where["field"]]
+    arr, origin = vdb.grid_to_dense(grid)
+    xf = where["parent_to_world"]
+    dirs = arr.reshape(-1, 3) @ xf[:3, :3]
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    np.testing.assert_allclose(dirs, np.tile([1.0, 0.0, 0.0], (len(dirs), 1)), atol=1e-6)
+    m = vdb.grid_index_to_world(grid) @ xf @ np.diag([where["mm_per_unit"]] * 3 + [1.0])
+    corner = np.append(np.asarray(origin, dtype=float), 1.0) @ m
+    np.testing.assert_allclose(corner[:3], [-9.0, 90.0, -6.0], atol=1e-4)
+    # the headSdf field too; a layer without grids has none
+    assert read_flow_volume(out.layer, "headSdf")["field"] == "headSdf"
+    assert read_flow_volume(out.layer, "nope") is None
+    plain = write_output(shot, _guides(), output=tmp_path / "plain.usda")
+    assert read_flow_volume(plain.layer) is None
+
+
+def test_reading_back_a_missing_or_damaged_layer_is_an_input_error(shot, tmp_path):
+    with pytest.raises(InputError, match="does not exist"):
+        read_guides(tmp_path / "missing.usda")
+    bad = tmp_path / "bad.usda"
+    bad.write_text('#usda 1.0\ndef BasisCurves "x" {\n')
+    with pytest.raises(InputError, match="not a USD layer"):
+        read_guides(bad)
+    with pytest.raises(OutputError, match="expected one prim with HairGuidesAPI, found 0"):
+        read_guides(tmp_path / "shot.usda")
+
+
 @pytest.mark.skipif(shutil.which("vdb_print") is None, reason="vdb_print (libopenvdb-tools) not installed")
 def test_vdb_print_reads_the_file(shot):
-    out = write_output(shot, Guides(_curves()), grids=_grids())
+    out = write_output(shot, _guides(), grids=_grids())
     res = subprocess.run(["vdb_print", "-l", str(out.vdb)], capture_output=True, text=True, check=True)
     assert "Name: flow" in res.stdout and "Name: headSdf" in res.stdout
     assert "vec3s" in res.stdout and "level set" in res.stdout.lower()
 
 
 def test_same_input_gives_identical_files(shot, tmp_path):
-    a = write_output(shot, Guides(_curves()), output=tmp_path / "a.usda", grids=_grids())
-    b = write_output(shot, Guides(_curves()), output=tmp_path / "b.usda", grids=_grids())
+    a = write_output(shot, _guides(), output=tmp_path / "a.usda", grids=_grids())
+    b = write_output(shot, _guides(), output=tmp_path / "b.usda", grids=_grids())
     assert a.vdb.read_bytes() == b.vdb.read_bytes()
     assert a.layer.read_text().replace("./a.vdb", "X") == b.layer.read_text().replace("./b.vdb", "X")
