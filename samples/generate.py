@@ -44,6 +44,10 @@ from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 import usdhair  # noqa: F401  (registers HairSculptAPI, which the shots apply)
 
+import sys  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from zoolib.heads import read_obj  # noqa: E402  (one OBJ reader for both generators)
+
 HEAD_RADIUS = 90.0      # mm
 INNER_GAP = 3.0         # inner shell above the scalp, mm
 THICKNESS = 6.0         # hair volume thickness (inner shell to outer base), mm
@@ -432,19 +436,6 @@ def write_long(out: Path) -> Path:
 
 
 # ----------------------------------------------------------------------------- real meshes
-def read_obj(path: Path) -> tuple[np.ndarray, list[list[int]]]:
-    """Vertices and polygons (any size, 0-based) of an OBJ file; groups and UVs are ignored."""
-    verts, faces = [], []
-    with open(path, encoding="utf-8", errors="replace") as f:
-        for line in f:
-            if line.startswith("v "):
-                verts.append([float(x) for x in line.split()[1:4]])
-            elif line.startswith("f "):
-                idx = [int(tok.split("/")[0]) for tok in line.split()[1:]]
-                faces.append([i - 1 if i > 0 else len(verts) + i for i in idx])
-    return np.array(verts, dtype=np.float64), faces
-
-
 def _define_poly_mesh(stage: Usd.Stage, path: str, points: np.ndarray, faces: list[list[int]]) -> UsdGeom.Mesh:
     mesh = UsdGeom.Mesh.Define(stage, path)
     mesh.CreatePointsAttr(_vec3f(points))

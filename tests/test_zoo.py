@@ -110,7 +110,12 @@ def test_metrics_score_the_truth_perfectly_and_known_bad_guides_badly(small_shot
     assert good["curv_precision_2mm"] == 1.0
     assert good["flow_dir_err_deg_median"] < 1.0
     assert good["dir_reversed_frac"] == 0.0
-    assert good["stray_points_5mm"] == 0 and good["points_inside_head"] == 0
+    assert good["stray_points_5mm"] == 0
+    # (a whole strand's straight root segment may cut the head's curve: the visible pieces,
+    # on the sculpt, never enter it)
+    vis = zoo_metrics(truth.visible, np.array(["shortest"] * len(truth.visible)), truth, hair_points=hair.points,
+                      hair_triangles=hair.triangles)
+    assert vis["points_inside_head"] == 0 and vis["stray_points_5mm"] == 0
     assert good["roots_on_scalp"] == 1.0
     reversed_ = zoo_metrics([w[::-1] for w in truth.whole], kinds, truth, hair_points=hair.points,
                             hair_triangles=hair.triangles)

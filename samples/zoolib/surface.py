@@ -274,15 +274,19 @@ def _orient_like(f: np.ndarray, v: np.ndarray, ref_v: np.ndarray, ref_f: np.ndar
     return f if area_vec(v, f) @ area_vec(ref_v, ref_f) >= 0 else f[:, ::-1].copy()
 
 
-def subdivide(chart: np.ndarray, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One midpoint subdivision (1 → 4) in chart coordinates."""
+def _edge_midpoints(chart: np.ndarray, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The midpoints of the unique edges, and (3, T) the index each triangle's edges (0,1),
+    (1,2), (2,0) get when the midpoints are appended after the ``chart`` points."""
     n = len(chart)
     e = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
     key = np.sort(e, axis=1)
-    k = key[:, 0] * n + key[:, 1]
-    uniq, inv = np.unique(k, return_inverse=True)
-    mids = 0.5 * (chart[uniq // n] + chart[uniq % n])
-    m = n + inv.reshape(3, -1)  # midpoint of edges (0,1), (1,2), (2,0) per triangle
+    uniq, inv = np.unique(key[:, 0] * n + key[:, 1], return_inverse=True)
+    return 0.5 * (chart[uniq // n] + chart[uniq % n]), n + inv.reshape(3, -1)
+
+
+def subdivide(chart: np.ndarray, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One midpoint subdivision (1 → 4) in chart coordinates."""
+    mids, m = _edge_midpoints(chart, tris)
     a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
     m01, m12, m20 = m[0], m[1], m[2]
     new = np.concatenate([np.stack([a, m01, m20], 1), np.stack([m01, b, m12], 1),
@@ -293,15 +297,9 @@ def subdivide(chart: np.ndarray, tris: np.ndarray) -> tuple[np.ndarray, np.ndarr
 def split_to_quads(chart: np.ndarray, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Every triangle into three quads (edge midpoints and centroid): an all-quad mesh, as a
     sculpting tool's subdivision makes."""
-    n = len(chart)
-    e = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
-    key = np.sort(e, axis=1)
-    k = key[:, 0] * n + key[:, 1]
-    uniq, inv = np.unique(k, return_inverse=True)
-    mids = 0.5 * (chart[uniq // n] + chart[uniq % n])
+    mids, m = _edge_midpoints(chart, tris)
     cent = chart[tris].mean(axis=1)
-    m = n + inv.reshape(3, -1)
-    g = n + len(uniq) + np.arange(len(tris))
+    g = len(chart) + len(mids) + np.arange(len(tris))
     a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
     m01, m12, m20 = m[0], m[1], m[2]
     quads = np.concatenate([np.stack([a, m01, g, m20], 1), np.stack([b, m12, g, m01], 1),
