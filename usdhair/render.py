@@ -118,6 +118,15 @@ def shade(meshes: list[tuple[np.ndarray, np.ndarray, tuple[float, float, float]]
     return image, depth
 
 
+def visible(frame: Frame, points: np.ndarray, depth: np.ndarray, tolerance: float) -> tuple[np.ndarray, ...]:
+    """Projected x, y of ``points`` and (P,) whether each is at most ``tolerance`` mm behind
+    the nearest surface drawn at its pixel (``depth`` from :func:`shade`)."""
+    x, y, z = frame.project(points)
+    ix = np.clip(np.floor(x).astype(np.int64), 0, frame.width - 1)
+    iy = np.clip(frame.height - 1 - np.floor(y).astype(np.int64), 0, frame.height - 1)
+    return x, y, z >= depth[iy, ix] - tolerance
+
+
 def draw_curves(ax, curves: list[np.ndarray], colours: list, frame: Frame, depth: np.ndarray,
                 tolerance: float = 6.0, width: float = 0.8) -> None:
     """Curves over an image drawn with ``ax.imshow(image, extent=(0, W, 0, H))``."""
@@ -127,10 +136,7 @@ def draw_curves(ax, curves: list[np.ndarray], colours: list, frame: Frame, depth
     for curve, colour in zip(curves, colours):
         if len(curve) < 2:
             continue
-        x, y, z = frame.project(curve)
-        ix = np.clip(np.floor(x).astype(np.int64), 0, frame.width - 1)
-        iy = np.clip(frame.height - 1 - np.floor(y).astype(np.int64), 0, frame.height - 1)
-        vis = z >= depth[iy, ix] - tolerance
+        x, y, vis = visible(frame, curve, depth, tolerance)
         seg = np.stack([np.stack([x[:-1], y[:-1]], 1), np.stack([x[1:], y[1:]], 1)], axis=1)
         v = vis[:-1] & vis[1:]
         seen.append(seg[v])

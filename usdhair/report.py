@@ -20,6 +20,11 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
+#: a root is drawn when it lies at most this far (mm) behind the surface seen at its pixel:
+#: the sculpt over the scalp, not the head in front of it
+ROOT_DEPTH = 25.0
+
+
 def preview_png(*, curves: list[np.ndarray], colour_values: np.ndarray, colour_label: str,
                 hair: tuple[np.ndarray, np.ndarray] | None = None, head: tuple[np.ndarray, np.ndarray] | None = None,
                 up_axis: str = "Y", title: str = "", width: int = 420) -> bytes:
@@ -59,8 +64,10 @@ def preview_png(*, curves: list[np.ndarray], colour_values: np.ndarray, colour_l
         img, depth = render.shade(meshes, fr)
         ax.imshow(img, extent=(0, fr.width, 0, fr.height), interpolation="nearest")
         render.draw_curves(ax, curves, [colour[v] for v in values.tolist()], fr, depth)
-        x, y, _ = fr.project(np.array([c[0] for c in curves]))
-        ax.scatter(x, y, s=3, c="k", linewidths=0)
+        # roots lie on the scalp under the sculpt: seen through it, but not through the head
+        x, y, vis = render.visible(fr, np.array([c[0] for c in curves]), depth, ROOT_DEPTH)
+        ax.scatter(x[vis], y[vis], s=3, c="k", linewidths=0)
+        ax.scatter(x[~vis], y[~vis], s=2, c="k", linewidths=0, alpha=0.12)
         ax.set_xlim(0, fr.width)
         ax.set_ylim(0, fr.height)
         ax.set_aspect("equal")
