@@ -240,17 +240,25 @@ def write_grids(path: str | Path, grids: Iterable[Any], *, world_to_file: np.nda
             c.background = c.background * scale
         lin = (vector_linear or {}).get(g.name)
         if lin is not None and is_vector_grid(c) and not np.allclose(lin / np.cbrt(np.linalg.det(lin)), np.eye(3)):
-            lin = np.asarray(lin, dtype=np.float64)
-
-            def apply(v: tuple, m: np.ndarray = lin) -> tuple:
-                w = np.asarray(v) @ m
-                n = float(np.linalg.norm(w))
-                return tuple(float(x) for x in (w / n if n > 0 else w))
-            c.mapOn(apply)
+            c = _map_directions(c, np.asarray(lin, dtype=np.float64))
         out.append(c)
     path = Path(path)
     vdb.write(str(path), grids=out, metadata=dict(metadata or {}))
     _stamp_uuid(path)
+
+
+def _map_directions(grid: Any, lin: np.ndarray) -> Any:
+    """A copy of a vector grid with every active direction taken through ``lin`` (3, 3,
+    row-vector) and renormalised: on a dense copy of the active box in NumPy, not a Python
+    callback per voxel (``mapOn``); transform and metadata are kept, and so are the active
+    voxels (the flow's are unit vectors: none equals the zero background)."""
+    arr, lo = grid_to_dense(grid)
+    w = arr.reshape(-1, 3).astype(np.float64) @ lin
+    n = np.linalg.norm(w, axis=1, keepdims=True)
+    w = np.where(n > 0, w / np.where(n > 0, n, 1.0), w).astype(np.float32).reshape(arr.shape)
+    out = grid.deepCopy()
+    out.copyFromArray(np.ascontiguousarray(w), ijk=tuple(int(v) for v in lo), tolerance=(0.0, 0.0, 0.0))
+    return out
 
 
 # Header of a .vdb file: int64 magic, uint32 file version, uint32 x2 library version,
