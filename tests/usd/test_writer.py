@@ -172,13 +172,19 @@ def test_guides_path_elsewhere_gets_that_parents_transform(shot, tmp_path):
     np.testing.assert_allclose(_to_world_mm(back, back["points"]), np.concatenate(curves), atol=2e-3)
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root may write anywhere")
-def test_unwritable_directory(shot, tmp_path):  # pragma: no cover - CI runs as root
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
-    with pytest.raises(OutputError, match="not writable"):
-        write_output(shot, _guides(), output=ro / "out.usda")
+def test_unwritable_directory(shot, tmp_path):
+    # a directory nobody can write into, root included (CI runs as root): a path through a file
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("x")
+    with pytest.raises(OutputError, match="is a file, not a directory"):
+        write_output(shot, _guides(), output=blocker / "out.usda")
+    assert blocker.read_text() == "x"
+    if os.geteuid() != 0:  # and a read-only directory, where permissions bind
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        with pytest.raises(OutputError, match="not writable"):
+            write_output(shot, _guides(), output=ro / "out.usda")
 
 
 def test_failed_write_leaves_previous_output_and_no_temp_files(shot, tmp_path, monkeypatch):
