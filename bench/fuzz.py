@@ -3,8 +3,9 @@
 
     .venv/bin/python bench/fuzz.py [--runs 1000] [--jobs 2] [--out bench/out/fuzz] [--seed0 0]
 
-The base shot is the sculpt zoo's test seed 950 capped at 6,000 triangles (the hair; the
-procedural head is the zoo's own). Each run mutates one thing, chosen by its seed, in the
+The base shot is the sculpt zoo's test seed 989 (an open whorl of quads on the procedural
+head, Z-up, centimetres) at the fewest triangles the generator allows it (about 20k: it
+keeps edges under 3.5 mm). Each run mutates one thing, chosen by its seed, in the
 hair, the head, the scalp, the parting, a transform or the stage's units (NaN, infinities,
 1e38, zero, negative and singular scales, out-of-range and negative indices, wrong lengths,
 empty arrays), writes the mutated stage and runs ``usdhair process`` on it in a subprocess
@@ -28,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-BASE_SEED, BASE_TRIANGLES = 950, 6000
+BASE_SEED, BASE_TRIANGLES = 989, 6000
 TIMEOUT = 60.0
 
 BAD_VALUES = [float("nan"), float("inf"), -float("inf"), 1e38, -1e38, 1e7, 0.0]
