@@ -105,7 +105,7 @@ def _set_topology(mesh, rng: np.random.Generator) -> str:
     return what
 
 
-def _set_indices_or_weights(prim, rng: np.random.Generator, n_faces: int) -> str:
+def _set_indices_or_weights(prim, rng: np.random.Generator, n_faces: int, name: str) -> str:
     from pxr import Sdf, UsdGeom, Vt
 
     for child in prim.GetChildren():
@@ -133,9 +133,10 @@ def _set_indices_or_weights(prim, rng: np.random.Generator, n_faces: int) -> str
                 vals[:] = 0.0
             pv.Set(Vt.FloatArray([float(v) for v in vals]))
             return f"primvar {pv.GetPrimvarName()}: {['wrong length', 'all NaN', 'all zero'][how]}"
-    UsdGeom.PrimvarsAPI(prim).CreatePrimvar("usdhair:scalp", Sdf.ValueTypeNames.FloatArray,
-                                            UsdGeom.Tokens.uniform).Set(Vt.FloatArray([0.0] * 3))
-    return "a scalp primvar of the wrong length"
+    # none authored (a style without a parting): author one of the wrong length
+    UsdGeom.PrimvarsAPI(prim).CreatePrimvar(f"usdhair:{name}", Sdf.ValueTypeNames.FloatArray,
+                                            UsdGeom.Tokens.uniform).Set(Vt.FloatArray([1.0] * 3))
+    return f"a {name} primvar of the wrong length"
 
 
 def _set_transform(stage, rng: np.random.Generator) -> str:
@@ -190,9 +191,9 @@ def mutate(base: Path, seed: int, dest: Path) -> tuple[str, str]:
     elif kind == "head_topology":
         what = _set_topology(head, rng)
     elif kind == "scalp":
-        what = _set_indices_or_weights(head.GetPrim(), rng, len(head.GetFaceVertexCountsAttr().Get()))
+        what = _set_indices_or_weights(head.GetPrim(), rng, len(head.GetFaceVertexCountsAttr().Get()), "scalp")
     elif kind == "parting":
-        what = _set_indices_or_weights(hair.GetPrim(), rng, len(hair.GetFaceVertexCountsAttr().Get()))
+        what = _set_indices_or_weights(hair.GetPrim(), rng, len(hair.GetFaceVertexCountsAttr().Get()), "parting")
     elif kind == "transform":
         what = _set_transform(stage, rng)
     else:
@@ -217,7 +218,8 @@ def run_one(base: Path, seed: int, out: Path) -> dict:
         code, err = "timeout", ""
     wall = time.perf_counter() - t0
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    outcome = {0: "ok", 1: "failed (1)", 2: "bad input (2)"}.get(code, f"crash ({code})")
+    outcome = {0: "ok", 1: "failed (1)", 2: "bad input (2)", "timeout": f"timeout (> {TIMEOUT:g} s)"}.get(
+        code, f"crash ({code})")
     if code in (1, 2) and (not lines or "Traceback" in err):
         outcome = f"exit {code} without a one-line message"
     for p in out.glob(f"fuzz{seed:04d}*"):
