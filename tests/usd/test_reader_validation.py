@@ -104,7 +104,16 @@ PARENT_CASES = {
     "infinite scale": (_scale("/Char", (math.inf, 1.0, 1.0), double=True), "NaN or infinite"),
     # a rank-2 matrix: the z axis maps onto the x axis, the mesh is flattened into a plane
     "rank-deficient matrix": (_matrix("/Char", ((1, 0, 0, 0), (0, 1, 0, 0), (1, 0, 0, 0), (0, 0, 0, 1))), "singular"),
+    # a projective matrix (found by bench/fuzz.py: it was an internal error, exit 1)
+    "projective matrix": (_matrix("/Char", ((1, 0, 0, 0.5), (0, 1, 0, 0), (0, 0, 1, 0), (0, 0, 0, 1))), "not affine"),
 }
+
+
+@pytest.mark.parametrize("axis", ["X", "", "W"])
+def test_an_up_axis_usd_does_not_allow_is_refused(stage_path, axis):
+    # found by bench/fuzz.py: it was USD's own error spam and exit 1 when the layer was written
+    _edit(stage_path, lambda stage: stage.SetMetadata("upAxis", axis))
+    _raises(stage_path, StageError, "s.usda", r"upAxis = ", r'only "Y" or "Z"')
 
 
 @pytest.mark.parametrize("case", sorted(PARENT_CASES))

@@ -161,6 +161,8 @@ def read_shot(path: str | Path, *, hair: str | None = None, head: str | None = N
         warnings.append(f"{path.name} authors no metersPerUnit; assuming USD's fallback "
                         f"{FALLBACK_METERS_PER_UNIT} (centimetres)")
     up_axis = str(UsdGeom.GetStageUpAxis(stage))
+    if up_axis not in ("Y", "Z"):
+        raise StageError(f"{path}: upAxis = {up_axis!r}; USD allows only \"Y\" or \"Z\" (fix the layer's upAxis)")
     gravity = np.array([0.0, 0.0, -1.0]) if up_axis == "Z" else np.array([0.0, -1.0, 0.0])
 
     hair_prim = _find_hair(stage, hair, path)
@@ -240,6 +242,9 @@ def _check_sizes(path: Path, hair_prim: Usd.Prim, head_prim: Usd.Prim, hair: Tri
 def _check_transform(name: str, xf: np.ndarray) -> None:
     if not np.all(np.isfinite(xf)):
         raise MeshError(f"{name}: its transform (or an ancestor's) holds NaN or infinite values; fix the xformOps")
+    if not np.allclose(xf[:3, 3], 0.0, atol=1e-9) or not math.isclose(float(xf[3, 3]), 1.0, abs_tol=1e-9):
+        raise MeshError(f"{name}: its transform (or an ancestor's) is not affine (a projective last column "
+                        f"{np.round(xf[:, 3], 6).tolist()}); fix the xformOps")
     lin = xf[:3, :3]
     scale = max(float(np.abs(lin).max()), 1e-300)
     if abs(np.linalg.det(lin)) <= 1e-9 * scale ** 3:
