@@ -112,7 +112,9 @@ def run_shot(name: str, out: Path, sets: list[str], package: Path | None = None)
     env = {**os.environ, "PYTHONHASHSEED": "0"}
     if package is not None:
         env["PYTHONPATH"] = str(package)
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    # run from the package's folder: ``python -m`` puts the working directory first on
+    # sys.path, so from this checkout it would import this checkout's usdhair instead
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=str(package or ROOT))
     wall = time.perf_counter() - t0
     truth, meta = load_truth(out / f"{name}.truth.npz")
     row = {"name": name, "seed": meta["features"]["seed"], "features": meta["features"],
@@ -270,6 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--summary-only", action="store_true",
                         help="run nothing: summarise the zoo.jsonl already in --out (with --docs, write the docs)")
     args = parser.parse_args(argv)
+    args.out = args.out.resolve()
     args.out.mkdir(parents=True, exist_ok=True)
     seeds = zoo.parse_seeds(args.seeds)
     jobs = [(s, args.out, args.data, args.max_triangles, args.sets, args.usdhair) for s in seeds]

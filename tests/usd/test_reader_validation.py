@@ -172,3 +172,17 @@ def test_cli_reports_the_typed_error_with_exit_code_2(stage_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("usdhair: error: ") and "/Char/Head" in err and "vertex 17" in err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("prim", ["/Char/Head", "/Char/Hair"])
+def test_scrambled_points_are_refused(stage_path, prim):
+    # noise far larger than the mesh's edges: no surface left to analyse (a fuzzed shot spent
+    # minutes subdividing one)
+    def fn(stage):
+        attr = UsdGeom.Mesh(stage.GetPrimAtPath(prim)).GetPointsAttr()
+        pts = np.asarray(attr.Get(), dtype=np.float64)
+        pts += np.random.default_rng(0).normal(0.0, 5.0, pts.shape)  # 5 cm in stage units (cm)
+        attr.Set(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    _edit(stage_path, fn)
+    _raises(stage_path, MeshError, prim, r"median edge", r"do not make a surface")
+

@@ -226,6 +226,13 @@ def groove_guides(points: np.ndarray, triangles: np.ndarray, curv: Curvature, pa
     taken = _Taken()
     curves: list[np.ndarray] = []
     step = params.groove_step
+    # each vertex's SEED_CELL voxel as one integer (row-major), computed once: the rounds
+    # below pick the deepest candidate per voxel (np.unique over rows, per round, cost minutes
+    # on a noise-covered sculpt where every vertex is a candidate)
+    ijk = np.floor(q.p / SEED_CELL).astype(np.int64)
+    ijk -= ijk.min(axis=0)
+    dims = ijk.max(axis=0) + 1
+    cell = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
     for _ in range(200):
         if len(order) == 0:
             break
@@ -234,7 +241,7 @@ def groove_guides(points: np.ndarray, triangles: np.ndarray, curv: Curvature, pa
         # one candidate (the deepest) per SEED_CELL voxel: the pairs within SEED_SPACING of
         # every candidate vertex would take memory growing with the sculpt's resolution
         # squared (8 GB at 1M triangles, measured)
-        _, first = np.unique(np.floor(q.p[order] / SEED_CELL).astype(np.int64), axis=0, return_index=True)
+        _, first = np.unique(cell[order], return_index=True)
         cand_r = order[np.sort(first)]
         seeds = blue_noise(q.p[cand_r], SEED_SPACING, priority=np.arange(len(cand_r)))
         if len(seeds) == 0:

@@ -24,6 +24,9 @@ from ..params import PrepareParams
 
 log = logging.getLogger(__name__)
 
+#: subdivision of a coarse sculpt stops before it would make more triangles than this
+MAX_SUBDIVIDED = 2_000_000
+
 
 @dataclass(frozen=True, eq=False)
 class PreparedSculpt:
@@ -160,7 +163,16 @@ def prepare_sculpt(points: np.ndarray, triangles: np.ndarray, params: PreparePar
         import igl
 
         levels = int(np.ceil(np.log2(edge / params.coarse_edge)))
-        pts, tris = igl.loop(pts, tris, levels)
+        # each level quadruples the triangles: never beyond MAX_SUBDIVIDED (a sculpt whose
+        # edges are long because its points are scrambled would otherwise grow without bound)
+        room = int(np.floor(np.log(max(MAX_SUBDIVIDED / max(len(tris), 1), 1.0)) / np.log(4.0)))
+        if room < levels:
+            log.warning("the sculpt's mean edge is %.1f mm: subdividing %d time(s), not %d, to stay under %d "
+                        "triangles", edge, room, levels, MAX_SUBDIVIDED)
+            summary["subdivision_capped"] = True
+            levels = room
+        if levels:
+            pts, tris = igl.loop(pts, tris, levels)
         pts, tris = np.asarray(pts, dtype=np.float64), np.asarray(tris, dtype=np.int64)
     elif params.fine_edge > 0 and edge < 0.5 * params.fine_edge:
         pts, tris = _simplify(pts, tris, edge, params.fine_edge)

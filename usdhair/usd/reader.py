@@ -427,7 +427,24 @@ def _read_mesh(prim: Usd.Prim, tc: Usd.TimeCode, mm_per_unit: float) -> tuple[Tr
     if degenerate.any():
         log.warning("%s: %d zero-area triangle(s) (of %d) are ignored by the curvature estimate",
                     name, int(degenerate.sum()), len(tris))
+    _check_edges(name, world, tris)
     return mesh, counts
+
+
+#: a mesh whose median edge is longer than this share of its bounding-box diagonal is not a
+#: surface but scrambled points (a low-poly blockout of 500 triangles on a head is about 6 %)
+MAX_EDGE_SHARE = 0.15
+
+
+def _check_edges(name: str, world_mm: np.ndarray, tris: np.ndarray) -> None:
+    e = world_mm[tris[:, [1, 2, 0]]] - world_mm[tris]
+    edge = float(np.median(np.linalg.norm(e, axis=2)))
+    used = world_mm[np.unique(tris)]
+    diag = float(np.linalg.norm(used.max(axis=0) - used.min(axis=0)))
+    if len(tris) >= 50 and edge > MAX_EDGE_SHARE * diag:
+        raise MeshError(f"{name}: its median edge is {edge:.3g} mm, {100 * edge / diag:.0f} % of its "
+                        f"{diag:.3g} mm size: the points do not make a surface (scrambled or noise-damaged "
+                        f"points?); fix the points attribute")
 
 
 def _subset(prim: Usd.Prim, name: str) -> UsdGeom.Subset | None:

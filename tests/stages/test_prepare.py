@@ -1,0 +1,50 @@
+"""Mesh preparation: defects counted exactly, subdivision bounded."""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from usdhair.params import PrepareParams
+from usdhair.stages import prepare
+from usdhair.stages.prepare import defects, mean_edge, prepare_sculpt
+
+
+def _sphere(radius: float, subdivisions: int):
+    s = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    return np.asarray(s.vertices, dtype=np.float64), np.asarray(s.faces, dtype=np.int64)
+
+
+def _outward(p):
+    return p / np.linalg.norm(p, axis=1, keepdims=True)
+
+
+def test_a_clean_sphere_has_no_defects_and_keeps_its_size():
+    pts, tris = _sphere(100.0, 4)
+    assert not any(defects(pts, tris, 0.001).values())
+    out = prepare_sculpt(pts, tris, PrepareParams(coarse_edge=0.0), outward=_outward)
+    assert len(out.triangles) == len(tris) and out.closed
+    np.testing.assert_array_equal(out.points, pts)
+
+
+def test_duplicate_and_null_faces_are_counted():
+    pts, tris = _sphere(100.0, 2)
+    bad = np.concatenate([tris, tris[:3], [[0, 0, 1]]])
+    found = defects(pts, bad, 0.001)
+    assert found["duplicate_faces"] == 3 and found["null_faces"] == 1
+
+
+def test_a_coarse_sculpt_is_subdivided_to_the_target_edge():
+    pts, tris = _sphere(100.0, 2)  # edges of about 20 mm
+    out = prepare_sculpt(pts, tris, PrepareParams(coarse_edge=6.0), outward=_outward)
+    levels = int(np.ceil(np.log2(mean_edge(pts, tris) / 6.0)))
+    assert out.summary["subdivision_levels"] == levels and len(out.triangles) == len(tris) * 4 ** levels
+    assert mean_edge(out.points, out.triangles) <= 6.0
+
+
+def test_subdivision_never_grows_past_the_bound(monkeypatch):
+    monkeypatch.setattr(prepare, "MAX_SUBDIVIDED", 20_000)
+    pts, tris = _sphere(1000.0, 2)  # 320 triangles, 300 mm edges: 7 levels would be wanted
+    out = prepare_sculpt(pts, tris, PrepareParams(coarse_edge=2.5), outward=_outward)
+    assert out.summary["subdivision_capped"] and len(out.triangles) <= 20_000
+    assert len(out.triangles) == 320 * 4 ** 2  # the most levels under the bound (4 ** 3 * 320 > 20k)
