@@ -186,3 +186,15 @@ def test_scrambled_points_are_refused(stage_path, prim):
     _edit(stage_path, fn)
     _raises(stage_path, MeshError, prim, r"median edge", r"do not make a surface")
 
+
+@pytest.mark.parametrize("prim", ["/Char/Head", "/Char/Hair"])
+def test_noise_larger_than_the_edges_is_refused(stage_path, prim):
+    # 1 cm of noise on every point (bench/fuzz.py: such runs went on for minutes on garbage)
+    def fn(stage):
+        attr = UsdGeom.Mesh(stage.GetPrimAtPath(prim)).GetPointsAttr()
+        pts = np.asarray(attr.Get(), dtype=np.float64)
+        pts += np.random.default_rng(1).normal(0.0, 1.0, pts.shape)
+        attr.Set(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    _edit(stage_path, fn)
+    _raises(stage_path, MeshError, prim, r"folds back on itself")
+

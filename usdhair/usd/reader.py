@@ -445,6 +445,31 @@ def _check_edges(name: str, world_mm: np.ndarray, tris: np.ndarray) -> None:
         raise MeshError(f"{name}: its median edge is {edge:.3g} mm, {100 * edge / diag:.0f} % of its "
                         f"{diag:.3g} mm size: the points do not make a surface (scrambled or noise-damaged "
                         f"points?); fix the points attribute")
+    folded = _folded_share(world_mm, tris)
+    if len(tris) >= 50 and folded > MAX_FOLDED_SHARE:
+        raise MeshError(f"{name}: the surface folds back on itself (neighbouring faces more than 120° apart) "
+                        f"at {100 * folded:.0f} % of its edges: noise-damaged or scrambled points?; fix the "
+                        f"points attribute")
+
+
+#: sculpts and heads fold back (neighbouring faces over 120° apart) at under 2 % of their edges
+#: (the zoo's jittered 1M-triangle sculpts: 1.4 %); points with noise larger than the edges:
+#: about half
+MAX_FOLDED_SHARE = 0.25
+
+
+def _folded_share(points: np.ndarray, tris: np.ndarray) -> float:
+    """Share of the edges shared by two faces whose normals are more than 120° apart."""
+    n = np.cross(points[tris[:, 1]] - points[tris[:, 0]], points[tris[:, 2]] - points[tris[:, 0]])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    e = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
+    face = np.tile(np.arange(len(tris)), 3)
+    key = np.minimum(e[:, 0], e[:, 1]) * len(points) + np.maximum(e[:, 0], e[:, 1])
+    order = np.argsort(key, kind="stable")
+    k = key[order]
+    pair = k[1:] == k[:-1]
+    a, b = face[order][:-1][pair], face[order][1:][pair]
+    return float(np.mean(np.einsum("ij,ij->i", n[a], n[b]) < -0.5)) if len(a) else 0.0
 
 
 def _subset(prim: Usd.Prim, name: str) -> UsdGeom.Subset | None:
