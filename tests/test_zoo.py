@@ -46,9 +46,9 @@ def test_validation_strata_give_every_value_to_at_least_three_shots():
     assert zoo._block(50) is None
 
 
-#: the shot the generator tests look at (an open curly bob with a painted centre part on the
-#: ICT head, n-gons, uneven triangulation, Z-up mm); it is also the first floor shot below
-SMALL_SEED = 911
+#: the shot the generator tests look at (a closed wavy style with a crown whorl, quads on the
+#: procedural head, Z-up centimetres, a translated rig); it is also a floor shot below
+SMALL_SEED = 990
 
 
 @pytest.fixture(scope="module")
@@ -155,9 +155,9 @@ FLOORS = [
         "truth_coverage_2mm_aligned": 0.88, "curv_precision_2mm": 0.65, "flow_dir_err_deg_median": 22.0,
         "vdb_flow_dir_err_deg_median": 8.0, "dir_reversed_frac": 0.01, "stray_points_5mm": 6,
         "roots_on_scalp": 1.0, "points_inside_head": 0}),
-    (912, "closed wavy long, fringe forward, Lee Perry-Smith head, quads, rotated and scaled rig", {
-        "truth_coverage_2mm_aligned": 0.88, "curv_precision_2mm": 0.65, "flow_dir_err_deg_median": 13.0,
-        "vdb_flow_dir_err_deg_median": 6.0, "dir_reversed_frac": 0.01, "stray_points_5mm": 3,
+    (990, "closed wavy short, crown whorl, procedural head, quads, Z-up cm", {
+        "truth_coverage_2mm_aligned": 0.77, "curv_precision_2mm": 0.65, "flow_dir_err_deg_median": 23.0,
+        "vdb_flow_dir_err_deg_median": 8.0, "dir_reversed_frac": 0.01, "stray_points_5mm": 0,
         "roots_on_scalp": 1.0, "points_inside_head": 0}),
 ]
 HIGHER_IS_BETTER = {"truth_coverage_2mm_aligned", "curv_precision_2mm", "roots_on_scalp"}
