@@ -83,6 +83,26 @@ def resample(points: np.ndarray, spacing: float) -> np.ndarray:
     return np.stack([np.interp(t, s, pts[:, i]) for i in range(3)], axis=1)
 
 
+def resampled_with_tangents(curves, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every curve resampled every ``step`` mm, stacked: (P, 3) points, (P, 3) unit tangents
+    and (P,) the index of the curve each point belongs to. Curves of fewer than two points or
+    of no length give no points."""
+    pts, tan, owner = [], [], []
+    for i, c in enumerate(curves):
+        c = np.asarray(c, dtype=np.float64)
+        if len(c) < 2 or length(c) <= 0:
+            continue
+        r = resample(c, step)
+        t = np.gradient(r, axis=0)
+        t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
+        pts.append(r)
+        tan.append(t)
+        owner.append(np.full(len(r), i))
+    if not pts:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+    return np.concatenate(pts), np.concatenate(tan), np.concatenate(owner)
+
+
 def fit_spline(points: np.ndarray, *, order: int = 6, smoothing: float = 0.5) -> Spline:
     """Smoothing B-spline of the given order through noisy points (chord-length parameter).
 

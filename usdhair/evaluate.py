@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .curves import length, resample
+from .curves import length, resample, resampled_with_tangents
 
 #: strategies whose guides come from curvature analysis of the sculpt
 CURVATURE_KINDS = frozenset({"shortest", "skeleton", "groove", "joined"})
@@ -48,20 +48,7 @@ STEP = 0.5  # mm: guides and truth are compared densely resampled at this spacin
 
 def _dense(curves: list[np.ndarray], step: float = STEP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Points, unit tangents and owner index of curves resampled every ``step`` mm."""
-    pts, tan, owner = [], [], []
-    for i, c in enumerate(curves):
-        c = np.asarray(c, dtype=np.float64)
-        if len(c) < 2 or length(c) <= 0:
-            continue
-        r = resample(c, step)
-        t = np.gradient(r, axis=0)
-        t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
-        pts.append(r)
-        tan.append(t)
-        owner.append(np.full(len(r), i))
-    if not pts:
-        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
-    return np.concatenate(pts), np.concatenate(tan), np.concatenate(owner)
+    return resampled_with_tangents(curves, step)
 
 
 def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:

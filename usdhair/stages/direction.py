@@ -29,7 +29,7 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
 
-from ..curves import resample
+from ..curves import resampled_with_tangents
 from ..guides import Guides
 from ..params import DirectionParams
 
@@ -120,15 +120,7 @@ def _evidence(guides: Guides, ends: np.ndarray, g: np.ndarray, params: Direction
 def neighbour_graph(guides: Guides, step: float = 4.0) -> sparse.csr_matrix:
     """(n, n) signed weights between guides that run side by side: + when their current
     orientations agree, − when they oppose; the weight grows with the length they share."""
-    pts, tan, own = [], [], []
-    for i, c in enumerate(guides.curves):
-        r = resample(c, step)
-        t = np.gradient(r, axis=0)
-        t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
-        pts.append(r)
-        tan.append(t)
-        own.append(np.full(len(r), i))
-    pts, tan, own = np.concatenate(pts), np.concatenate(tan), np.concatenate(own)
+    pts, tan, own = resampled_with_tangents(guides.curves, step)
     pairs = cKDTree(pts).query_pairs(NEIGHBOUR_DISTANCE, output_type="ndarray")
     n = len(guides)
     if len(pairs) == 0:
