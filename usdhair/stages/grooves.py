@@ -210,6 +210,16 @@ def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, thresho
     return [np.array(p[:max(last_good[k], 1)]) for k, p in enumerate(paths)], valley_steps * step
 
 
+def _seed_cells(points: np.ndarray) -> np.ndarray:
+    """(N,) each point's SEED_CELL voxel as one integer (row-major), computed once: the seed
+    rounds pick the deepest candidate per voxel (np.unique over rows, per round, cost minutes
+    on a noise-covered sculpt where every vertex is a candidate)."""
+    ijk = np.floor(points / SEED_CELL).astype(np.int64)
+    ijk -= ijk.min(axis=0)
+    dims = ijk.max(axis=0) + 1
+    return (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+
+
 def groove_guides(points: np.ndarray, triangles: np.ndarray, curv: Curvature, params: GuidesParams, *,
                   threshold: float, min_length: float, parting_points: np.ndarray | None = None) -> Guides:
     """Guides along the sculpt's groove valleys (see the module docstring).
@@ -226,13 +236,7 @@ def groove_guides(points: np.ndarray, triangles: np.ndarray, curv: Curvature, pa
     taken = _Taken()
     curves: list[np.ndarray] = []
     step = params.groove_step
-    # each vertex's SEED_CELL voxel as one integer (row-major), computed once: the rounds
-    # below pick the deepest candidate per voxel (np.unique over rows, per round, cost minutes
-    # on a noise-covered sculpt where every vertex is a candidate)
-    ijk = np.floor(q.p / SEED_CELL).astype(np.int64)
-    ijk -= ijk.min(axis=0)
-    dims = ijk.max(axis=0) + 1
-    cell = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    cell = _seed_cells(q.p)
     for _ in range(200):
         if len(order) == 0:
             break

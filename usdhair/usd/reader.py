@@ -160,9 +160,7 @@ def read_shot(path: str | Path, *, hair: str | None = None, head: str | None = N
         mpu = FALLBACK_METERS_PER_UNIT
         warnings.append(f"{path.name} authors no metersPerUnit; assuming USD's fallback "
                         f"{FALLBACK_METERS_PER_UNIT} (centimetres)")
-    up_axis = str(UsdGeom.GetStageUpAxis(stage))
-    if up_axis not in ("Y", "Z"):
-        raise StageError(f"{path}: upAxis = {up_axis!r}; USD allows only \"Y\" or \"Z\" (fix the layer's upAxis)")
+    up_axis = _up_axis(stage, path)
     gravity = np.array([0.0, 0.0, -1.0]) if up_axis == "Z" else np.array([0.0, -1.0, 0.0])
 
     hair_prim = _find_hair(stage, hair, path)
@@ -237,6 +235,13 @@ def _check_sizes(path: Path, hair_prim: Usd.Prim, head_prim: Usd.Prim, hair: Tri
     if np.any(h_hi < d_lo) or np.any(d_hi < h_lo):
         raise StageError(f"{path}: the hair {hair_prim.GetPath()} and the head {head_prim.GetPath()} do not "
                          f"overlap (bounding boxes apart); are they in the same frame and units?")
+
+
+def _up_axis(stage: Usd.Stage, path: Path) -> str:
+    up_axis = str(UsdGeom.GetStageUpAxis(stage))
+    if up_axis not in ("Y", "Z"):
+        raise StageError(f"{path}: upAxis = {up_axis!r}; USD allows only \"Y\" or \"Z\" (fix the layer's upAxis)")
+    return up_axis
 
 
 def _check_transform(name: str, xf: np.ndarray) -> None:
