@@ -286,6 +286,23 @@ class CompletionParams:
 
 
 @dataclass(frozen=True)
+class ContainmentParams:
+    """Containment (beyond the paper): guides are cut where they first leave the hair volume.
+
+    enabled : off keeps every guide as grown and traced.
+    margin : how far outside the hair volume (mm) a guide point may lie before it is cut.
+    min_length : a guide cut shorter than this (mm) is dropped.
+    """
+
+    enabled: bool = True
+    margin: float = 4.5
+    min_length: float = 20.0
+
+    def __post_init__(self) -> None:
+        _positive("containment", self, "margin", "min_length")
+
+
+@dataclass(frozen=True)
 class OutputParams:
     """How the guides are written.
 
@@ -328,6 +345,7 @@ class PipelineParams:
     flowfield: FlowfieldParams = field(default_factory=FlowfieldParams)
     scalp: ScalpParams = field(default_factory=ScalpParams)
     completion: CompletionParams = field(default_factory=CompletionParams)
+    containment: ContainmentParams = field(default_factory=ContainmentParams)
     output: OutputParams = field(default_factory=OutputParams)
 
     # ------------------------------------------------------------------ introspection

@@ -29,7 +29,7 @@ log = logging.getLogger(__name__)
 Progress = Callable[[str, int, int], None]
 
 STAGES = ("headsdf", "prepare", "curvature", "groups", "guides", "plausibility", "direction", "connection",
-          "repulsion", "flowfield", "scalp", "clearance", "completion", "binding")
+          "repulsion", "flowfield", "scalp", "clearance", "containment", "completion", "binding")
 
 
 class _Timer:
@@ -43,8 +43,10 @@ class _Timer:
             self.progress(name, STAGES.index(name) if name in STAGES else len(self.timings), len(STAGES))
         t0 = time.perf_counter()
         yield
-        self.timings[name] = time.perf_counter() - t0
-        log.info("%-13s %7.3f s", name, self.timings[name])
+        # a stage run twice (containment, before and after completion) counts both runs
+        took = time.perf_counter() - t0
+        self.timings[name] = self.timings.get(name, 0.0) + took
+        log.info("%-13s %7.3f s", name, took)
 
 
 @dataclass
@@ -162,6 +164,7 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     from .interop import parting_plane
     from .stages.clearance import clear_head
     from .stages.completion import combing_field, complete_coverage
+    from .stages.containment import contain_guides
     from .stages.flowfield import flow_field
     from .stages.repulsion import repulse_guides
     from .stages.scalp import connect_to_scalp
@@ -192,10 +195,16 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
         return clear_head(g, sdf, p.repulsion, segment_length=seg, order=order)[0]
     with timer.stage("clearance"):
         guides, summary["clearance"] = clear_head(guides, sdf, p.repulsion, segment_length=seg, order=order)
+    with timer.stage("containment"):
+        guides, summary["containment"] = contain_guides(guides, volume, sdf, p.containment)
     with timer.stage("completion"):
         guides, summary["completion"] = complete_coverage(
             guides, flow=flow, sdf=sdf, volume=volume, scalp=scalp, params=p.completion, step=p.scalp.step, segment_length=seg,
             push_offset=p.repulsion.push_offset, attach_distance=p.scalp.attach_distance, clear=clear)
+    with timer.stage("containment"):
+        # what completion traced and cleared is held to the same bound
+        guides, after = contain_guides(guides, volume, sdf, p.containment)
+    summary["containment"] = {k: v + after[k] for k, v in summary["containment"].items()}
     rd = scalp.distance(guides.roots) if len(guides) else np.zeros(0)
     summary["scalp"] = {**conn.summary(), "roots_on_scalp": int(np.sum(rd <= p.scalp.attach_distance)),
                         "roots_on_scalp_share": round(float(np.mean(rd <= p.scalp.attach_distance)) if len(rd) else 0.0, 6)}

@@ -151,3 +151,39 @@ def test_flow_neighbours_side_by_side_agree(with_neighbours):
 def test_empty_input():
     out, summary = orient_guides(Guides(), G, DirectionParams())
     assert len(out) == 0 and summary["reversed"] == 0
+
+
+def _tail():
+    """Hair lying on a flat head (y = 0 is the scalp, up is +y) 5 mm up, and a tail hung from
+    a tie 60 mm out from the head: it leans back towards the head as it falls, so its tip is
+    nearer the scalp than its top (1 mm samples)."""
+    xs, zs = np.meshgrid(np.arange(-60.0, 60.5), np.arange(-60.0, 60.5))
+    lying = np.stack([xs.ravel(), np.full(xs.size, 5.0), zs.ravel()], axis=1)
+    t, b = np.meshgrid(np.linspace(0.0, 1.0, 120), np.linspace(0.0, 2 * np.pi, 40, endpoint=False))
+    axis = np.stack([np.zeros(t.size), 60.0 - 20.0 * t.ravel(), -100.0 * t.ravel()], axis=1)
+    tail = axis + 8.0 * np.stack([np.cos(b.ravel()), np.sin(b.ravel()), np.zeros(t.size)], axis=1)
+    return np.concatenate([lying, tail])
+
+
+def test_a_hanging_tail_is_rooted_at_its_top():
+    # the tail's top is farther from the scalp than its tip (the reach and the scalp say the
+    # top is the tip); off the head at both ends, the guide hangs: the top is its root
+    from usdhair.stages.direction import sculpt_reach
+
+    pts = _tail()
+    scalp_distance = lambda q: np.abs(np.atleast_2d(q)[:, 1])  # noqa: E731
+    reach = sculpt_reach(pts, scalp_distance)
+    top, tip = np.array([0.0, 68.0, -5.0]), np.array([0.0, 48.0, -95.0])
+    assert reach.off_head(np.array([top, tip])).all()
+    assert not reach.off_head(np.array([[10.0, 5.0, 10.0]])).any()
+    assert reach(top[None])[0] > reach(tip[None])[0]            # the potential alone misleads
+    guides = record([line(tip, top), line(top, tip)])
+    out, _ = orient_guides(guides, G, DirectionParams(method="flow"), scalp_distance=scalp_distance, reach=reach)
+    for c in out.curves:
+        np.testing.assert_allclose(c[0], top)
+    # without the off-head test (a bare potential), the same evidence roots it at the tip
+    bare, _ = orient_guides(guides, G, DirectionParams(method="flow"), scalp_distance=scalp_distance,
+                            reach=lambda q: reach(q))
+    for c in bare.curves:
+        np.testing.assert_allclose(c[0], tip)
+

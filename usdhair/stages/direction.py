@@ -17,13 +17,19 @@ side by side are made to agree (the hair flows as a whole):
   sculpt reaches far from the scalp is the tip: a hanging hem, a tie with its tail (hair
   pulled back converges at the tie, though it rises to get there); and the end nearer the
   scalp is the root. Both tell nothing for hair lying flat on the head;
-* gravity: the higher end is the root (``rising`` reverses it), the weakest hint.
+* gravity: the higher end is the root (``rising`` reverses it), the weakest hint;
+* off the head: a guide both of whose ends stand off the head (:meth:`SculptReach.off_head`:
+  on a tail, a hem hanging free) hangs, and its higher end is its root; the reach and the
+  scalp, which there only say how far each end stands from the head, are not counted (a
+  tail's top stands farther out than its tip when the tail leans back to the neck).
 
 The orientations then maximise Σ evidence·x + λ Σ agreement (an Ising energy over the
 side-by-side neighbour graph, solved by iterated conditional modes from the evidence alone).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
@@ -35,8 +41,14 @@ from ..params import DirectionParams
 
 #: weights of the evidence (see the module docstring); gravity is the unit
 W_PARTING, W_SCALP, W_REACH, W_GRAVITY = 3.0, 1.0, 4.0, 0.5
-#: mm: the decay length of the reach potential (see :func:`sculpt_reach`)
+#: mm: the decay length of the reach potential (see :class:`SculptReach`)
 REACH_RADIUS = 80.0
+#: mm of height between a hanging guide's ends (see :meth:`SculptReach.off_head`) that make
+#: its evidence firm
+HANG_SCALE = 20.0
+#: mm: sculpt points up to this much farther from the scalp than the hair nearest it lie on the
+#: head (a closed sculpt's outer shell over its inner one, thick hair), not out from it
+LYING = 15.0
 #: neighbours: sample points closer than this (mm), tangents within acos(0.8)
 NEIGHBOUR_DISTANCE, NEIGHBOUR_COS = 12.0, 0.8
 AGREEMENT = 0.5
@@ -54,8 +66,8 @@ def orient_guides(guides: Guides, gravity: np.ndarray, params: DirectionParams, 
     params : ``flow``, ``parting_influence`` (mm) and ``method``.
     parting_points : (P, 3) mm, points of the painted parting line, or None.
     scalp_distance : callable (P, 3) -> (P,) mm to the scalp (``flow`` only).
-    reach : callable (P, 3) -> (P,) the reach potential at points (mm; ``flow`` only, see
-        :func:`sculpt_reach`).
+    reach : the :class:`SculptReach` of the sculpt (``flow`` only), or any callable (P, 3) ->
+        (P,) reach potential (mm), which then has no off-head rule.
     """
     n = len(guides)
     if n == 0:
@@ -106,7 +118,16 @@ def _evidence(guides: Guides, ends: np.ndarray, g: np.ndarray, params: Direction
     score += sign * W_SCALP * np.clip((d[:, 1] - d[:, 0]) / 20.0, -1.0, 1.0)
     if reach is not None:
         r = reach(ends.reshape(-1, 3)).reshape(n, 2)
-        score += sign * W_REACH * np.tanh((r[:, 1] - r[:, 0]) / 2.0)
+        term = np.tanh((r[:, 1] - r[:, 0]) / 2.0)
+        if hasattr(reach, "off_head"):
+            # a guide off the head at both ends (on a tail, a free hem) hangs: its higher end
+            # is the root, and nearness to the scalp or the reach tells nothing (a tail's top
+            # may stand farther from the head than its tip)
+            tail = reach.off_head(ends.reshape(-1, 3)).reshape(n, 2).all(axis=1)
+            hang = np.clip((height[:, 0] - height[:, 1]) / HANG_SCALE, -1.0, 1.0)
+            term = np.where(tail, hang, term)
+            score -= np.where(tail, sign * W_SCALP * np.clip((d[:, 1] - d[:, 0]) / 20.0, -1.0, 1.0), 0.0)
+        score += sign * W_REACH * term
     by_parting = np.zeros(n, dtype=bool)
     if parting_points is not None and len(parting_points) and params.flow == "falling":
         dp, _ = cKDTree(np.asarray(parting_points, dtype=np.float64)).query(ends.reshape(-1, 3))
@@ -152,29 +173,48 @@ def _agree(guides: Guides, score: np.ndarray, iterations: int = 30) -> np.ndarra
     return x > 0
 
 
-def sculpt_reach(points: np.ndarray, scalp_distance, *, spacing: float = 3.0):
-    """The ``reach`` of :func:`orient_guides` for a sculpt: a potential that rises towards
-    where the hair gathers far from the scalp (a tail, a long hem), felt over the whole head:
-    at q, max over sculpt points s (blue noise, ``spacing`` mm apart) of e(s) exp(−|q − s| / L),
-    e(s) how much farther s is from the scalp than the hair lying on the head (its distance
-    less the 20th percentile of all), L = :data:`REACH_RADIUS`. Hair that rises to a tie
-    climbs it all the way from the hairline; hair lying flat on the head feels no slope."""
+@dataclass(frozen=True, eq=False)
+class SculptReach:
+    """The ``reach`` of :func:`orient_guides` for a sculpt (:func:`sculpt_reach`).
+
+    Calling it gives the reach potential at points (mm): at q, the max over sculpt samples s
+    of e(s) exp(−|q − s| / :data:`REACH_RADIUS`), e(s) how much farther s is from the scalp
+    than the hair lying on the head (its distance less the 20th percentile of all). It
+    rises towards where the hair gathers far from the scalp, felt over the whole head: hair
+    pulled back to a tie climbs it all the way from the hairline; a hanging hem's tips are
+    at its top. On a tail it only follows the distance to the scalp, which says nothing of
+    which way the tail hangs: see :meth:`off_head`.
+    """
+
+    samples: np.ndarray      # (S, 3) blue-noise sculpt points (mm)
+    excess: np.ndarray       # (S,) e(s), mm
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_tree", cKDTree(self.samples))
+        far = self.excess > 1.0
+        object.__setattr__(self, "_far", (cKDTree(self.samples[far]), self.excess[far]) if far.any() else None)
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        q = np.atleast_2d(q)
+        out = np.zeros(len(q))
+        if self._far is None:
+            return out
+        tree, excess = self._far
+        m = tree.sparse_distance_matrix(cKDTree(q), 4.0 * REACH_RADIUS, output_type="coo_matrix")
+        np.maximum.at(out, m.col, excess[m.row] * np.exp(-m.data / REACH_RADIUS))
+        return out
+
+    def off_head(self, q: np.ndarray) -> np.ndarray:
+        """(P,) bool: the nearest sample is more than :data:`LYING` mm farther from the scalp
+        than the hair lying on the head (on a tail, a hem hanging free)."""
+        return self.excess[self._tree.query(np.atleast_2d(q))[1]] > LYING
+
+
+def sculpt_reach(points: np.ndarray, scalp_distance, *, spacing: float = 3.0) -> SculptReach:
+    """The :class:`SculptReach` of a sculpt (points in mm, ``scalp_distance`` a callable
+    (P, 3) -> (P,) mm), from blue-noise samples ``spacing`` mm apart."""
     from ..geometry import blue_noise
 
     sample = np.asarray(points)[blue_noise(points, spacing)]
     far = scalp_distance(sample)
-    # only what reaches beyond the hair lying on the head counts
-    excess = np.maximum(far - np.percentile(far, 20), 0.0)
-    keep = excess > 1.0
-    sample, excess = sample[keep], excess[keep]
-    tree = cKDTree(sample) if len(sample) else None
-
-    def reach(q: np.ndarray) -> np.ndarray:
-        q = np.atleast_2d(q)
-        out = np.zeros(len(q))
-        if tree is None:
-            return out
-        m = tree.sparse_distance_matrix(cKDTree(q), 4.0 * REACH_RADIUS, output_type="coo_matrix")
-        np.maximum.at(out, m.col, excess[m.row] * np.exp(-m.data / REACH_RADIUS))
-        return out
-    return reach
+    return SculptReach(sample, np.maximum(far - np.percentile(far, 20), 0.0))

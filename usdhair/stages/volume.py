@@ -48,11 +48,24 @@ class HairVolume:
             inside = side < 0
         return np.where(inside, -d, d), c, n
 
-    def contains(self, p: np.ndarray, margin: float = 0.0) -> np.ndarray:
-        """(P,) bool: in the volume, or within ``margin`` mm outside it."""
+    def _own_head(self) -> MeshProximity:
+        """The head as authored, without the patches that close its holes for the distance
+        field: past a hem, next to the neck, the nearest head point must be on the neck."""
+        if getattr(self, "_own", None) is None:
+            h = self.head
+            self._own = (MeshProximity(h.points, h.triangles[:h.own_triangles]) if h.holes_closed
+                         else h.proximity)
+        return self._own
+
+    def contains(self, p: np.ndarray, margin: float = 0.0, *, beside_edge: bool = False) -> np.ndarray:
+        """(P,) bool: in the volume, or within ``margin`` mm outside it. With ``beside_edge``
+        a point between the head and the sculpt counts as inside even where it is not under
+        the sculpt (past an open shell's hem, in the gap round a closed one's edge): the hair
+        volume as the zoo's stray metric defines it, the head taken as authored (its holes
+        open)."""
         p = np.atleast_2d(p)
         d, c_s, n_s = self.signed_distance(p)
-        c_h, _, _ = self.head.proximity.query(p)
+        c_h, _, _ = (self._own_head() if beside_edge else self.head.proximity).query(p)
         to_s = c_s - p
         between = np.einsum("ij,ij->i", c_h - p, to_s) < 0
         # and under the sculpt, not beside its edge: seen from the nearest sculpt point, the
@@ -61,7 +74,8 @@ class HairVolume:
         # sculpt's inner shell faces the head, an open shell faces away from it
         side = -np.einsum("ij,ij->i", to_s, n_s) / np.maximum(np.linalg.norm(to_s, axis=1), 1e-12)
         under = side > UNDER if self.closed else side < -UNDER
-        between &= under | (np.abs(d) <= margin)
+        if not beside_edge:
+            between &= under | (np.abs(d) <= margin)
         if self.closed:
             return (d <= margin) | between
         return between | ((d <= margin) & (d >= -margin))

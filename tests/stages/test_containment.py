@@ -1,0 +1,81 @@
+"""Containment: a guide is cut at its first point more than ``margin`` mm outside the hair
+volume, and dropped when what is left is too short. The hair here is a closed sphere of
+radius 95 mm around the sphere head (radius R = 80 mm): the volume is the shell between,
+and a point's distance outside it is exactly its radius less 95 mm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from usdhair.guides import Guides
+from usdhair.params import ContainmentParams
+from usdhair.stages.containment import contain_guides
+from usdhair.stages.volume import HairVolume
+
+from ..stagekit import sphere
+from .conftest import R
+
+HAIR = 95.0
+
+
+@pytest.fixture(scope="module")
+def volume(ball):
+    _, _, sdf = ball
+    hp, ht = sphere(HAIR, 5)
+    return HairVolume(hp, ht, closed=True, head=sdf), sdf
+
+
+def radial(r0: float, r1: float, n: int, direction=(0.0, 1.0, 0.0)) -> np.ndarray:
+    d = np.asarray(direction) / np.linalg.norm(direction)
+    return np.linspace(r0, r1, n)[:, None] * d
+
+
+def arc(radius: float, n: int = 40) -> np.ndarray:
+    """A guide from the scalp (radius R) up to ``radius``, then along it over 60°."""
+    rise = radial(R, radius, 8)
+    t = np.linspace(0, np.pi / 3, n)
+    along = radius * np.stack([np.sin(t), np.cos(t), np.zeros_like(t)], axis=1)
+    return np.concatenate([rise, along[1:]])
+
+
+def test_guides_inside_are_kept_exactly(volume):
+    vol, sdf = volume
+    guides = Guides.make([arc(90.0), arc(94.0)], "groove", group=np.arange(2))
+    out, counts = contain_guides(guides, vol, sdf, ContainmentParams())
+    assert counts == {"cut": 0, "dropped": 0, "points_removed": 0}
+    for a, b in zip(out.curves, guides.curves):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_guide_is_cut_at_its_first_point_past_the_margin(volume):
+    vol, sdf = volume
+    # runs along r = 90 mm, then rises out through the sculpt to r = 130 mm
+    inside = arc(90.0)
+    end = inside[-1] / np.linalg.norm(inside[-1])
+    out_part = radial(91.5, 130.5, 40, end)  # half-mm radii: none on the margin
+    guide = np.concatenate([inside, out_part])
+    guides = Guides.make([guide], "groove", group=np.array([7]))
+    margin = 2.0
+    out, counts = contain_guides(guides, vol, sdf, ContainmentParams(margin=margin))
+    radius = np.linalg.norm(guide, axis=1)
+    first_out = int(np.argmax(radius > HAIR + margin + 0.05))  # the sphere mesh is within 0.05 mm of 95
+    assert counts["cut"] == 1 and counts["dropped"] == 0
+    kept = out.curves[0]
+    np.testing.assert_array_equal(kept, guide[:first_out])
+    assert np.linalg.norm(kept, axis=1).max() <= HAIR + margin + 0.05
+    assert out.get("group").tolist() == [7]  # attributes carried with the guide
+    assert counts["points_removed"] == len(guide) - first_out
+
+
+def test_a_guide_left_too_short_is_dropped(volume):
+    vol, sdf = volume
+    # leaves the hair 15 mm from its root (under min_length = 20 mm)
+    short = radial(R, 140.0, 31)
+    keep = arc(90.0)
+    guides = Guides.make([short, keep], "field", group=np.arange(2))
+    out, counts = contain_guides(guides, vol, sdf, ContainmentParams(min_length=20.0))
+    assert counts["dropped"] == 1 and len(out) == 1
+    np.testing.assert_array_equal(out.curves[0], keep)
+    off, counts = contain_guides(guides, vol, sdf, ContainmentParams(enabled=False))
+    assert len(off) == 2 and counts["dropped"] == 0

@@ -1,0 +1,67 @@
+"""Containment (beyond the paper): no guide leaves the hair volume.
+
+Growth to the scalp heads for the nearest scalp point, and near a hem that hangs away from
+the head (a bob's flare, the underside of a tail) that straight line leaves the hair and runs
+through the air; a groove's extension can run past an open sheet's edge. A groomer's guide
+never does either. Every guide is walked from its root: at the first point more than
+``margin`` mm outside the hair volume (:class:`~usdhair.stages.volume.HairVolume`, the gap
+between the head and the sculpt counting as inside wherever it is, as for the zoo's stray
+metric: growth crosses the gap beside a hem on its way to the scalp) it is cut,
+and what is left before the cut is kept when it is at least ``min_length`` mm long, else the
+guide is dropped (the completion stage, run after, traces the region again through the flow
+field, inside the volume). Points within :data:`ON_HEAD` mm of the head (the root on the
+scalp) always count as inside: the volume's test is defined off the head's surface.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..curves import length
+from ..guides import Guides
+from ..params import ContainmentParams
+from .headsdf import HeadSDF
+from .volume import HairVolume
+
+#: mm: points this close to the head count as inside the hair (the root, the scalp side of the gap)
+ON_HEAD = 0.5
+
+
+def contain_guides(guides: Guides, volume: HairVolume, sdf: HeadSDF, params: ContainmentParams) -> tuple[Guides, dict]:
+    """The guides cut where they first leave the hair volume (see the module docstring).
+
+    Parameters
+    ----------
+    guides : polylines (mm), root first.
+    volume : the hair volume; sdf : the head's distance field.
+    params : ``margin`` (mm outside the volume a point may lie), ``min_length`` (mm).
+
+    Returns
+    -------
+    The kept guides (attributes carried over) and the counts: guides cut, guides dropped,
+    points removed.
+    """
+    counts = {"cut": 0, "dropped": 0, "points_removed": 0}
+    if not params.enabled or not len(guides):
+        return guides, counts
+    sizes = np.array([len(c) for c in guides.curves])
+    pts = np.concatenate(guides.curves)
+    inside = volume.contains(pts, margin=params.margin, beside_edge=True) | (np.abs(sdf.distance(pts)) <= ON_HEAD)
+    # the root is on the scalp, where the volume's test is not defined
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    inside[starts] = True
+    keep, curves = [], []
+    for i, (c, ok) in enumerate(zip(guides.curves, np.split(inside, np.cumsum(sizes)[:-1]))):
+        if ok.all():
+            keep.append(i)
+            curves.append(c)
+            continue
+        cut = int(np.argmin(ok))
+        counts["points_removed"] += len(c) - cut
+        if cut >= 2 and length(c[:cut]) >= params.min_length:
+            counts["cut"] += 1
+            keep.append(i)
+            curves.append(c[:cut])
+        else:
+            counts["dropped"] += 1
+    return guides.select(np.array(keep, dtype=np.int64)).replace(curves=curves), counts
