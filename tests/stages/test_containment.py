@@ -79,3 +79,29 @@ def test_a_guide_left_too_short_is_dropped(volume):
     np.testing.assert_array_equal(out.curves[0], keep)
     off, counts = contain_guides(guides, vol, sdf, ContainmentParams(enabled=False))
     assert len(off) == 2 and counts["dropped"] == 0
+
+
+
+def test_containment_agrees_with_the_stray_metric_round_an_open_hem(ball):
+    # an open cap of radius 95 over the sphere head, to 1.2 rad from the top: on a grid of
+    # points round its hem (under it, in the gap beside it, past it, above it), the volume
+    # test containment uses says inside wherever the zoo's stray metric does, and outside
+    # wherever the metric puts a point more than the margin out
+    from usdhair.evaluate import stray_distances
+
+    from ..stagekit import hair_cap
+    _, _, sdf = ball
+    hp, quads = hair_cap(95.0, 40)
+    ht = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    n = np.cross(hp[ht[:, 1]] - hp[ht[:, 0]], hp[ht[:, 2]] - hp[ht[:, 0]])
+    if np.mean(np.einsum("ij,ij->i", n, hp[ht].mean(axis=1)) > 0) < 0.5:
+        ht = ht[:, ::-1]
+    vol = HairVolume(hp, ht, closed=False, head=sdf)
+    r, t, phi = np.meshgrid(np.arange(82.0, 121.0, 3.0), np.linspace(0.9, 1.7, 17), [0.0, 2.0])
+    q = np.stack([r * np.sin(t) * np.cos(phi), r * np.cos(t), r * np.sin(t) * np.sin(phi)], -1).reshape(-1, 3)
+    stray = stray_distances(q, hp, ht, sdf.points, sdf.triangles)
+    margin = 4.5
+    inside = vol.contains(q, margin=margin, beside_edge=True)
+    assert np.all(inside[stray == 0.0])
+    assert not np.any(inside[stray > margin + 0.5])
+    assert (stray == 0.0).sum() > 20 and (stray > margin + 0.5).sum() > 20   # both kinds on the grid
