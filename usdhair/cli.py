@@ -61,6 +61,10 @@ def _parser() -> argparse.ArgumentParser:
     proc.add_argument("--set", dest="sets", action="append", default=[], metavar="STAGE.KEY=VALUE",
                       help="override one parameter, e.g. --set curvature.threshold=0.002 (repeatable)")
     proc.add_argument("--guides-path", metavar="PATH", help="prim path of the guides (default: sibling Guides)")
+    proc.add_argument("--strands", type=int, metavar="N",
+                      help="also grow N strands from the guides, a groom preview (as --set strands.count=N)")
+    proc.add_argument("--strands-path", metavar="PATH",
+                      help="prim path of the strands (default: HairStrands beside the guides)")
     proc.add_argument("--overlay-only", action="store_true",
                       help="write only the new opinions, without sublayering the input")
     proc.add_argument("--preview", action="store_true", help="also write <output stem>.png, a picture of the guides")
@@ -147,6 +151,8 @@ def _process(args: argparse.Namespace) -> int:
     from .pipeline import process
 
     sets = parse_set_options(args.sets)
+    if args.strands is not None:
+        sets["strands.count"] = str(args.strands)
     if args.report:
         from .report import check_report_path
 
@@ -155,12 +161,13 @@ def _process(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         res = process(args.shot, output=args.output, config=args.config, sets=sets, hair=args.hair, head=args.head,
-                      frame=args.frame, guides_path=args.guides_path, overlay_only=args.overlay_only,
-                      progress=progress, memory_limit_mib=args.memory_limit)
+                      frame=args.frame, guides_path=args.guides_path, strands_path=args.strands_path,
+                      overlay_only=args.overlay_only, progress=progress, memory_limit_mib=args.memory_limit)
     finally:
         progress.done()
     elapsed = time.perf_counter() - t0
     n = len(res.result.guides)
+    m = len(res.result.strands) if res.result.strands is not None else 0
     extra = []
     if args.preview or args.report:
         extra += _pictures(args, res)
@@ -168,13 +175,15 @@ def _process(args: argparse.Namespace) -> int:
         import resource
 
         _print_json({"output": str(res.output), "vdb": str(res.vdb) if res.vdb else None,
-                     "guides_path": res.guides_path, "guides": n, "summary": res.result.summary,
+                     "guides_path": res.guides_path, "guides": n, "strands": m, "strands_path": res.strands_path,
+                     "summary": res.result.summary,
                      "timings_s": {k: round(v, 4) for k, v in res.result.timings.items()},
                      "seconds": round(elapsed, 3),
                      "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)})
     elif not args.quiet:
         also = f" and {', '.join(extra)}" if extra else ""
-        print(f"wrote {res.output} ({n} guides at {res.guides_path}){also} in {elapsed:.2f} s")
+        strands = f", {m} strands at {res.strands_path}" if m else ""
+        print(f"wrote {res.output} ({n} guides at {res.guides_path}{strands}){also} in {elapsed:.2f} s")
     return 0
 
 
@@ -183,10 +192,11 @@ def _pictures(args: argparse.Namespace, res) -> list[str]:
     from .usd.reader import read_shot
 
     shot = read_shot(args.shot, hair=args.hair, head=args.head, frame=args.frame)
-    g = res.result.guides
+    g, st = res.result.guides, res.result.strands
     png = preview_png(curves=list(g.curves), colour_values=g.get("rootOnScalp"), colour_label="rootOnScalp",
                       hair=(shot.hair.points, shot.hair.triangles), head=(shot.head.points, shot.head.triangles),
-                      up_axis=res.shot_summary["upAxis"], title=f"{res.output.name}: {len(g)} guides")
+                      up_axis=res.shot_summary["upAxis"], strands=st.curves if st is not None else None,
+                      title=f"{res.output.name}: {len(g)} guides" + (f", {len(st)} strands" if st is not None else ""))
     written = []
     if args.preview:
         pic = res.output.with_suffix(".png")
@@ -194,7 +204,8 @@ def _pictures(args: argparse.Namespace, res) -> list[str]:
         written.append(str(pic))
     if args.report:
         data = report_data(shot_summary=res.shot_summary, summary=res.result.summary, timings=res.result.timings,
-                           params=res.result.params.to_dict(), primvars=g.primvars(), output=str(res.output))
+                           params=res.result.params.to_dict(), primvars=g.primvars(), output=str(res.output),
+                           strands=len(st) if st is not None else 0)
         written.append(str(write_report(args.report, data, png)))
     return written
 

@@ -364,3 +364,105 @@ def score_layer(layer: str, truth: Truth, *, hair_points: np.ndarray, hair_trian
     sampler = flow_sampler(vol) if vol is not None else None
     return zoo_metrics(curves, kinds, truth, hair_points=hair_points, hair_triangles=hair_triangles,
                        flow_sampler=sampler)
+
+
+# ------------------------------------------------------------------------------ strands
+def part_crossings(strands: np.ndarray, parting_points: np.ndarray, gravity: np.ndarray, *, radius: float = 10.0,
+                   inset: float = 10.0) -> np.ndarray:
+    """(n,) bool: the strands (n, m, 3) that cross the part: one of their segments crosses the
+    parting plane (:func:`usdhair.interop.parting_plane`) within ``radius`` mm of a painted
+    parting point and at least ``inset`` mm inside the line's ends (beyond them hair does
+    cross the plane: the zoo's flow radiates from the ends of its parting segment)."""
+    from .interop import parting_plane
+
+    c, n = parting_plane(parting_points, gravity)
+    along = np.cross(n, -np.asarray(gravity, dtype=np.float64))
+    along /= np.linalg.norm(along)
+    t_part = (parting_points - c) @ along
+    h = (strands - c) @ n                                     # (n, m)
+    s_idx, j = np.nonzero(h[:, :-1] * h[:, 1:] < 0)
+    hit = np.zeros(len(strands), dtype=bool)
+    if len(s_idx):
+        a, b = strands[s_idx, j], strands[s_idx, j + 1]
+        ha, hb = h[s_idx, j], h[s_idx, j + 1]
+        x = a + (ha / (ha - hb))[:, None] * (b - a)
+        t = (x - c) @ along
+        d, _ = cKDTree(parting_points).query(x)
+        zone = (d <= radius) & (t >= t_part.min() + inset) & (t <= t_part.max() - inset)
+        hit[s_idx[zone]] = True
+    return hit
+
+
+def outer_surface_samples(hair_points: np.ndarray, hair_triangles: np.ndarray, head_points: np.ndarray,
+                          head_triangles: np.ndarray, count: int, seed: int = 0) -> np.ndarray:
+    """(≤ count, 3) points spread evenly (by area) over the sculpt's outer surface, mm: for a
+    closed sculpt the faces whose outward normal points away from the nearest head point (not
+    its inner shell), for an open shell the whole shell."""
+    rng = np.random.default_rng(seed)
+    tri = hair_points[hair_triangles]
+    nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = 0.5 * np.linalg.norm(nrm, axis=1)
+    f = rng.choice(len(tri), size=count, p=area / area.sum())
+    r1, r2 = np.sqrt(rng.random(count)), rng.random(count)
+    w = np.stack([1 - r1, r1 * (1 - r2), r1 * r2], axis=1)
+    p = np.einsum("nk,nkd->nd", w, tri[f])
+    if not is_closed(hair_triangles):
+        return p
+    n = nrm[f] / np.maximum(2.0 * area[f], 1e-30)[:, None]
+    # the volume's outward normal, whatever the mesh's winding
+    n[winding(hair_points, hair_triangles, p + 0.05 * n) >= 0.5] *= -1.0
+    _, c_head = closest(head_points, head_triangles, p)
+    return p[np.einsum("ij,ij->i", p - c_head, n) > 0]
+
+
+def densified(strands: np.ndarray, step: float = 1.0) -> np.ndarray:
+    """(P, 3) points of strands (n, m, 3) with every segment split into pieces of at most
+    ``step`` mm, all strands at once (grouped by how finely each needs it)."""
+    seg = np.linalg.norm(np.diff(strands, axis=1), axis=2)
+    sub = np.maximum(1, np.ceil(seg.max(axis=1, initial=0.0) / step)).astype(np.int64)
+    out = [strands[:, -1]]
+    for s in np.unique(sub):
+        rows = strands[sub == s]
+        t = (np.arange(s) / s)[None, None, :, None]
+        out.append((rows[:, :-1, None] * (1 - t) + rows[:, 1:, None] * t).reshape(-1, 3))
+    return np.concatenate(out)
+
+
+def strand_metrics(strands: np.ndarray, truth: Truth, *, hair_points: np.ndarray, hair_triangles: np.ndarray,
+                   parting_points: np.ndarray | None, gravity: np.ndarray, sample: int = 5000,
+                   surface_samples: int = 20000, seed: int = 0) -> dict:
+    """The groom preview's metrics for one shot's strands (n, m, 3), world mm.
+
+    ``strand_in_volume_share`` (points with :func:`stray_distances` 0) and
+    ``strand_dir_err_deg_median`` / ``_p90`` (:func:`flow_errors` against the whole truth
+    strands) on ``sample`` strands drawn at random; ``outer_within_3mm``: share of
+    ``surface_samples`` points of the outer surface (:func:`outer_surface_samples`) within
+    3 mm of a strand (its points :func:`densified` to 1 mm); ``strand_points_inside_head``
+    (as ``points_inside_head``) and ``strands_crossing_part`` (:func:`part_crossings`) over
+    all strands, and ``truth_crossing_part``, the truth's own count by the same rule.
+    """
+    rng = np.random.default_rng(seed)
+    pick = np.sort(rng.choice(len(strands), size=min(sample, len(strands)), replace=False))
+    sub = strands[pick].reshape(-1, 3)
+    stray = stray_distances(sub, hair_points, hair_triangles, truth.head_points, truth.head_triangles)
+    out: dict = {"strands": int(len(strands)), "strand_in_volume_share": float(np.mean(stray == 0.0)),
+                 "strand_stray_mm_max": float(stray.max())}
+    sp, st, _ = _dense(list(strands[pick]))
+    wp, wt, wown = _dense(truth.whole)
+    ang, has = flow_errors(sp, st, wp, wt, np.asarray(truth.layer)[wown])
+    out["strand_dir_err_deg_median"] = float(np.median(ang[has])) if has.any() else float("nan")
+    out["strand_dir_err_deg_p90"] = float(np.percentile(ang[has], 90)) if has.any() else float("nan")
+    surf = outer_surface_samples(hair_points, hair_triangles, truth.head_points, truth.head_triangles,
+                                 surface_samples, seed)
+    d, _ = cKDTree(densified(strands)).query(surf, distance_upper_bound=3.0)
+    out["outer_within_3mm"] = float(np.mean(np.isfinite(d)))
+    flat = strands.reshape(-1, 3)
+    w = winding(truth.head_points, truth.head_triangles, flat)
+    cand = np.flatnonzero(w >= 0.5)
+    d_head, _ = closest(truth.head_points, truth.head_triangles, flat[cand])
+    out["strand_points_inside_head"] = int(np.sum(d_head > 0.01))
+    if parting_points is not None and len(parting_points) >= 2:
+        out["strands_crossing_part"] = int(part_crossings(strands, parting_points, gravity).sum())
+        out["truth_crossing_part"] = int(sum(part_crossings(np.asarray(s)[None], parting_points, gravity)[0]
+                                             for s in truth.whole))
+    return out

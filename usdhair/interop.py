@@ -32,7 +32,7 @@ class SkinBinding:
     st: np.ndarray | None   # (n, 2) texture coordinates, or None without st
 
 
-def _barycentric(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+def barycentric(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """(n, 3) barycentric weights of points p in triangles (a, b, c)."""
     v0, v1, v2 = b - a, c - a, p - a
     d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
@@ -59,17 +59,22 @@ def _inverse_bilinear(p: np.ndarray, q: np.ndarray, iters: int = 12) -> np.ndarr
 
 
 def skin_binding(roots: np.ndarray, head: TriangleMesh, st: tuple[np.ndarray, str] | None = None,
-                 proximity: MeshProximity | None = None) -> SkinBinding:
+                 proximity: MeshProximity | None = None, triangle: np.ndarray | None = None) -> SkinBinding:
     """Polygon and parametric coordinates of each root on the head as authored (mm, world
     space): every root binds to one of the head's own faces (never to a patch that closes a
     hole), by an exact closest-point query.
 
     proximity : an exact query on ``head.triangles`` (built when not given).
+    triangle : (n,) the triangle of ``head.triangles`` each root lies on, when the roots were
+        sampled on the head (strand roots): then no query is made.
     """
-    # the coordinates are those of the root's closest point on its face: a root beside the
-    # face (over a hole, past the head's edge) must not get coordinates outside it
-    prox = proximity or MeshProximity(head.points, head.triangles)
-    roots, _, tri = prox.query(np.atleast_2d(roots))
+    if triangle is None:
+        # the coordinates are those of the root's closest point on its face: a root beside the
+        # face (over a hole, past the head's edge) must not get coordinates outside it
+        prox = proximity or MeshProximity(head.points, head.triangles)
+        roots, _, tri = prox.query(np.atleast_2d(roots))
+    else:
+        roots, tri = np.atleast_2d(np.asarray(roots, dtype=np.float64)), np.asarray(triangle, dtype=np.int64)
     n = len(roots)
     face = head.tri_face[tri]
     uv = np.zeros((n, 2))
@@ -92,7 +97,7 @@ def skin_binding(roots: np.ndarray, head: TriangleMesh, st: tuple[np.ndarray, st
     other = ~quad
     if other.any():
         t = head.triangles[tri[other]]
-        w = _barycentric(roots[other], pts[t[:, 0]], pts[t[:, 1]], pts[t[:, 2]])
+        w = barycentric(roots[other], pts[t[:, 0]], pts[t[:, 1]], pts[t[:, 2]])
         # the corners' positions within their polygon: the fan triangle (v0, vk, vk+1)
         f0 = starts[face[other]]
         span = np.minimum(f0[:, None] + np.arange(int(counts.max())), len(idx) - 1)
@@ -148,12 +153,21 @@ def parting_side(points: np.ndarray, parting_points: np.ndarray | None, gravity:
 
 def tapered_widths(curves: list[np.ndarray], root_width: float, tip_share: float) -> np.ndarray:
     """Per-point widths falling linearly with arc length from the root to ``tip_share`` of it."""
-    out = []
-    for c in curves:
-        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c, axis=0), axis=1))])
-        t = s / s[-1] if s[-1] > 0 else np.zeros_like(s)
-        out.append(root_width * (1.0 - (1.0 - tip_share) * t))
-    return np.concatenate(out)
+    counts = np.array([len(c) for c in curves], dtype=np.int64)
+    return tapered_widths_flat(np.concatenate(curves), counts, root_width, tip_share)
+
+
+def tapered_widths_flat(points: np.ndarray, counts: np.ndarray, root_width: float, tip_share: float) -> np.ndarray:
+    """:func:`tapered_widths` of curves stored one after the other: (P, 3) points, (n,) counts
+    (each >= 1); (P,) widths, all curves at once."""
+    counts = np.asarray(counts, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    # arc length from each curve's own root: the jump from one tip to the next root cancels
+    s = cum - np.repeat(cum[starts], counts)
+    total = np.repeat(s[starts + counts - 1], counts)
+    t = np.divide(s, total, out=np.zeros_like(s), where=total > 0)
+    return root_width * (1.0 - (1.0 - tip_share) * t)
 
 
 def with_point_count(curves: list[np.ndarray], count: int) -> list[np.ndarray]:

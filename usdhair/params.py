@@ -295,14 +295,16 @@ class OutputParams:
         pinned ends, or ``nurbs`` (order-6 NurbsCurves, knots and all).
     point_count : 0 keeps the spacing of ``plausibility.segment_length``; N > 1 resamples every
         guide to N points (groom tools often want a fixed count of CVs).
-    purpose : ``default`` or ``guide`` (hidden from renders, shown in viewports as guides).
+    purpose : ``default``, ``guide`` (hidden from renders, shown in viewports as guides) or
+        ``auto`` (``guide`` when strands are written, so that renders show the strands and
+        not the guides, else ``default``).
     """
 
     width: float = 0.5
     tip_width: float = 0.2
     curve_type: str = "linear"
     point_count: int = 0
-    purpose: str = "default"
+    purpose: str = "auto"
 
     def __post_init__(self) -> None:
         _positive("output", self, "width")
@@ -310,7 +312,67 @@ class OutputParams:
         _choice("output", "curve_type", self.curve_type, ("linear", "bspline", "catmullRom", "nurbs"))
         _require(self.point_count == 0 or self.point_count >= 4, "output", "point_count",
                  "must be 0 (keep the spacing) or at least 4", self.point_count)
-        _choice("output", "purpose", self.purpose, ("default", "guide"))
+        _choice("output", "purpose", self.purpose, ("default", "guide", "auto"))
+
+    def guides_purpose(self, strands: bool) -> str:
+        """The purpose the guides get: ``auto`` is ``guide`` beside strands, else ``default``."""
+        if self.purpose == "auto":
+            return "guide" if strands else "default"
+        return self.purpose
+
+
+@dataclass(frozen=True)
+class StrandsParams:
+    """The groom preview (beyond the paper, its future work): dense strands grown from the
+    guides, written beside them (see :mod:`usdhair.stages.strands`).
+
+    count : strands to grow (0: none); their roots are blue noise on the scalp.
+    seed : the roots, the jitter and the lengths are the same for the same seed.
+    point_count : points per strand.
+    neighbours : k, the guides each strand follows (the nearest roots on its side of the
+        parting, weighted by inverse distance).
+    max_divergence : where the k guides' directions differ by more than this (degrees), the
+        strand follows the flow field instead.
+    clump : 0–1, how far each strand is drawn towards its nearest guide at the tip.
+    fill : 0–1, strands spread from their guides' depth towards the sculpt's outer surface:
+        each is lifted a random share, up to this, of the way up to it (0: at the guides').
+    length_jitter : 0–1, each strand is shortened by up to this share of its length.
+    jitter : mm, each strand drifts up to this far (at its tip) in a direction of its own.
+    root_width, tip_width : curve width at the root and at the tip (mm).
+    """
+
+    count: int = 0
+    seed: int = 0
+    point_count: int = 32
+    neighbours: int = 4
+    max_divergence: float = 30.0
+    clump: float = 0.0
+    fill: float = 1.0
+    length_jitter: float = 0.1
+    jitter: float = 0.5
+    root_width: float = 0.1
+    tip_width: float = 0.02
+
+    def __post_init__(self) -> None:
+        _require(0 <= self.count <= MAX_STRANDS, "strands", "count", f"must be 0 (none) to {MAX_STRANDS}",
+                 self.count)
+        _require(self.seed >= 0, "strands", "seed", "must be >= 0", self.seed)
+        _require(4 <= self.point_count <= 256, "strands", "point_count", "must be 4..256", self.point_count)
+        _require(1 <= self.neighbours <= 16, "strands", "neighbours", "must be 1..16", self.neighbours)
+        _require(math.isfinite(self.max_divergence) and 0 < self.max_divergence <= 180, "strands",
+                 "max_divergence", "must be in ]0, 180] (degrees)", self.max_divergence)
+        for key in ("clump", "fill", "length_jitter"):
+            v = getattr(self, key)
+            _require(math.isfinite(v) and 0 <= v <= 1, "strands", key, "must be in [0, 1]", v)
+        _require(math.isfinite(self.jitter) and self.jitter >= 0, "strands", "jitter", "must be >= 0 (mm)",
+                 self.jitter)
+        _positive("strands", self, "root_width", "tip_width")
+        _require(self.tip_width <= self.root_width, "strands", "tip_width",
+                 f"must be at most strands.root_width ({self.root_width:g} mm)", self.tip_width)
+
+
+#: the most strands one run may grow (0.8 GB of points at 32 points each)
+MAX_STRANDS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -328,6 +390,7 @@ class PipelineParams:
     flowfield: FlowfieldParams = field(default_factory=FlowfieldParams)
     scalp: ScalpParams = field(default_factory=ScalpParams)
     completion: CompletionParams = field(default_factory=CompletionParams)
+    strands: StrandsParams = field(default_factory=StrandsParams)
     output: OutputParams = field(default_factory=OutputParams)
 
     # ------------------------------------------------------------------ introspection

@@ -22,6 +22,7 @@ from .errors import ProcessingError
 from .guides import Guides
 from .limits import MemoryBudget
 from .params import PipelineParams, load_params, with_sculpt_settings
+from .strands import Strands
 
 log = logging.getLogger(__name__)
 
@@ -30,17 +31,20 @@ Progress = Callable[[str, int, int], None]
 
 STAGES = ("headsdf", "prepare", "curvature", "groups", "guides", "plausibility", "direction", "connection",
           "repulsion", "flowfield", "scalp", "clearance", "completion", "binding")
+#: stages that run only when asked for, after the others
+OPTIONAL_STAGES = ("strands",)
 
 
 class _Timer:
-    def __init__(self, progress: Progress | None) -> None:
+    def __init__(self, progress: Progress | None, optional: int = 0) -> None:
         self.timings: dict[str, float] = {}
         self.progress = progress
+        self.total = len(STAGES) + optional  # the optional stages that will run
 
     @contextmanager
     def stage(self, name: str) -> Iterator[None]:
         if self.progress is not None:
-            self.progress(name, STAGES.index(name) if name in STAGES else len(self.timings), len(STAGES))
+            self.progress(name, STAGES.index(name) if name in STAGES else len(self.timings), self.total)
         t0 = time.perf_counter()
         yield
         self.timings[name] = time.perf_counter() - t0
@@ -69,6 +73,7 @@ class RunResult:
     grids : ``{"flow": Vec3SGrid, "headSdf": FloatGrid}`` in mm world space.
     sdf, flow : the head's distance field and the flow field, for sampling.
     params : the parameters used.
+    strands : the groom preview's strands (``strands.count`` > 0), or None.
     """
 
     guides: Guides
@@ -79,6 +84,7 @@ class RunResult:
     sdf: Any = None
     flow: Any = None
     params: PipelineParams = field(default_factory=PipelineParams)
+    strands: Strands | None = None
 
 
 def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, sdf=None, scalp=None) -> tuple[Guides, Any]:
@@ -220,6 +226,26 @@ def bind(guides: Guides, shot, sculpt: Sculpt, timer: _Timer) -> Guides:
     return guides.replace(**attrs)
 
 
+def grow(guides: Guides, shot, sculpt: Sculpt, prep, sdf, scalp, flow, p: PipelineParams, timer: _Timer,
+         summary: dict) -> Strands:
+    """The groom preview (beyond the paper): dense strands grown from the guides, bound to the
+    head as the guides are."""
+    from .interop import skin_binding
+    from .stages.strands import SculptSurface, grow_strands
+
+    with timer.stage("strands"):
+        surface = SculptSurface(prep.points, prep.triangles, sdf=sdf)
+        # rising hair ignores the parting, as its guides do
+        parting = sculpt.parting_points if p.direction.flow == "falling" else None
+        strands, summary["strands"] = grow_strands(guides, sdf=sdf, scalp=scalp, flow=flow, surface=surface,
+                                                   params=p.strands, gravity=sculpt.gravity, parting_points=parting,
+                                                   push_offset=p.repulsion.push_offset)
+        # every root was sampled on one of the head's own triangles: no search needed
+        skin = skin_binding(strands.roots, shot.head, shot.head_st, triangle=strands.root_triangle)
+        strands = strands.replace(skinprim=skin.face, skinprimuv=skin.uv, surface_uv=skin.st)
+    return strands
+
+
 def run(shot, p: PipelineParams, *, progress: Progress | None = None, budget: MemoryBudget | None = None) -> RunResult:
     """Every stage on a shot read by :func:`usdhair.usd.reader.read_shot`.
 
@@ -238,7 +264,7 @@ def _run(shot, p: PipelineParams, *, progress: Progress | None, budget: MemoryBu
     from .stages.scalp import Scalp
 
     budget = budget or MemoryBudget()
-    timer = _Timer(progress)
+    timer = _Timer(progress, optional=int(p.strands.count > 0))
     parting = shot.hair.points[shot.parting] if shot.parting is not None else None
     sculpt = Sculpt(shot.hair.points, shot.hair.triangles, shot.gravity, parting)
     summary: dict[str, Any] = {"hair_triangles": int(len(shot.hair.triangles))}
@@ -260,9 +286,10 @@ def _run(shot, p: PipelineParams, *, progress: Progress | None, budget: MemoryBu
         raise ProcessingError((summary.get("curvature_guides") or "no guides survived fitting to the head")
                               + "; tracing from the scalp through the flow field found no guide either")
     guides = bind(guides, shot, sculpt, timer)
+    strands = grow(guides, shot, sculpt, prep, sdf, scalp, flow, p, timer, summary) if p.strands.count > 0 else None
     summary["largest_allocation"] = {"what": budget.largest[0], "mib": round(budget.largest[1], 1)}
     grids = {"flow": flow.to_grid("flow"), "headSdf": sdf.grid}
-    return RunResult(guides, extracted, summary, timer.timings, grids, sdf, flow, p)
+    return RunResult(guides, extracted, summary, timer.timings, grids, sdf, flow, p, strands)
 
 
 def why_empty(summary: Mapping[str, Any], p: PipelineParams) -> str:
@@ -312,12 +339,13 @@ class ProcessResult:
     guides_path: str
     result: RunResult
     shot_summary: dict[str, Any]
+    strands_path: str | None = None
 
 
 def process(shot_path: str | Path, *, output: str | Path | None = None, config: str | Path | None = None,
             sets: Mapping[str, Any] | None = None, params: PipelineParams | None = None, hair: str | None = None,
             head: str | None = None, frame: float | None = None, guides_path: str | None = None,
-            overlay_only: bool = False, progress: Progress | None = None,
+            strands_path: str | None = None, overlay_only: bool = False, progress: Progress | None = None,
             memory_limit_mib: float | None = None) -> ProcessResult:
     """Read a shot, extract guides, fit them to the head, write the layer and the VDB file.
 
@@ -327,11 +355,11 @@ def process(shot_path: str | Path, *, output: str | Path | None = None, config: 
     output : the layer to write (default ``<shot>.hair.usda`` beside the input).
     config, sets : a TOML file and ``{"stage.key": value}`` overrides (see
         :func:`usdhair.params.load_params`); ``params`` replaces the defaults and the TOML file.
-    hair, head, frame, guides_path, overlay_only : as the CLI flags.
+    hair, head, frame, guides_path, strands_path, overlay_only : as the CLI flags.
     memory_limit_mib : the most one grid may take (default: the memory available).
     """
     from .usd.reader import read_shot
-    from .usd.writer import check_output_path, default_output, guides_prim_path, write_output
+    from .usd.writer import check_output_path, default_output, guides_prim_path, strands_prim_path, write_output
 
     budget = MemoryBudget(memory_limit_mib)
     t0 = time.perf_counter()
@@ -343,8 +371,11 @@ def process(shot_path: str | Path, *, output: str | Path | None = None, config: 
     else:
         explicit = dict(sets or {})
         base = params.replace(explicit) if explicit else params
+    if base.strands.count > 0:
+        strands_prim_path(shot, strands_path, guides_path)  # as the guides' path: before the run
+    # strands_path only when given: the request of a run without it hashes as it always has
     provenance = request_signature(shot_path, base, hair=hair, head=head, frame=frame, guides_path=guides_path,
-                                   overlay_only=overlay_only)
+                                   overlay_only=overlay_only, **({"strands_path": strands_path} if strands_path else {}))
     p = with_sculpt_settings(base, {"direction.flow": shot.flow, "direction.parting_influence": shot.parting_influence},
                              explicit)
     read_time = time.perf_counter() - t0
@@ -352,6 +383,7 @@ def process(shot_path: str | Path, *, output: str | Path | None = None, config: 
     res.timings = {"read": read_time, **res.timings}
     t1 = time.perf_counter()
     written = write_output(shot, res.guides, output=out, grids=res.grids, params=p, guides_path=guides_path,
-                           overlay_only=overlay_only, summary=res.summary, provenance=provenance)
+                           overlay_only=overlay_only, summary=res.summary, provenance=provenance,
+                           strands=res.strands, strands_path=strands_path)
     res.timings["write"] = time.perf_counter() - t1
-    return ProcessResult(written.layer, written.vdb, written.guides_path, res, shot.summary())
+    return ProcessResult(written.layer, written.vdb, written.guides_path, res, shot.summary(), written.strands_path)

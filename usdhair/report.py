@@ -2,7 +2,7 @@
 
 ``preview``: the shaded sculpt and head with the guides over them from three sides (front,
 side, top), headless (:mod:`usdhair.render` and matplotlib's Agg backend); guides coloured by whether their root is on the scalp, by strategy,
-or by parting side. ``write_report``: per-stage counts and timings, the parameters, the
+or by parting side; with strands, the strands too (thin, at most :data:`PREVIEW_STRANDS`). ``write_report``: per-stage counts and timings, the parameters, the
 warnings (roots off the scalp, steered guides) and the preview, as HTML or JSON.
 """
 
@@ -23,17 +23,24 @@ log = logging.getLogger(__name__)
 #: a root is drawn when it lies at most this far (mm) behind the surface seen at its pixel:
 #: the sculpt over the scalp, not the head in front of it
 ROOT_DEPTH = 25.0
+#: at most this many strands are drawn in a preview (matplotlib draws every segment)
+PREVIEW_STRANDS = 6000
+STRAND_COLOUR = (0.45, 0.28, 0.12)
 
 
 def preview_png(*, curves: list[np.ndarray], colour_values: np.ndarray, colour_label: str,
                 hair: tuple[np.ndarray, np.ndarray] | None = None, head: tuple[np.ndarray, np.ndarray] | None = None,
-                up_axis: str = "Y", title: str = "", width: int = 420) -> bytes:
+                up_axis: str = "Y", title: str = "", width: int = 420,
+                strands: list[np.ndarray] | None = None) -> bytes:
     """A PNG (bytes) of the guides over the shaded sculpt and head from three sides (mm).
 
     hair, head : (points, triangles) of each mesh, world mm (drawn when given; the head is
     drawn where it lies within 250 mm of the sculpt, so a body under it does not shrink the
     picture). Guides are drawn in full where no surface hides them (they may sit 6 mm inside
     the sculpt's grooves) and faintly where one does; roots are black dots.
+    strands : (K_i, 3) polylines, mm: drawn thin over the sculpt and under the guides (at
+        most :data:`PREVIEW_STRANDS` of them, evenly picked), so that a strand out of the
+        sculpt shows past its outline.
     """
     import matplotlib
 
@@ -57,23 +64,18 @@ def preview_png(*, curves: list[np.ndarray], colour_values: np.ndarray, colour_l
     if hair is not None:
         meshes.append((hair[0], hair[1], (0.78, 0.82, 0.88)))
         extent.append(hair[0])
+    shown = []
+    if strands is not None and len(strands):
+        pick = np.unique(np.linspace(0, len(strands) - 1, min(PREVIEW_STRANDS, len(strands))).astype(np.int64))
+        shown = [strands[i] for i in pick]
     allp = np.concatenate(extent)
     fig, axes = plt.subplots(1, 3, figsize=(12, 4.6), dpi=100)
     for ax, (name, (right, up)) in zip(axes, render.views(up_axis).items()):
         fr = render.frame_for(allp, right, up, width)
-        img, depth = render.shade(meshes, fr)
-        ax.imshow(img, extent=(0, fr.width, 0, fr.height), interpolation="nearest")
-        render.draw_curves(ax, curves, [colour[v] for v in values.tolist()], fr, depth)
-        # roots lie on the scalp under the sculpt: seen through it, but not through the head
-        x, y, vis = render.visible(fr, np.array([c[0] for c in curves]), depth, ROOT_DEPTH)
-        ax.scatter(x[vis], y[vis], s=3, c="k", linewidths=0)
-        ax.scatter(x[~vis], y[~vis], s=2, c="k", linewidths=0, alpha=0.12)
-        ax.set_xlim(0, fr.width)
-        ax.set_ylim(0, fr.height)
-        ax.set_aspect("equal")
-        ax.set_title(name)
-        ax.set_axis_off()
+        _view(ax, name, fr, meshes, curves, [colour[v] for v in values.tolist()], shown)
     handles = [plt.Line2D([], [], color=colour[c], label=f"{colour_label} = {c}") for c in cats]
+    if shown:
+        handles.append(plt.Line2D([], [], color=STRAND_COLOUR, label=f"strands ({len(shown)} of {len(strands)} drawn)"))
     fig.legend(handles=handles, loc="lower center", ncol=max(1, len(cats)), frameon=False)
     fig.suptitle(title)
     buf = io.BytesIO()
@@ -82,15 +84,36 @@ def preview_png(*, curves: list[np.ndarray], colour_values: np.ndarray, colour_l
     return buf.getvalue()
 
 
+def _view(ax, name: str, fr, meshes: list, curves: list[np.ndarray], colours: list, strands: list[np.ndarray]) -> None:
+    """One view of :func:`preview_png`: the meshes, the strands, the guides and their roots."""
+    from . import render
+
+    img, depth = render.shade(meshes, fr)
+    ax.imshow(img, extent=(0, fr.width, 0, fr.height), interpolation="nearest")
+    if strands:
+        render.draw_curves(ax, strands, [STRAND_COLOUR] * len(strands), fr, depth, width=0.25)
+    render.draw_curves(ax, curves, colours, fr, depth, width=0.6 if strands else 0.8)
+    # roots lie on the scalp under the sculpt: seen through it, but not through the head
+    x, y, vis = render.visible(fr, np.array([c[0] for c in curves]), depth, ROOT_DEPTH)
+    ax.scatter(x[vis], y[vis], s=3, c="k", linewidths=0)
+    ax.scatter(x[~vis], y[~vis], s=2, c="k", linewidths=0, alpha=0.12)
+    ax.set_xlim(0, fr.width)
+    ax.set_ylim(0, fr.height)
+    ax.set_aspect("equal")
+    ax.set_title(name)
+    ax.set_axis_off()
+
+
 def preview_layer(layer: str | Path, output: str | Path, *, colour_by: str = "rootOnScalp") -> Path:
     """``usdhair preview``: a picture of the guides of a written layer and the meshes it names."""
     from .usd.reader import read_shot
-    from .usd.writer import read_guides
+    from .usd.writer import read_guides, read_strands
 
     from .errors import UsdhairError
 
     layer = Path(layer)
     g = read_guides(layer)
+    st = read_strands(layer)
     custom = g["custom"]
     try:
         shot = read_shot(layer, hair=custom.get("hair"), head=custom.get("head"))
@@ -105,17 +128,23 @@ def preview_layer(layer: str | Path, output: str | Path, *, colour_by: str = "ro
 
         raise InputError(f"{layer}: the guides have no primvar usdhair:{colour_by}; colour by one of "
                          f"{', '.join(sorted(g['primvars']))}")
+    strands = None
+    if st is not None:
+        sx = st["parent_to_world"]
+        strands = [(c @ sx[:3, :3] + sx[3, :3]) * shot.mm_per_unit for c in st["curves"]]
     png = preview_png(curves=curves, colour_values=values, colour_label=colour_by,
                       hair=(shot.hair.points, shot.hair.triangles), head=(shot.head.points, shot.head.triangles),
-                      up_axis=shot.up_axis, title=f"{layer.name}: {len(curves)} guides")
+                      up_axis=shot.up_axis, strands=strands,
+                      title=f"{layer.name}: {len(curves)} guides" + (f", {len(strands)} strands" if strands else ""))
     out = Path(output)
     out.write_bytes(png)
     return out
 
 
 def report_data(*, shot_summary: Mapping[str, Any], summary: Mapping[str, Any], timings: Mapping[str, float],
-                params: Mapping[str, Any], primvars: Mapping[str, np.ndarray], output: str) -> dict[str, Any]:
-    """The report's content as plain data."""
+                params: Mapping[str, Any], primvars: Mapping[str, np.ndarray], output: str,
+                strands: int = 0) -> dict[str, Any]:
+    """The report's content as plain data (``strands``: how many were written)."""
     warnings = []
     n = len(next(iter(primvars.values()))) if primvars else 0
     # the names the guides are written with (Guides.primvars())
@@ -126,7 +155,7 @@ def report_data(*, shot_summary: Mapping[str, Any], summary: Mapping[str, Any], 
     if steered:
         warnings.append(f"{steered} guide(s) needed steering to reach the scalp (flagged usdhair:steered)")
     warnings += list(shot_summary.get("warnings", []))
-    return {"output": output, "shot": dict(shot_summary), "guides": n, "summary": dict(summary),
+    return {"output": output, "shot": dict(shot_summary), "guides": n, "strands": int(strands), "summary": dict(summary),
             "timings_s": {k: round(float(v), 4) for k, v in timings.items()}, "params": dict(params),
             "warnings": warnings}
 
@@ -167,7 +196,9 @@ def write_report(path: str | Path, data: Mapping[str, Any], png: bytes | None = 
              "th,td{border:1px solid #ccc;padding:2px 8px;text-align:left;vertical-align:top}"
              ".warn{color:#a40}</style></head><body>",
              f"<h1>usdhair: {esc(data['output'])}</h1>",
-             f"<p>{data['guides']} guides from {esc(str(data['shot'].get('stage')))}</p>"]
+             f"<p>{data['guides']} guides"
+             + (f" and {data['strands']} strands" if data.get("strands") else "")
+             + f" from {esc(str(data['shot'].get('stage')))}</p>"]
     if data["warnings"]:
         parts.append("<h2>Warnings</h2><ul>" + "".join(f"<li class='warn'>{esc(w)}</li>" for w in data["warnings"])
                      + "</ul>")

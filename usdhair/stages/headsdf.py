@@ -46,6 +46,7 @@ class HeadSDF:
     holes_closed : number of boundary loops closed before voxelising.
     points, triangles : the closed mesh (the head's own triangles first).
     own_triangles : how many of ``triangles`` are the head's own (the rest close holes).
+    bounds : (2, 3) the closed mesh's bounding box (mm).
     proximity : exact closest points on the closed mesh.
     """
 
@@ -53,6 +54,7 @@ class HeadSDF:
                  budget: MemoryBudget, name: str = "the head") -> None:
         self.own_triangles = len(triangles)
         self.points, self.triangles, self.holes_closed = close_holes(points, triangles)
+        self.bounds = np.array([self.points.min(axis=0), self.points.max(axis=0)])
         if self.holes_closed:
             log.info("note: the head mesh is open; closed %d hole(s) before building its distance field",
                      self.holes_closed)
@@ -93,13 +95,25 @@ class HeadSDF:
         f = self._trilinear(p)
         # Trilinear values are exact inside the band; near its edge they blend with the
         # clamped background, and beyond it (or outside the crop) the exact distance is used.
-        far = ~np.isfinite(f) | (np.abs(f) > self.band - 1.5 * self.voxel_size)
+        far = ~np.isfinite(f) | (np.abs(f) > self.near)
         if far.any():
             _, d, _ = self.proximity.query(p[far])
             inside = np.where(np.isfinite(f[far]), f[far] < 0, self.proximity.is_inside(p[far]))
             f = f.copy()
             f[far] = np.where(inside, -d, d)
         return f
+
+    def near_distance(self, points: np.ndarray) -> np.ndarray:
+        """(P,) the level set's value, cheaply (no exact query): the signed distance (mm,
+        negative inside) within the narrow band (|d| < :attr:`near` mm), beyond it only its
+        sign holds; NaN outside the crop. For the many points that only need to know whether
+        they are near the head or in it."""
+        return self._trilinear(np.atleast_2d(np.asarray(points, dtype=np.float64)))
+
+    @property
+    def near(self) -> float:
+        """mm: :meth:`near_distance` is a distance below this, and a sign beyond it."""
+        return self.band - 1.5 * self.voxel_size
 
     def exact_distance(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(P,) exact signed distance to the closed mesh (negative inside, by winding number)
@@ -115,8 +129,11 @@ class HeadSDF:
         p = np.atleast_2d(np.asarray(points, dtype=np.float64))
         f = self._trilinear(p)
         out = f < 0
-        miss = ~np.isfinite(f)
-        if miss.any():
+        # outside the crop: only a point within the head's bounds can be in it
+        miss = np.flatnonzero(~np.isfinite(f))
+        if len(miss):
+            lo, hi = self.bounds
+            miss = miss[np.all((p[miss] >= lo) & (p[miss] <= hi), axis=1)]
             out[miss] = self.proximity.is_inside(p[miss])
         return out
 

@@ -6,6 +6,11 @@ authors
 
 * ``<hair parent>/Guides``: a ``BasisCurves`` (linear, nonperiodic, root = first point) in
   its parent's space, stage units, with ``extent``, ``widths`` and per-curve primvars;
+* with strands (``strands.count`` > 0), ``<guides parent>/HairStrands``: a ``BasisCurves``
+  of ``purpose = "render"``, the same curve form, widths from ``strands.root_width`` to
+  ``strands.tip_width``, the skin binding and ``usdhair:guideIndices`` /
+  ``usdhair:guideWeights`` (k per curve: the guides each strand follows), and a relationship
+  ``usdhair:guides`` to the guides prim those indices refer to;
 * ``<hair parent>/HairFlow``: a ``Volume`` with ``field:flow`` and ``field:headSdf``, two
   ``OpenVDBAsset`` prims reading the grids of ``<output stem>.vdb``.
 
@@ -28,7 +33,8 @@ from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdVol, Vt
 from .. import __version__
 from ..errors import InputError, OutputError
 from ..guides import Guides
-from ..params import OutputParams, PipelineParams
+from ..params import OutputParams, PipelineParams, StrandsParams
+from ..strands import Strands
 from .reader import Shot
 from .schemas import HAIR_GUIDES_API
 
@@ -43,6 +49,12 @@ class OutputPaths:
     vdb: Path | None
     guides_path: str
     volume_path: str | None
+    strands_path: str | None = None
+
+#: the strands prim's name, beside the guides
+STRANDS_NAME = "HairStrands"
+#: the relationship that marks a strands prim usdhair wrote, to the guides it follows
+GUIDES_REL = "usdhair:guides"
 
 
 def default_output(shot_path: str | Path) -> Path:
@@ -90,6 +102,33 @@ def guides_prim_path(shot: Shot, guides_path: str | None) -> Sdf.Path:
     return path
 
 
+def strands_prim_path(shot: Shot, strands_path: str | None, guides_path: str | None) -> Sdf.Path:
+    """The strands prim's path: ``strands_path`` or a sibling of the guides named HairStrands.
+
+    Never a path the shot already uses (but a strands prim usdhair wrote there, when the
+    input is a previous output), nor the guides', the flow volume's or one inside them:
+    :class:`OutputError` says so, and what to pass instead.
+    """
+    guides = guides_prim_path(shot, guides_path)
+    if strands_path:
+        path = Sdf.Path(strands_path) if Sdf.Path.IsValidPathString(strands_path) else Sdf.Path()
+        if path.isEmpty or not path.IsAbsolutePath() or not path.IsPrimPath() or path == Sdf.Path.absoluteRootPath:
+            raise OutputError(f"--strands-path {strands_path!r}: not an absolute prim path like /Char/HairStrands")
+    else:
+        path = guides.GetParentPath().AppendChild(STRANDS_NAME)
+    ours = guides.GetParentPath().AppendChild("HairFlow"), guides
+    for other in ours:
+        if path.HasPrefix(other) or other.HasPrefix(path):
+            raise OutputError(f"{path}: the strands cannot go at or around {other}, which the output also writes; "
+                              f"choose another path with --strands-path")
+    if shot.stage is not None:
+        existing = shot.stage.GetPrimAtPath(path)
+        if existing and not (existing.IsA(UsdGeom.BasisCurves) and existing.HasRelationship(GUIDES_REL)):
+            raise OutputError(f"{path} already exists in the input as a {existing.GetTypeName() or 'typeless prim'}; "
+                              f"choose where the strands go with --strands-path")
+    return path
+
+
 def _parent_to_world(shot: Shot, path: Sdf.Path) -> np.ndarray:
     """(4, 4) local-to-world matrix (stage units) of the parent that ``path`` will have."""
     if shot.stage is None:
@@ -114,7 +153,8 @@ def mm_world_to_local(shot: Shot, parent_to_world: np.ndarray) -> np.ndarray:
 def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None,
                  grids: Mapping[str, Any] | None = None, params: PipelineParams | None = None,
                  guides_path: str | None = None, overlay_only: bool = False,
-                 summary: Mapping[str, Any] | None = None, provenance: Mapping[str, Any] | None = None) -> OutputPaths:
+                 summary: Mapping[str, Any] | None = None, provenance: Mapping[str, Any] | None = None,
+                 strands: Strands | None = None, strands_path: str | None = None) -> OutputPaths:
     """Write the guides layer and, with ``grids``, the VDB file beside it.
 
     Parameters
@@ -128,16 +168,18 @@ def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None
     overlay_only : do not sublayer the input; write only the new opinions.
     summary : small deterministic facts (counts) recorded in customLayerData.
     provenance : more keys for customLayerData['usdhair'] (e.g. hashes of the input and the request).
+    strands, strands_path : the groom preview's strands (mm, world space) and where they go
+        (:func:`strands_prim_path`); beside them the guides' ``output.purpose = "auto"`` is
+        ``guide``.
     """
     p = params or PipelineParams()
     out = check_output_path(output or default_output(shot.path), shot.path)
     if not len(guides):
         raise OutputError("no guide curves to write")
     gpath = guides_prim_path(shot, guides_path)
-    vpath = gpath.GetParentPath().AppendChild("HairFlow") if grids else None
-    vdb_out = out.with_suffix(".vdb") if grids else None
-    tmp_layer = _temp_name(out)
-    tmp_vdb = _temp_name(vdb_out) if vdb_out else None
+    spath = strands_prim_path(shot, strands_path, guides_path) if strands is not None and len(strands) else None
+    vpath, vdb_out = (gpath.GetParentPath().AppendChild("HairFlow"), out.with_suffix(".vdb")) if grids else (None, None)
+    tmp_layer, tmp_vdb = _temp_name(out), (_temp_name(vdb_out) if vdb_out else None)
     try:
         layer = Sdf.Layer.CreateNew(str(tmp_layer))
         if layer is None:
@@ -147,21 +189,16 @@ def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None
         UsdGeom.SetStageMetersPerUnit(stage, shot.meters_per_unit)
         if shot.default_prim:
             layer.defaultPrim = shot.default_prim
-        parent_xf = _parent_to_world(shot, gpath)
-        to_local = mm_world_to_local(shot, parent_xf)
-        _author_curves(stage, gpath, shot, guides, to_local, p.output)
-        if grids:
-            _author_volume(stage, vpath, vdb_out, grids, to_local)
-            _write_vdb(tmp_vdb, grids, shot, parent_xf, to_local)
+        _author_prims(stage, shot, p, (gpath, guides), (spath, strands), (vpath, grids, vdb_out, tmp_vdb))
         layer.customLayerData = {"usdhair": _custom_data(shot, out, p, summary, provenance)}
         if not overlay_only:
             layer.subLayerPaths.append(_relative_asset(shot.path, out))
         if not layer.Save():
             raise OutputError(f"cannot write {tmp_layer}")
         del stage
-        if tmp_vdb is not None:
-            os.replace(tmp_vdb, vdb_out)
-        os.replace(tmp_layer, out)
+        for tmp, final in ((tmp_vdb, vdb_out), (tmp_layer, out)):  # the VDB file first: the layer reads it
+            if tmp is not None:
+                os.replace(tmp, final)
     except OSError as exc:
         raise OutputError(f"cannot write {out}: {exc.strerror or exc}") from None
     finally:
@@ -169,8 +206,25 @@ def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None
             if t is not None and t.exists():
                 t.unlink()
     _reload_cached(out)
-    log.info("wrote %s (%d guides)%s", out, len(guides), f" and {vdb_out}" if vdb_out else "")
-    return OutputPaths(out, vdb_out, str(gpath), str(vpath) if vpath else None)
+    log.info("wrote %s (%d guides%s)%s", out, len(guides), f", {len(strands)} strands" if spath else "",
+             f" and {vdb_out}" if vdb_out else "")
+    return OutputPaths(out, vdb_out, str(gpath), str(vpath) if vpath else None, str(spath) if spath else None)
+
+
+def _author_prims(stage: Usd.Stage, shot: Shot, p: PipelineParams, guides: tuple, strands: tuple,
+                  volume: tuple) -> None:
+    """The guides (path, record), the strands (path or None, record) and the flow volume
+    (path, grids or None, the VDB file's final and temporary names) with its VDB file."""
+    (gpath, g), (spath, st), (vpath, grids, vdb_out, tmp_vdb) = guides, strands, volume
+    parent_xf = _parent_to_world(shot, gpath)
+    to_local = mm_world_to_local(shot, parent_xf)
+    _author_curves(stage, gpath, shot, g, to_local, p.output, p.output.guides_purpose(spath is not None))
+    if spath is not None:
+        _author_strands(stage, spath, shot, st, mm_world_to_local(shot, _parent_to_world(shot, spath)),
+                        p.output.curve_type, p.strands, gpath)
+    if grids:
+        _author_volume(stage, vpath, vdb_out, grids, to_local)
+        _write_vdb(tmp_vdb, grids, shot, parent_xf, to_local)
 
 
 def _reload_cached(path: Path) -> None:
@@ -232,7 +286,7 @@ def _plain(value: Any) -> Any:
 
 
 def _author_curves(stage: Usd.Stage, path: Sdf.Path, shot: Shot, guides: Guides, to_local: np.ndarray,
-                   out: OutputParams) -> None:
+                   out: OutputParams, purpose: str) -> None:
     from ..interop import tapered_widths, with_point_count
 
     polylines = [np.asarray(c, dtype=np.float64) for c in guides.curves]
@@ -249,7 +303,7 @@ def _author_curves(stage: Usd.Stage, path: Sdf.Path, shot: Shot, guides: Guides,
     widths = tapered_widths(cvs, out.width, out.tip_width) * to_units
     curves.CreateWidthsAttr(Vt.FloatArray.FromNumpy(widths.astype(np.float32)))
     curves.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
-    if out.purpose == "guide":
+    if purpose == "guide":
         curves.CreatePurposeAttr(UsdGeom.Tokens.guide)
     lo = local.min(axis=0) - 0.5 * out.width * to_units
     hi = local.max(axis=0) + 0.5 * out.width * to_units
@@ -278,6 +332,11 @@ def _curve_prim(stage: Usd.Stage, path: Sdf.Path, polylines: list[np.ndarray], c
         curves.CreateRangesAttr(Vt.Vec2dArray([Gf.Vec2d(float(kn[form.order - 1]), float(kn[-form.order]))
                                                for kn in form.knots]))
         return curves, form.points
+    return _basis_curves(stage, path, curve_type), polylines
+
+
+def _basis_curves(stage: Usd.Stage, path: Sdf.Path, curve_type: str) -> UsdGeom.BasisCurves:
+    """A BasisCurves prim of ``curve_type`` (linear, bspline or catmullRom)."""
     _define(stage, path, "BasisCurves")
     curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(path))
     if curve_type == "linear":
@@ -289,7 +348,45 @@ def _curve_prim(stage: Usd.Stage, path: Sdf.Path, polylines: list[np.ndarray], c
         curves.CreateTypeAttr(UsdGeom.Tokens.cubic)
         curves.CreateBasisAttr(UsdGeom.Tokens.bspline if curve_type == "bspline" else UsdGeom.Tokens.catmullRom)
         curves.CreateWrapAttr(UsdGeom.Tokens.pinned)
-    return curves, polylines
+    return curves
+
+
+def _author_strands(stage: Usd.Stage, path: Sdf.Path, shot: Shot, strands: Strands, to_local: np.ndarray,
+                    curve_type: str, sp: StrandsParams, guides_path: Sdf.Path) -> None:
+    """The strands as a render-purpose BasisCurves (see the module docstring); ``nurbs``, which
+    BasisCurves cannot hold, becomes bspline (the same cubic spline family, uniform knots)."""
+    from ..interop import tapered_widths_flat
+
+    curves = _basis_curves(stage, path, "bspline" if curve_type == "nurbs" else curve_type)
+    to_units = 1.0 / shot.mm_per_unit
+    local = strands.points @ to_local[:3, :3] + to_local[3, :3]
+    curves.CreateCurveVertexCountsAttr(Vt.IntArray.FromNumpy(strands.counts.astype(np.int32)))
+    curves.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(local.astype(np.float32)))
+    widths = tapered_widths_flat(strands.points, strands.counts, sp.root_width, sp.tip_width / sp.root_width)
+    curves.CreateWidthsAttr(Vt.FloatArray.FromNumpy((widths * to_units).astype(np.float32)))
+    curves.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+    curves.CreatePurposeAttr(UsdGeom.Tokens.render)
+    pad = 0.5 * sp.root_width * to_units
+    lo, hi = local.min(axis=0) - pad, local.max(axis=0) + pad
+    curves.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]))
+    pv = UsdGeom.PrimvarsAPI(curves)
+    uniform = UsdGeom.Tokens.uniform
+    pv.CreatePrimvar("skinprim", Sdf.ValueTypeNames.IntArray, uniform).Set(
+        Vt.IntArray.FromNumpy(strands.skinprim.astype(np.int32)))
+    pv.CreatePrimvar("skinprimuv", Sdf.ValueTypeNames.Float2Array, uniform).Set(
+        Vt.Vec2fArray.FromNumpy(strands.skinprimuv.astype(np.float32)))
+    if strands.surface_uv is not None:
+        pv.CreatePrimvar("surface_uv_coordinate", Sdf.ValueTypeNames.Float2Array, uniform).Set(
+            Vt.Vec2fArray.FromNumpy(strands.surface_uv.astype(np.float32)))
+    # k values per curve (elementSize k): the guides each strand follows and their weights
+    pv.CreatePrimvar("usdhair:guideIndices", Sdf.ValueTypeNames.IntArray, uniform, strands.k).Set(
+        Vt.IntArray.FromNumpy(strands.guide_indices.astype(np.int32).ravel()))
+    pv.CreatePrimvar("usdhair:guideWeights", Sdf.ValueTypeNames.FloatArray, uniform, strands.k).Set(
+        Vt.FloatArray.FromNumpy(strands.guide_weights.astype(np.float32).ravel()))
+    prim = curves.GetPrim()
+    prim.CreateRelationship(GUIDES_REL, custom=True).SetTargets([guides_path])
+    prim.CreateAttribute("usdhair:version", Sdf.ValueTypeNames.String, custom=True,
+                         variability=Sdf.VariabilityUniform).Set(__version__)
 
 
 def _author_uniform(pv_api: UsdGeom.PrimvarsAPI, name: str, values: np.ndarray, n: int) -> None:
@@ -428,3 +525,42 @@ def read_guides(path: str | Path, guides_path: str | None = None) -> dict[str, A
             "widths": np.asarray(curves.GetWidthsAttr().Get()),
             "purpose": UsdGeom.Imageable(prim).GetPurposeAttr().Get(),
             "custom": dict(stage.GetRootLayer().customLayerData).get("usdhair", {})}
+
+
+def read_strands(path: str | Path, strands_path: str | None = None) -> dict[str, Any] | None:
+    """Read strands back from a layer, or None when it has none.
+
+    Returns ``{"path", "points" (P, 3) stage units, parent space, "counts" (n,), "curves",
+    "parent_to_world" (4, 4), "mm_per_unit", "guide_indices" (n, k), "guide_weights" (n, k),
+    "dcc_primvars" {name: array}, "guides" (the path of the guides they follow), "type",
+    "basis", "wrap", "widths", "purpose"}``.
+    """
+    if not Path(path).is_file():
+        raise InputError(f"{path} does not exist (give a layer written by usdhair process)")
+    stage = Usd.Stage.Open(str(path))
+    if strands_path is None:
+        found = [p for p in stage.Traverse() if p.IsA(UsdGeom.BasisCurves) and p.HasRelationship(GUIDES_REL)]
+        if len(found) > 1:
+            raise OutputError(f"{path}: expected at most one strands prim, found {len(found)}")
+        if not found:
+            return None
+        prim = found[0]
+    else:
+        prim = stage.GetPrimAtPath(strands_path)
+    curves = UsdGeom.BasisCurves(prim)
+    pts = np.asarray(curves.GetPointsAttr().Get(), dtype=np.float64)
+    counts = np.asarray(curves.GetCurveVertexCountsAttr().Get(), dtype=np.int64)
+    api = UsdGeom.PrimvarsAPI(prim)
+    k = api.GetPrimvar("usdhair:guideIndices").GetElementSize()
+    dcc = {str(pv.GetPrimvarName()): np.asarray(pv.Get()) for pv in api.GetPrimvars()
+           if not pv.GetPrimvarName().startswith("usdhair:")}
+    parent = prim.GetParent()
+    parent_xf = (np.asarray(UsdGeom.XformCache().GetLocalToWorldTransform(parent), dtype=np.float64)
+                 if parent and parent.GetPath() != Sdf.Path.absoluteRootPath else np.eye(4))
+    return {"path": str(prim.GetPath()), "points": pts, "counts": counts, "curves": np.split(pts, np.cumsum(counts)[:-1]),
+            "parent_to_world": parent_xf, "mm_per_unit": 1000.0 * float(UsdGeom.GetStageMetersPerUnit(stage)),
+            "guide_indices": np.asarray(api.GetPrimvar("usdhair:guideIndices").Get()).reshape(len(counts), k),
+            "guide_weights": np.asarray(api.GetPrimvar("usdhair:guideWeights").Get()).reshape(len(counts), k),
+            "dcc_primvars": dcc, "guides": [str(t) for t in prim.GetRelationship(GUIDES_REL).GetTargets()],
+            "type": curves.GetTypeAttr().Get(), "basis": curves.GetBasisAttr().Get(), "wrap": curves.GetWrapAttr().Get(),
+            "widths": np.asarray(curves.GetWidthsAttr().Get()), "purpose": UsdGeom.Imageable(prim).GetPurposeAttr().Get()}

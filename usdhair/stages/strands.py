@@ -1,0 +1,638 @@
+"""The groom preview (beyond the paper, its future work): dense strands grown from the guides.
+
+**Roots** are blue noise on the scalp: Luby's maximal independent set
+(:func:`usdhair.geometry.blue_noise`) over random candidates on the scalp triangles, at the
+spacing that gives ``count`` roots on the scalp's area (the spacing is estimated, then
+corrected from the count found; the few roots beyond ``count`` are dropped at random). The
+same seed gives the same roots, jitter and lengths.
+
+**Shape.** Each strand follows the k guides whose roots are nearest its root *on its side of
+the parting* (a guide of the other side is never a candidate: weight 0), weighted by
+Franke–Little inverse distance, w_i ∝ ((R − d_i)₊ / (R d_i))² with R the distance to the
+(k+1)-th nearest: the weights are continuous over the scalp, a guide entering or leaving a
+strand's neighbourhood with weight 0, and a strand at a guide's root is that guide. Every step
+of a strand is the weighted sum of its guides' steps at the same share of their length, each
+rotated by the rotation that takes the head's normal at the guide's root to the normal at the
+strand's root (on a curved head a strand 10 mm beside a guide keeps the guide's height over
+the head instead of its direction in space). Where the guides that matter (weight ≥
+:data:`SIGNIFICANT`) point more than ``max_divergence`` degrees apart (a whorl, guides that
+split, the end of a part), the step follows the flow field instead, at the guides' weighted
+step length. Optional: clumping towards the nearest guide (growing along the strand), a
+seeded drift of up to ``jitter`` mm at the tip, a seeded shortening (``length_jitter``).
+
+**Filling.** Guides run in the sculpt's grooves, and strands that only followed them would
+leave its crests bare. Each strand is written *lifted*: every point that runs less than
+:data:`LIFT_DEPTH` under the outer surface is moved a seeded share (up to ``fill``) of the way
+up to :data:`INSET` under it, so strands spread from their guides' depth to the surface.
+
+**Constraints**, all strands at once, one step at a time:
+
+* the sculpt (nearest of dense samples of its surface, :class:`SculptSurface`): near its
+  outer surface a step loses its outward part, and a point less than :data:`INSET` mm under it
+  is put back at that depth; a strand whose step points out of the hair (less than
+  :data:`KEEP` of it is left without its outward part) or that is past the sculpt's edge or
+  above it ends there: strands end at the sculpt's surface or tips, never past them;
+* the head: points inside are pushed out (:func:`usdhair.stages.repulsion.push_out`), and at
+  the end every point near it is checked against the exact mesh;
+* the part: a step that would cross the parting plane where the part is (within
+  :data:`PART_ZONE` mm of the painted line, between its ends) is put back on its side.
+
+Strands that ended early are resampled to ``point_count`` points along what they have; those
+shorter than :data:`MIN_LENGTH` mm are dropped.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..geometry import blue_noise
+from ..guides import Guides
+from ..interop import barycentric, parting_plane, parting_side, with_point_count
+from ..params import StrandsParams
+from ..strands import Strands
+from .flowfield import FlowField
+from .headsdf import HeadSDF
+from .repulsion import push_out
+from .scalp import Scalp
+
+log = logging.getLogger(__name__)
+
+#: mm: strands run at least this deep under the sculpt's outer surface
+INSET = 0.5
+#: mm: within this of the outer surface a step loses its outward part
+NEAR = 2.0
+#: a step that keeps less than this share of itself without its outward part ends the strand
+KEEP = 0.3
+#: mm: a point this far from the sculpt and not under it is past the sculpt: the strand ends
+FAR = 3.0
+#: a point is under the sculpt when it lies within acos(UNDER) of the inward normal
+UNDER = 0.3
+#: guides with a smaller weight do not count when deciding whether a strand's guides diverge
+SIGNIFICANT = 0.1
+#: mm: the part's barrier reaches this far from the painted parting line
+PART_ZONE = 20.0
+#: mm: strands are lifted towards the outer surface where they run at most LIFT_DEPTH[0] under
+#: it, less and less down to LIFT_DEPTH[1], not deeper
+LIFT_DEPTH = (4.0, 8.0)
+#: mm: at the end no strand point but the root is closer to the head's exact mesh (nearer, the
+#: winding number of a head with holes is not a clear inside or outside)
+CLEARANCE = 0.5
+#: mm: shorter strands are dropped
+MIN_LENGTH = 1.0
+#: guides are tabulated at this many points per strand point
+TABLE_FACTOR = 2
+#: strands are shortened (``length_jitter``) by one of this many shares of their length
+LENGTH_LEVELS = 16
+#: mm: the sculpt is sampled this densely (at least one sample per square of this side)
+SAMPLE_SPACING = 2.0
+#: a sample's normal is the mean of this many nearest samples' face normals
+SMOOTHING = 12
+#: mm: the memo of nearest samples and head distances is kept per voxel of this size
+VOXEL = 1.0
+
+
+class SculptSurface:
+    """The sculpt's surface as dense samples with smoothed normals (oriented away from the
+    head, as :mod:`usdhair.stages.prepare` leaves it), and the head near it, for cheap queries
+    of millions of points.
+
+    Queries go through a memo of :data:`VOXEL` mm voxels, filled as strands reach them: per
+    voxel the sample nearest its centre and the head's level set there. Neighbouring strands
+    share voxels, so a few hundred thousand nearest-sample searches answer every step of every
+    strand; the sample is at most half a voxel's diagonal farther than the nearest one, and
+    distances are measured from the point itself along the sample's normal.
+
+    Parameters
+    ----------
+    points, triangles : the prepared sculpt, mm.
+    sdf : the head's distance field: a face whose normal points at the head (a closed
+        sculpt's inner shell) is not *outer*.
+    """
+
+    def __init__(self, points: np.ndarray, triangles: np.ndarray, *, sdf: HeadSDF,
+                 spacing: float = SAMPLE_SPACING) -> None:
+        pts = np.asarray(points, dtype=np.float64)
+        tri = pts[np.asarray(triangles, dtype=np.int64)]
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        self.samples, owner = face_samples(tri, max_area=spacing ** 2)
+        self.tree = cKDTree(self.samples)
+        faces = (n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30))[owner]
+        # each sample's normal is the mean of its SMOOTHING nearest faces': a strand lifted
+        # along faceted normals would zig-zag from one face to the next
+        _, near = self.tree.query(self.samples, k=min(SMOOTHING, len(self.samples)))
+        mean = faces[near.reshape(len(self.samples), -1)].sum(axis=1)
+        self.normals = mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-30)
+        self.outer = ~_faces_head(self.samples, self.normals, sdf)
+        self.sdf = sdf
+        self._keys = np.zeros(0, dtype=np.int64)
+        self._sample = np.zeros(0, dtype=np.int64)
+        self._head = np.zeros(0)
+
+    def _voxels(self, q: np.ndarray) -> np.ndarray:
+        """(P,) index of each point's voxel in the memo, filling in the voxels not seen yet."""
+        ijk = np.floor(q / VOXEL).astype(np.int64) + 2 ** 20
+        # one search per voxel, in order: sorted needles search a sorted memo fastest
+        key, inverse = np.unique((ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2], return_inverse=True)
+        pos = np.searchsorted(self._keys, key)
+        seen = self._keys[np.minimum(pos, len(self._keys) - 1)] == key if len(self._keys) else np.zeros(len(key), bool)
+        if not seen.all():
+            new = key[~seen]
+            cells = np.stack([new >> 42, (new >> 21) & (2 ** 21 - 1), new & (2 ** 21 - 1)], axis=1) - 2 ** 20
+            centres = (cells + 0.5) * VOXEL
+            _, sample = self.tree.query(centres, workers=-1)
+            at = pos[~seen]
+            self._keys = np.insert(self._keys, at, new)
+            self._sample = np.insert(self._sample, at, sample)
+            self._head = np.insert(self._head, at, self.sdf.near_distance(centres))
+            # every voxel moves up by the new ones inserted before it
+            pos = pos + np.cumsum(~seen) - (~seen)
+        return pos[inverse.ravel()]
+
+    def query(self, q: np.ndarray) -> tuple[np.ndarray, ...]:
+        """For (P, 3) points: (P,) signed distance along the sample's normal (mm, negative
+        under the surface), (P,) distance to that sample, (P, 3) its normal, (P,) whether its
+        face is outer and (P,) whether the point may lie within :data:`CLEARANCE` mm of the head
+        or in it (all the others certainly do not)."""
+        pos = self._voxels(q)  # first: it may replace the memo's arrays
+        i = self._sample[pos]
+        e = q - self.samples[i]
+        n = self.normals[i]
+        return (np.einsum("ij,ij->i", e, n), np.linalg.norm(e, axis=1), n, self.outer[i],
+                self._may_touch(self._head[pos], CLEARANCE))
+
+    def near_head(self, q: np.ndarray, distance: float) -> np.ndarray:
+        """(P,) bool: the points that may lie within ``distance`` mm of the head or in it."""
+        pos = self._voxels(q)
+        return self._may_touch(self._head[pos], distance)
+
+    def _may_touch(self, f: np.ndarray, distance: float) -> np.ndarray:
+        # the level set is a distance only up to sdf.near; a voxel's points are within half
+        # its diagonal of its centre; NaN (outside its crop) may be anything
+        return ~(np.minimum(f, self.sdf.near) - 0.5 * np.sqrt(3.0) * VOXEL > distance)
+
+
+def face_samples(tri: np.ndarray, *, max_area: float) -> tuple[np.ndarray, np.ndarray]:
+    """Centroids of each triangle's n² similar pieces (n the smallest with area / n² <=
+    ``max_area``) and the triangle of each. tri : (M, 3, 3) mm."""
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    levels = np.maximum(1, np.ceil(np.sqrt(area / max_area) - 1e-9)).astype(np.int64)
+    out, owner = [], []
+    for n in np.unique(levels):
+        sel = np.flatnonzero(levels == n)
+        i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        up = (i + j) <= n - 1
+        down = (i + j) <= n - 2
+        a = np.concatenate([i[up] + 1 / 3, i[down] + 2 / 3]) / n
+        b = np.concatenate([j[up] + 1 / 3, j[down] + 2 / 3]) / n
+        w = np.stack([1 - a - b, a, b], axis=1)
+        out.append(np.einsum("sk,tkd->tsd", w, tri[sel]).reshape(-1, 3))
+        owner.append(np.repeat(sel, len(w)))
+    return np.concatenate(out), np.concatenate(owner)
+
+
+def _faces_head(samples: np.ndarray, normals: np.ndarray, sdf: HeadSDF) -> np.ndarray:
+    """(S,) bool: the head lies within 32 mm along the normal (probes at 1, 2, 4 ... 32 mm)."""
+    hit = np.zeros(len(samples), dtype=bool)
+    for t in (1.0, 2.0, 4.0, 8.0, 16.0, 32.0):
+        todo = np.flatnonzero(~hit)
+        hit[todo] = sdf.is_inside(samples[todo] + t * normals[todo])
+    return hit
+
+
+# ------------------------------------------------------------------------------ roots
+@dataclass(frozen=True, eq=False)
+class Roots:
+    """Strand roots on the scalp: (n, 3) points (mm), (n,) the closed head's triangle each lies
+    on (one of the head's own), (n, 3) barycentric weights there, and the blue-noise spacing."""
+
+    points: np.ndarray
+    triangle: np.ndarray
+    weights: np.ndarray
+    spacing: float
+
+
+def scalp_roots(sdf: HeadSDF, scalp: Scalp, count: int, seed: int) -> Roots:
+    """``count`` blue-noise roots on the scalp (fewer only when the scalp cannot hold them)."""
+    tri_ids = np.flatnonzero(scalp.triangle)
+    tri = sdf.points[sdf.triangles[tri_ids]]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    rng = np.random.default_rng([seed, 1])
+    # four candidates a root: a maximal independent set over them is close to a maximal
+    # Poisson-disk set, whose density is about 0.6 of the hexagonal packing's
+    pick = rng.choice(len(tri), size=4 * count, p=area / area.sum())
+    r1, r2 = np.sqrt(rng.random(4 * count)), rng.random(4 * count)
+    w = np.stack([1 - r1, r1 * (1 - r2), r1 * r2], axis=1)
+    cand = np.einsum("nk,nkd->nd", w, tri[pick])
+    # the independent set over four candidates a root holds about count roots at this spacing;
+    # it is corrected from the count found (roots scale as 1 / spacing²) while it misses by more
+    # than 5 %
+    spacing = 0.68 * np.sqrt(area.sum() / count)
+    for _ in range(5):
+        chosen = blue_noise(cand, spacing, seed=seed)
+        if count <= len(chosen) <= 1.05 * count:
+            break
+        spacing *= np.sqrt(len(chosen) / count) * (0.99 if len(chosen) < count else 1.0)
+    if len(chosen) > count:
+        chosen = np.sort(rng.choice(chosen, size=count, replace=False))
+    else:
+        log.warning("the scalp holds %d strand roots, not %d", len(chosen), count)
+    return Roots(cand[chosen], tri_ids[pick[chosen]], w[chosen], float(spacing))
+
+
+# ------------------------------------------------------------------------------ weights
+def guide_weights(roots: np.ndarray, side: np.ndarray, guide_roots: np.ndarray, guide_side: np.ndarray,
+                  k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The k guides each strand follows and their weights (see the module docstring).
+
+    Parameters
+    ----------
+    roots : (n, 3) strand roots, mm; side : (n,) their parting side (-1/+1, 0: no parting).
+    guide_roots : (G, 3) mm; guide_side : (G,) the side of each guide (``region``).
+    k : guides per strand.
+
+    Returns
+    -------
+    (n, k) int64 guide indices, nearest first (-1 where fewer than k exist on the side) and
+    (n, k) float64 weights summing to 1 (0 for -1).
+    """
+    n = len(roots)
+    idx = np.full((n, k), -1, dtype=np.int64)
+    w = np.zeros((n, k))
+    for s in np.unique(side):
+        rows = np.flatnonzero(side == s)
+        pool = np.flatnonzero(guide_side == s) if s != 0 else np.arange(len(guide_roots))
+        if len(pool) == 0:
+            log.warning("no guide on side %d of the parting: its strands follow the other side's", s)
+            pool = np.arange(len(guide_roots))
+        m = min(k + 1, len(pool))
+        d, j = cKDTree(guide_roots[pool]).query(roots[rows], k=m)
+        d, j = d.reshape(len(rows), m), j.reshape(len(rows), m)
+        used = min(k, m)
+        # R: the next guide's distance, or (too few guides) beyond the farthest
+        R = d[:, k] if m > k else 1.5 * d[:, -1] + 1.0
+        dk = np.maximum(d[:, :used], 1e-6)
+        wt = (np.maximum(R[:, None] - dk, 0.0) / (R[:, None] * dk)) ** 2
+        wt[wt.sum(axis=1) <= 0, 0] = 1.0  # ties with the next guide: the nearest alone
+        idx[rows, :used] = pool[j[:, :used]]
+        w[rows, :used] = wt / wt.sum(axis=1, keepdims=True)
+    return idx, w
+
+
+def surface_normals(sdf: HeadSDF, points: np.ndarray, triangle: np.ndarray | None = None) -> np.ndarray:
+    """(P, 3) smooth unit normals of the closed head at points on it: its vertex normals
+    interpolated in the triangle each point lies on (found when not given)."""
+    p = np.atleast_2d(points)
+    if triangle is None:
+        p, _, triangle = sdf.proximity.query(p)
+    t = sdf.triangles[triangle]
+    b = barycentric(p, sdf.points[t[:, 0]], sdf.points[t[:, 1]], sdf.points[t[:, 2]])
+    n = np.einsum("pk,pkd->pd", b, sdf.vertex_normals[t])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+
+
+# ------------------------------------------------------------------------------ following
+class Follow:
+    """What every strand follows, tabulated once: its guides' steps (the guides resampled to
+    equal shares of their length, for each of :data:`LENGTH_LEVELS` strand lengths), and per
+    strand its k guides' weights times the rotation from each guide root's normal to its own.
+
+    Parameters
+    ----------
+    table : (G, T, 3) the guides at T equal shares of their length, mm.
+    idx, w : (n, k) the guides each strand follows and their weights (:func:`guide_weights`).
+    guide_normals : (G, 3) and normals : (n, 3) the head's unit normals at the roots.
+    level : (n,) int, each strand's length level: it takes ``shares[level]`` of its guides'.
+    shares : (L,) in ]0, 1].
+    steps : steps per strand.
+    """
+
+    def __init__(self, table: np.ndarray, idx: np.ndarray, w: np.ndarray, guide_normals: np.ndarray,
+                 normals: np.ndarray, level: np.ndarray, shares: np.ndarray, steps: int) -> None:
+        G, T = table.shape[:2]
+        x = shares[:, None] * np.linspace(0.0, 1.0, steps + 1)[None, :] * (T - 1)          # (L, steps + 1)
+        i0 = np.clip(np.floor(x).astype(np.int64), 0, T - 2)
+        a = (x - i0)[None, :, :, None]
+        pts = (1 - a) * table[:, i0] + a * table[:, i0 + 1]                                   # (G, L, steps + 1, 3)
+        self.points = pts.reshape(G * len(shares), steps + 1, 3)
+        self.steps = np.ascontiguousarray(np.diff(self.points, axis=1).transpose(1, 0, 2))  # (steps, G L, 3)
+        g = np.where(idx >= 0, idx, 0)  # unused slots have weight 0
+        self.slot = g * len(shares) + np.asarray(level)[:, None]
+        self.w = w
+        wr = w[..., None, None] * rotations(guide_normals[g], normals[:, None, :])          # (n, k, 3, 3)
+        # as (n, 3, 3k): one small matrix product per strand sums its k turned, weighted steps
+        self.wr = np.ascontiguousarray(wr.transpose(0, 2, 1, 3).reshape(len(w), 3, -1))
+        sig = w >= SIGNIFICANT
+        k = w.shape[1]
+        self.pairs = sig[:, :, None] & sig[:, None, :] & np.triu(np.ones((k, k), dtype=bool), 1)
+
+    def step(self, j: int, at: np.ndarray, flow: FlowField, cos_max: float) -> tuple[np.ndarray, np.ndarray]:
+        """(n, 3) every strand's j-th step from ``at`` (n, 3): its guides' steps turned and
+        weighted, or where its significant guides' steps are more than acos(``cos_max``)
+        apart, the flow at ``at`` with their weighted length; and (n,) which followed the
+        flow. The test is on the guides' own steps (their turns differ by the few degrees
+        between their roots' normals)."""
+        d = self.steps[j][self.slot]                                                          # (n, k, 3)
+        length = np.sqrt(np.einsum("nkd,nkd->nk", d, d))
+        unit = d / np.maximum(length, 1e-12)[..., None]
+        div = np.any((np.matmul(unit, unit.transpose(0, 2, 1)) < cos_max) & self.pairs, axis=(1, 2))
+        out = np.matmul(self.wr, d.reshape(len(d), -1, 1))[..., 0]
+        if div.any():
+            out[div] = (self.w[div] * length[div]).sum(axis=1)[:, None] * flow.sample(at[div])
+        return out, div
+
+    def nearest(self, j: int) -> np.ndarray:
+        """(n, 3) each strand's nearest guide's j-th point (mm)."""
+        return self.points[self.slot[:, 0], j]
+
+
+def rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) the least rotations taking unit vectors ``a`` to ``b`` (broadcast):
+    R = c I + [v]x + v vᵀ / (1 + c), v = a × b, c = a · b (Rodrigues)."""
+    a, b = np.broadcast_arrays(a, b)
+    v = np.cross(a, b)
+    c = np.einsum("...d,...d->...", a, b)[..., None, None]
+    vx = np.zeros(v.shape + (3,))
+    vx[..., 0, 1], vx[..., 0, 2], vx[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    vx[..., 1, 0], vx[..., 2, 0], vx[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    return c * np.eye(3) + vx + v[..., :, None] * v[..., None, :] / np.maximum(1.0 + c, 1e-6)
+
+
+# ------------------------------------------------------------------------------ constraints
+class PartBarrier:
+    """The part as a wall where it is: the parting plane within :data:`PART_ZONE` mm of the
+    painted line and between its ends (beyond them hair may cross the plane, as it does
+    behind a side part's end)."""
+
+    def __init__(self, plane: tuple[np.ndarray, np.ndarray], parting_points: np.ndarray, gravity: np.ndarray) -> None:
+        self.c, self.n = plane
+        self.along = np.cross(self.n, -np.asarray(gravity, dtype=np.float64))
+        self.along /= np.linalg.norm(self.along)
+        t = (parting_points - self.c) @ self.along
+        self.lo, self.hi = float(t.min()), float(t.max())
+        self.tree = cKDTree(parting_points)
+
+    def crossing(self, u: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r,) bool: the segments u -> q (r, 3) that cross the part, and (r,) u's side."""
+        hu, hq = (u - self.c) @ self.n, (q - self.c) @ self.n
+        rows = np.flatnonzero(hu * hq < 0)
+        hit = np.zeros(len(u), dtype=bool)
+        if len(rows):
+            x = u[rows] + (hu[rows] / (hu[rows] - hq[rows]))[:, None] * (q[rows] - u[rows])
+            t = (x - self.c) @ self.along
+            d, _ = self.tree.query(x, distance_upper_bound=PART_ZONE)
+            hit[rows] = np.isfinite(d) & (t >= self.lo) & (t <= self.hi)
+        return hit, np.sign(hu)
+
+    def __call__(self, u: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, int]:
+        """``q`` with the points that crossed the part put back 0.5 mm on u's side (a copy),
+        and how many."""
+        hit, side = self.crossing(u, q)
+        if not hit.any():
+            return q, 0
+        q = q.copy()
+        h = (q[hit] - self.c) @ self.n
+        q[hit] -= (h - 0.5 * side[hit])[:, None] * self.n
+        return q, int(hit.sum())
+
+    def keep_sides(self, strands: np.ndarray) -> tuple[np.ndarray, int]:
+        """(n, m, 3) strands with every point that crossed the part from the point before it put
+        back (a copy), and how many."""
+        out = strands.copy()
+        moved = 0
+        for j in range(1, out.shape[1]):
+            out[:, j], k = self(out[:, j - 1], out[:, j])
+            moved += k
+        return out, moved
+
+
+def _constrain(u: np.ndarray, step: np.ndarray, at_u: tuple, surface: SculptSurface, sdf: HeadSDF,
+               barrier: PartBarrier | None, offset: float) -> tuple:
+    """One step of n strands from ``u`` (n, 3) by ``step`` (n, 3), kept in the hair, out of the
+    head and on its side of the part (see the module docstring).
+
+    at_u : the sculpt query at ``u`` (signed distance, normal, outer).
+    Returns the new points, (n,) which strands end instead, the query at the new points,
+    (n,) which of them may be within :data:`CLEARANCE` of the head and how many steps the
+    part stopped.
+    """
+    sd_u, n_u, outer_u = at_u
+    near = outer_u & (sd_u > -NEAR)
+    out = np.maximum(np.einsum("ij,ij->i", step, n_u), 0.0) * near
+    kept = step - out[:, None] * n_u
+    ends = near & (np.linalg.norm(kept, axis=1) < KEEP * np.linalg.norm(step, axis=1))
+    q = u + kept
+    sd, dist, n, outer, close = surface.query(q)
+    beyond = outer & (dist > FAR) & (sd > -UNDER * dist)
+    shallow = outer & ~beyond & (sd > -INSET)
+    q[shallow] -= (sd[shallow] + INSET)[:, None] * n[shallow]
+    sd[shallow] = -INSET
+    # the memo's word was for the points before they moved under the outer surface
+    close |= shallow
+    rows = np.flatnonzero(close)
+    q[rows], _ = push_out(q[rows], sdf, offset=offset)
+    blocked = 0
+    if barrier is not None:
+        # last: the sculpt's normal in the part's crease, and the head's, may lead across it
+        q, blocked = barrier(u, q)
+    return q, ends | beyond, (sd, n, outer), close, blocked
+
+
+def _grow(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: np.ndarray, *, surface: SculptSurface,
+          sdf: HeadSDF, flow: FlowField, barrier: PartBarrier | None, max_divergence: float,
+          offset: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Every strand, all at once, a step at a time: (n, steps + 1, 3) points (a strand's
+    last point repeats after its end), (n,) how many each has, (n, steps + 1) which may be
+    near the head, and counts of what the steps did. Strands grow unlifted; each point is
+    written lifted by the strand's share ``lift`` (n,) (:func:`_lifted`)."""
+    n, steps = len(roots), follow.steps.shape[0]
+    track = np.empty((n, steps + 1, 3))
+    track[:, 0] = roots
+    near = np.zeros((n, steps + 1), dtype=bool)
+    used = np.ones(n, dtype=np.int64)
+    active = np.ones(n, dtype=bool)
+    u = roots.copy()
+    sd, _, nrm, outer, _ = surface.query(u)
+    cos_max = np.cos(np.radians(max_divergence))
+    stats = {"steps": 0, "flow_steps": 0, "part_blocked": 0}
+    for j in range(steps):
+        step, div = follow.step(j, u, flow, cos_max)
+        step += drift
+        step[~active] = 0.0  # an ended strand stays where it ended
+        q, ends, at_q, near[:, j + 1], blocked = _constrain(u, step, (sd, nrm, outer), surface, sdf, barrier, offset)
+        stats["steps"] += int(active.sum())
+        stats["flow_steps"] += int((div & active).sum())
+        stats["part_blocked"] += blocked
+        active &= ~ends
+        used += active
+        u[active], sd[active], nrm[active], outer[active] = q[active], at_q[0][active], at_q[1][active], at_q[2][active]
+        lifted = _lifted(u, sd, nrm, outer, lift)
+        # lifting goes along the sculpt's normal, which tilts towards the part in its crease
+        track[:, j + 1] = barrier(u, lifted)[0] if barrier is not None else lifted
+    return track, used, near, stats
+
+
+def _lifted(q: np.ndarray, sd: np.ndarray, n: np.ndarray, outer: np.ndarray, lift: np.ndarray) -> np.ndarray:
+    """Points (r, 3) under the outer surface (signed distance ``sd``, normal ``n`` there)
+    moved the share ``lift`` (r,) of the way up to :data:`INSET` under it: fully within
+    LIFT_DEPTH[0] mm of it, not at all beyond LIFT_DEPTH[1] (the roots' gap to the scalp)."""
+    depth = -sd
+    lo, hi = LIFT_DEPTH
+    ramp = np.clip((hi - depth) / (hi - lo), 0.0, 1.0)
+    amount = np.where(outer & (depth > INSET), (depth - INSET) * lift * ramp, 0.0)
+    return q + amount[:, None] * n
+
+
+# ------------------------------------------------------------------------------ finishing
+def _clump(track: np.ndarray, follow: Follow, clump: float) -> np.ndarray:
+    """Each strand drawn towards its nearest guide, by ``clump`` times the share of its length
+    (0 at the root); a copy."""
+    out = track.copy()
+    steps = track.shape[1] - 1
+    for j in range(1, steps + 1):
+        out[:, j] += clump * (j / steps) * (follow.nearest(j) - track[:, j])
+    return out
+
+
+def resample_rows(track: np.ndarray, used: np.ndarray, m: int) -> np.ndarray:
+    """(r, m, 3): the first ``used[i]`` points of each row of ``track`` (r, K, 3) resampled to
+    ``m`` points equally spaced along them, all rows at once."""
+    r, K, _ = track.shape
+    seg = np.linalg.norm(np.diff(track, axis=1), axis=2)
+    seg[np.arange(K - 1)[None, :] >= (used - 1)[:, None]] = 0.0
+    cum = np.concatenate([np.zeros((r, 1)), np.cumsum(seg, axis=1)], axis=1)
+    target = np.linspace(0.0, 1.0, m)[None, :] * cum[:, -1:]
+    # one searchsorted for every row: rows shifted apart so that they never overlap
+    shift = (np.arange(r) * (float(cum[:, -1].max(initial=0.0)) + 1.0))[:, None]
+    pos = np.searchsorted((cum + shift).ravel(), (target + shift).ravel(), side="right").reshape(r, m) - 1
+    pos = np.clip(pos - (np.arange(r) * K)[:, None], 0, np.maximum(used - 2, 0)[:, None])
+    c0 = np.take_along_axis(cum, pos, axis=1)
+    c1 = np.take_along_axis(cum, np.minimum(pos + 1, K - 1), axis=1)
+    a = np.clip(np.divide(target - c0, c1 - c0, out=np.zeros_like(c0), where=c1 > c0), 0.0, 1.0)
+    i = np.arange(r)[:, None]
+    p0, p1 = track[i, pos], track[i, np.minimum(pos + 1, K - 1)]
+    return p0 + a[..., None] * (p1 - p0)
+
+
+def clear_head(points: np.ndarray, check: np.ndarray, sdf: HeadSDF, offset: float) -> tuple[np.ndarray, int]:
+    """(n, m, 3) strands whose points (but the roots) in the head or within ``offset`` mm of
+    it by the exact mesh are moved ``offset`` mm out (a copy); and how many moved.
+
+    check : (n, m) bool, the points that may be that near (the others are not looked at); of
+        those, only the ones the level set also puts near are checked against the exact mesh.
+    """
+    out = points.copy()
+    flat = out.reshape(-1, 3)
+    mask = np.array(check, dtype=bool)
+    mask[:, 0] = False
+    rows = np.flatnonzero(mask.ravel())
+    f = sdf.near_distance(flat[rows])
+    # NaN: outside the level set's crop, where only a point within the head's bounds can be in it
+    lo, hi = sdf.bounds
+    in_box = np.all((flat[rows] >= lo) & (flat[rows] <= hi), axis=1)
+    rows = rows[(f < 2.0 * offset) | (~np.isfinite(f) & in_box)]
+    d, c = sdf.exact_distance(flat[rows])
+    bad = d < offset
+    rows, d, c = rows[bad], d[bad], c[bad]
+    away = (flat[rows] - c) * np.where(d < 0, -1.0, 1.0)[:, None]
+    size = np.linalg.norm(away, axis=1, keepdims=True)
+    on = size[:, 0] < 1e-9
+    if on.any():
+        away[on] = sdf.surface_normal_near(c[on])
+        size[on] = 1.0
+    flat[rows] = c + offset * away / size
+    return out, len(rows)
+
+
+# ------------------------------------------------------------------------------ the stage
+def grow_strands(guides: Guides, *, sdf: HeadSDF, scalp: Scalp, flow: FlowField, surface: SculptSurface,
+                 params: StrandsParams, gravity: np.ndarray, parting_points: np.ndarray | None = None,
+                 push_offset: float = 0.2) -> tuple[Strands, dict]:
+    """Dense strands grown from the guides (see the module docstring).
+
+    Parameters
+    ----------
+    guides : the final guides, mm, root first, with ``region`` (their parting side) set.
+    sdf, scalp : the head's distance field and its scalp; flow : the hair-flow field.
+    surface : the sculpt (:class:`SculptSurface`).
+    params : count, seed, points, k, divergence, fill, clump and jitter (:class:`StrandsParams`).
+    gravity : (3,) unit; parting_points : (L, 3) mm on the painted part, or None (no
+        parting, or rising hair, which ignores it).
+    push_offset : mm strands keep from the head while they grow (:data:`CLEARANCE` at the end).
+
+    Returns
+    -------
+    The strands (``point_count`` points each, mm; not yet bound to the head's faces) and the
+    stage's counts.
+    """
+    roots = scalp_roots(sdf, scalp, params.count, params.seed)
+    side = parting_side(roots.points, parting_points, gravity)
+    guide_side = guides.get("region") if parting_points is not None else np.zeros(len(guides), dtype=np.int64)
+    idx, w = guide_weights(roots.points, side, guides.roots, guide_side, params.neighbours)
+    follow, drift, lift = _setup(guides, roots, idx, w, sdf, params)
+    barrier = None
+    if parting_points is not None and len(parting_points) >= 2:
+        barrier = PartBarrier(parting_plane(parting_points, gravity), parting_points, gravity)
+    track, used, near, stats = _grow(roots.points, follow, drift, lift, surface=surface, sdf=sdf, flow=flow,
+                                     barrier=barrier, max_divergence=params.max_divergence, offset=push_offset)
+    track, keep, moved = _finish(track, used, near, follow, params.clump, surface, sdf, barrier, stats)
+    strands = Strands(track.reshape(-1, 3), np.full(int(keep.sum()), track.shape[1]), idx[keep], w[keep], side[keep],
+                      roots.triangle[keep])
+    lengths = strands.lengths()
+    summary = {"requested": params.count, "count": len(strands), "spacing_mm": round(roots.spacing, 4),
+               "dropped_short": int((~keep).sum()), "ended_early": int(np.sum(used < track.shape[1])),
+               "flow_steps_share": round(stats["flow_steps"] / max(stats["steps"], 1), 6),
+               "part_blocked_steps": stats["part_blocked"], "points_moved_off_head": moved,
+               "length_mm_p50": round(float(np.median(lengths)) if len(lengths) else 0.0, 3)}
+    return strands, summary
+
+
+def _setup(guides: Guides, roots: Roots, idx: np.ndarray, w: np.ndarray, sdf: HeadSDF,
+           params: StrandsParams) -> tuple[Follow, np.ndarray, np.ndarray]:
+    """What the strands follow (:class:`Follow`), their seeded drift per step (n, 3) and
+    their lift shares (n,)."""
+    steps = params.point_count - 1
+    normals = surface_normals(sdf, roots.points, roots.triangle)
+    table = np.stack(with_point_count(list(guides.curves), TABLE_FACTOR * steps + 1))
+    rng = np.random.default_rng([params.seed, 2])
+    levels = LENGTH_LEVELS if params.length_jitter > 0 else 1
+    shares = 1.0 - params.length_jitter * np.linspace(0.0, 1.0, levels)
+    level = rng.integers(0, levels, size=len(roots.points))
+    follow = Follow(table, idx, w, surface_normals(sdf, guides.roots), normals, level, shares, steps)
+    drift = _drift(rng, normals, params.jitter) / steps
+    return follow, drift, params.fill * rng.random(len(roots.points))
+
+
+def _finish(track: np.ndarray, used: np.ndarray, near: np.ndarray, follow: Follow, clump: float,
+            surface: SculptSurface, sdf: HeadSDF, barrier: PartBarrier | None,
+            stats: dict) -> tuple[np.ndarray, np.ndarray, int]:
+    """Clumping, strands that ended early resampled to the full count, too short ones dropped,
+    the head cleared and the part kept: the (kept, m, 3) strands, which were kept and how many
+    points moved off the head."""
+    m = track.shape[1]
+    if clump > 0:
+        track = _clump(track, follow, clump)
+        near = surface.near_head(track.reshape(-1, 3), CLEARANCE).reshape(near.shape)
+    short = np.flatnonzero(used < m)
+    if len(short):
+        track[short] = resample_rows(track[short], used[short], m)
+        near[short] = True
+    keep = np.linalg.norm(np.diff(track, axis=1), axis=2).sum(axis=1) >= MIN_LENGTH
+    track, moved = clear_head(track[keep], near[keep], sdf, CLEARANCE)
+    if barrier is not None:
+        # the way off the head may cross the part where its crease comes near the scalp
+        track, blocked = barrier.keep_sides(track)
+        stats["part_blocked"] += blocked
+    return track, keep, moved
+
+
+def _drift(rng: np.random.Generator, normals: np.ndarray, jitter: float) -> np.ndarray:
+    """(n, 3) each strand's drift at its tip: up to ``jitter`` mm in a random direction along
+    the head (never into it or straight out of the hair)."""
+    v = rng.normal(size=normals.shape)
+    v -= np.einsum("ij,ij->i", v, normals)[:, None] * normals
+    v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+    return jitter * np.sqrt(rng.random(len(v)))[:, None] * v
