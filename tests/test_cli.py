@@ -253,3 +253,29 @@ def test_console_script_runs(tmp_path):
     res = subprocess.run([sys.executable, "-m", "usdhair", "process", str(tmp_path / "missing.usda")],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and res.stderr.startswith("usdhair: error: ") and "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--strands", "-3"], "strands.count = -3: must be 0 (none) to 1000000"),
+    (["--strands", "10", "--set", "strands.clump=2"], "strands.clump = 2.0: must be in [0, 1]"),
+    (["--strands", "10", "--strands-path", "relative"], "--strands-path 'relative': not an absolute prim path"),
+    (["--strands", "10", "--strands-path", "/Character/Head"],
+     "/Character/Head already exists in the input as a Mesh; choose where the strands go with --strands-path"),
+    (["--strands", "10", "--guides-path", "/Character/G", "--strands-path", "/Character/G"], "output also writes"),
+])
+def test_bad_strands_are_refused_before_the_run(tiny, tmp_path, argv, message):
+    # the run itself would fail (exit 1): strands checked up front are an exit 2 instead
+    before = sorted(p.name for p in tiny.parent.iterdir())
+    code, _, err = _run(["process", tiny, *argv, "--set", "curvature.threshold=-5", "--set", "completion.enabled=false"])
+    assert code == 2
+    assert message in _one_error_line(err)
+    assert sorted(p.name for p in tiny.parent.iterdir()) == before
+
+
+def test_a_sculpt_named_hairstrands_is_never_overwritten(tmp_path):
+    make_shot(tmp_path / "shot.usda", hair_name="HairStrands")
+    code, _, err = _run(["process", tmp_path / "shot.usda", "--strands", "100"])
+    assert code == 2
+    assert ("/Char/HairStrands already exists in the input as a Mesh; choose where the strands go with "
+            "--strands-path") in _one_error_line(err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["shot.usda"]

@@ -12,6 +12,7 @@ from pxr import Usd, UsdGeom
 
 import usdhair
 from usdhair.errors import InputError
+from usdhair.evaluate import part_crossings
 from usdhair.geometry import MeshProximity
 from usdhair.guides import Guides
 from usdhair.interop import parting_side, skin_binding, tapered_widths, with_point_count
@@ -20,7 +21,7 @@ from usdhair.params import PipelineParams, load_params
 from usdhair.report import report_data, write_report
 from usdhair.usd.reader import read_shot
 from usdhair.usd.validate import validation_errors
-from usdhair.usd.writer import read_guides, write_output
+from usdhair.usd.writer import read_guides, read_strands, write_output
 
 
 # ---------------------------------------------------------------------------- skin binding
@@ -228,7 +229,7 @@ def test_parting_side_and_widths():
 
 
 # ---------------------------------------------------------------------------- one run, many checks
-SETS = {"output.width": "0.4"}
+SETS = {"output.width": "0.4", "strands.count": "3000"}
 
 
 @pytest.fixture(scope="module")
@@ -270,6 +271,30 @@ def test_houdini_and_blender_primvars(tiny):
     assert first[0] == pytest.approx(0.4, rel=1e-6) and first[-1] == pytest.approx(0.4 * 0.2, rel=1e-5)
     assert np.all(np.diff(first) < 0)
     assert "surface_uv_coordinate" not in g["dcc_primvars"]  # the sample head has no st
+
+
+def test_strands_follow_their_sides_guides_and_bind_to_the_head(tiny):
+    res, shot = tiny.res, tiny.shot
+    st, guides = res.result.strands, res.result.guides
+    back = read_strands(res.output)
+    assert len(st) == 3000 == len(back["counts"]) and back["path"] == res.strands_path == "/Character/HairStrands"
+    assert back["purpose"] == "render" and tiny.layer["purpose"] == "guide" and back["guides"] == [res.guides_path]
+    # the roots bind to the head's own faces, where skinprimuv puts them
+    check_binding(st.roots, shot.head, back["dcc_primvars"]["skinprim"],
+                  back["dcc_primvars"]["skinprimuv"].astype(np.float64), tol=2e-3)
+    # each strand follows guides of its own side of the part, and none crosses it
+    idx, w = back["guide_indices"], back["guide_weights"]
+    assert idx.shape == (3000, 4) and idx.max() < len(guides) and np.all((idx >= 0) | (w == 0))
+    np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-5)
+    region = guides.get("region")[np.maximum(idx, 0)]
+    assert set(np.unique(st.side).tolist()) == {-1, 1}
+    assert np.all((region == st.side[:, None]) | (w == 0))
+    pts = st.points.reshape(len(st), -1, 3)
+    assert not part_crossings(pts, shot.hair.points[shot.parting], shot.gravity, inset=0.0).any()
+    # what was written is what was grown: mm world through the parent's transform
+    xf = back["parent_to_world"]
+    np.testing.assert_allclose((back["points"] @ xf[:3, :3] + xf[3, :3]) * back["mm_per_unit"], st.points, atol=2e-3)
+    assert tiny.layer["custom"]["summary"]["strands"]["count"] == 3000
 
 
 def test_params_recorded_in_the_layer_are_the_ones_used(tiny):
@@ -342,7 +367,7 @@ def test_preview_and_report(tiny, tmp_path):
 
     out = tmp_path / "r.hair.usda"
     assert main(["process", str(tiny.path), "-o", str(out), "--preview", "--report", str(tmp_path / "r.json"),
-                 "--set", "output.point_count=12", "-q"]) == 0
+                 "--set", "output.point_count=12", "--strands", "500", "-q"]) == 0
     assert set(read_guides(out)["counts"].tolist()) == {12}  # --set reaches the writer
     png = out.with_suffix(".png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -350,6 +375,7 @@ def test_preview_and_report(tiny, tmp_path):
     assert w > 2 * h > 200
     data = json.loads((tmp_path / "r.json").read_text())
     assert data["guides"] == data["summary"]["guides_out"] + data["summary"]["completion"]["traced"]
+    assert data["strands"] == data["summary"]["strands"]["count"] == 500 and "strands" in data["timings_s"]
     assert data["params"]["output"]["point_count"] == 12
     assert "scalp" in data["summary"]
     off = data["guides"] - data["summary"]["scalp"]["roots_on_scalp"]
@@ -359,6 +385,7 @@ def test_preview_and_report(tiny, tmp_path):
     assert any(f"{steered} guide(s) needed steering" in w for w in data["warnings"]) == (steered > 0)
     html = write_report(tmp_path / "r.html", data, png.read_bytes()).read_text()
     assert "data:image/png;base64," in html and "curvature" in html and "Parameters" in html
+    assert f"{data['guides']} guides and 500 strands" in html
     assert main(["preview", str(out), "-o", str(tmp_path / "p.png"), "--colour-by", "region", "-q"]) == 0
     assert (tmp_path / "p.png").stat().st_size > 1000
     assert main(["preview", str(out), "--colour-by", "nope", "-q"]) == 2
@@ -383,8 +410,9 @@ def test_blender_imports_the_layer(tiny):
     bpy = pytest.importorskip("bpy")
     bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.ops.wm.usd_import(filepath=str(tiny.res.output))
-    curves = [o for o in bpy.data.objects if o.type == "CURVES"]
-    assert curves and sum(len(o.data.curves) for o in curves) == len(tiny.res.result.guides)
+    curves = {o.name: len(o.data.curves) for o in bpy.data.objects if o.type == "CURVES"}
+    # both curve prims: the guides and the strands
+    assert sorted(curves.values()) == sorted([len(tiny.res.result.guides), len(tiny.res.result.strands)]), curves
     volumes = [o for o in bpy.data.objects if o.type == "VOLUME"]
     assert volumes
     volumes[0].data.grids.load()

@@ -37,7 +37,8 @@ def _toml(nested) -> str:
 CUSTOM = {"curvature.threshold": -0.05, "curvature.measure": "mean", "curvature.outer_only": False,
           "connection.end_points": 7, "guides.strategy": "skeleton", "completion.enabled": False,
           "completion.spacing": 4.5, "output.curve_type": "nurbs", "output.point_count": 16,
-          "direction.parting_influence": 95.0, "scalp.rate": 0.5}
+          "direction.parting_influence": 95.0, "scalp.rate": 0.5, "strands.count": 2000, "strands.clump": 0.3,
+          "strands.point_count": 24, "output.purpose": "guide"}
 
 
 def test_defaults_are_valid_and_are_what_load_params_gives():
@@ -251,3 +252,23 @@ def test_params_written_into_the_layer_are_the_ones_used(tmp_path):
     cfg2 = tmp_path / "again.toml"
     cfg2.write_text(_toml(recorded))
     assert load_params(cfg2)[0] == p
+
+
+def test_strands_from_toml_and_set(tmp_path):
+    cfg = tmp_path / "groom.toml"
+    cfg.write_text(_toml({"strands": {"count": 50000, "seed": 7, "neighbours": 3, "root_width": 0.12}}))
+    p, explicit = load_params(cfg, ["strands.clump=0.25", "strands.count=1000"])
+    assert (p.strands.count, p.strands.seed, p.strands.neighbours, p.strands.clump) == (1000, 7, 3, 0.25)
+    assert p.strands.root_width == 0.12 and isinstance(p.strands.count, int)
+    assert explicit == {"strands.clump": "0.25", "strands.count": "1000"}
+    assert PipelineParams().strands.count == 0  # off unless asked for
+    with pytest.raises(ParamError, match=r"strands.tip_width = 0.5: must be at most strands.root_width \(0.12 mm\)"):
+        load_params(cfg, ["strands.tip_width=0.5"])
+    with pytest.raises(ParamError, match="unknown parameter 'strands.density'"):
+        load_params(None, ["strands.density=3"])
+
+
+@pytest.mark.parametrize("purpose,strands,want", [("auto", True, "guide"), ("auto", False, "default"),
+                                                   ("default", True, "default"), ("guide", False, "guide")])
+def test_the_guides_purpose_beside_strands(purpose, strands, want):
+    assert PipelineParams().replace({"output.purpose": purpose}).output.guides_purpose(strands) == want

@@ -14,9 +14,11 @@ from usdhair import vdb
 from usdhair.errors import InputError, OutputError
 from usdhair.guides import Guides
 from usdhair.params import PipelineParams
+from usdhair.strands import Strands
 from usdhair.usd.reader import read_shot
 from usdhair.usd.validate import validation_errors
-from usdhair.usd.writer import default_output, read_flow_volume, read_guides, write_output
+from usdhair.usd.writer import (default_output, read_flow_volume, read_guides, read_strands, strands_prim_path,
+                                write_output)
 
 from ..stagekit import make_shot, sphere
 
@@ -283,3 +285,78 @@ def test_same_input_gives_identical_files(shot, tmp_path):
     b = write_output(shot, _guides(), output=tmp_path / "b.usda", grids=_grids())
     assert a.vdb.read_bytes() == b.vdb.read_bytes()
     assert a.layer.read_text().replace("./a.vdb", "X") == b.layer.read_text().replace("./b.vdb", "X")
+
+
+# ---------------------------------------------------------------------------- strands
+def _strands(k=3):
+    """Strands over the cap (mm, world): 8 points each, every one following guides 0..k-1."""
+    curves = [c[:8] + [0.5 * i, 0.0, 0.3 * i] for i, c in enumerate(_curves(6))]
+    n = len(curves)
+    idx = np.tile(np.arange(k), (n, 1))
+    w = np.tile(np.linspace(2.0, 1.0, k) / np.linspace(2.0, 1.0, k).sum(), (n, 1))
+    return Strands(np.concatenate(curves), np.full(n, 8), idx, w, np.ones(n), np.arange(n),
+                   skinprim=np.arange(n) + 10, skinprimuv=np.full((n, 2), 0.25), surface_uv=np.full((n, 2), 0.5))
+
+
+@pytest.mark.parametrize("curve_type,basis", [("linear", None), ("catmullRom", "catmullRom"), ("nurbs", "bspline")])
+def test_strands_round_trip_beside_the_guides(shot, curve_type, basis):
+    st = _strands()
+    p = PipelineParams().replace({"output.curve_type": curve_type, "strands.root_width": 0.08,
+                                  "strands.tip_width": 0.02})
+    out = write_output(shot, _guides(), params=p, strands=st)
+    assert out.strands_path == "/Char/HairStrands"
+    assert validation_errors(out.layer, include_warnings=True) == []
+    back = read_strands(out.layer)
+    assert back["path"] == out.strands_path and back["guides"] == [out.guides_path]
+    assert back["purpose"] == "render"
+    assert (back["type"], back["wrap"]) == (("linear", "nonperiodic") if basis is None else ("cubic", "pinned"))
+    assert basis is None or back["basis"] == basis
+    np.testing.assert_array_equal(back["counts"], st.counts)
+    np.testing.assert_allclose(_to_world_mm(back, back["points"]), st.points, atol=2e-3)
+    np.testing.assert_array_equal(back["guide_indices"], st.guide_indices)
+    np.testing.assert_allclose(back["guide_weights"], st.guide_weights, atol=1e-7)
+    dcc = back["dcc_primvars"]
+    np.testing.assert_array_equal(dcc["skinprim"], st.skinprim)
+    np.testing.assert_allclose(dcc["skinprimuv"], st.skinprimuv, atol=1e-7)
+    np.testing.assert_allclose(dcc["surface_uv_coordinate"], st.surface_uv, atol=1e-7)
+    # widths in mm, from the root's to the tip's
+    w = back["widths"] * back["mm_per_unit"]
+    assert w[0] == pytest.approx(0.08, rel=1e-6) and w[7] == pytest.approx(0.02, rel=1e-5)
+    # the guides of a layer with strands are guides for viewports, hidden from renders
+    assert read_guides(out.layer)["purpose"] == "guide"
+    stage = Usd.Stage.Open(str(out.layer))
+    pv = UsdGeom.PrimvarsAPI(stage.GetPrimAtPath(out.strands_path)).GetPrimvar("usdhair:guideIndices")
+    assert pv.GetElementSize() == 3 and pv.GetInterpolation() == UsdGeom.Tokens.uniform
+
+
+def test_guides_keep_an_explicit_purpose_beside_strands(shot):
+    out = write_output(shot, _guides(), params=PipelineParams().replace({"output.purpose": "default"}),
+                       strands=_strands())
+    assert read_guides(out.layer)["purpose"] == "default" and read_strands(out.layer)["purpose"] == "render"
+    # and without strands the automatic purpose is the default one, and there is no strands prim
+    out = write_output(shot, _guides())
+    assert read_guides(out.layer)["purpose"] == "default" and read_strands(out.layer) is None
+
+
+def test_strands_never_take_a_path_the_shot_uses(tmp_path):
+    make_shot(tmp_path / "shot.usda", hair_name="HairStrands")
+    shot = read_shot(tmp_path / "shot.usda")
+    with pytest.raises(OutputError, match=r"/Char/HairStrands already exists in the input as a Mesh.*--strands-path"):
+        write_output(shot, _guides(), strands=_strands())
+    for taken, what in (("/Char/Head", "already exists in the input as a Mesh"), ("/Char/Guides", "output also"),
+                        ("/Char/Guides/Tips", "output also"), ("/Char/HairFlow", "output also"),
+                        ("Char/Strands", "not an absolute prim path")):
+        with pytest.raises(OutputError, match=what):
+            strands_prim_path(shot, taken, None)
+    assert not (tmp_path / "shot.hair.usda").exists()
+    # elsewhere they are written, and the sculpt named HairStrands is still the input's mesh
+    source = Usd.Stage.Open(str(tmp_path / "shot.usda"))
+    before = np.asarray(UsdGeom.Mesh(source.GetPrimAtPath("/Char/HairStrands")).GetPointsAttr().Get())
+    out = write_output(shot, _guides(), strands=_strands(), strands_path="/Char/Groom/Strands")
+    stage = Usd.Stage.Open(str(out.layer))
+    assert out.strands_path == "/Char/Groom/Strands" and stage.GetPrimAtPath(out.strands_path).IsA(UsdGeom.BasisCurves)
+    sculpt = stage.GetPrimAtPath("/Char/HairStrands")
+    assert sculpt.IsA(UsdGeom.Mesh)
+    np.testing.assert_array_equal(np.asarray(UsdGeom.Mesh(sculpt).GetPointsAttr().Get()), before)
+    assert Sdf.Layer.FindOrOpen(str(out.layer)).GetPrimAtPath("/Char/HairStrands") is None
+    assert validation_errors(out.layer, include_warnings=True) == []

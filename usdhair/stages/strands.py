@@ -69,8 +69,10 @@ NEAR = 2.0
 KEEP = 0.3
 #: mm: a point this far from the sculpt and not under it is past the sculpt: the strand ends
 FAR = 3.0
-#: a point is under the sculpt when it lies within acos(UNDER) of the inward normal
-UNDER = 0.3
+#: a point more than FAR from the sculpt is under it when it lies within acos(UNDER) (45°) of
+#: the inward normal of the sample nearest it (beside an open shell's edge, its curved normal
+#: there would take in much of the space past it with a wider cone)
+UNDER = 0.7
 #: guides with a smaller weight do not count when deciding whether a strand's guides diverge
 SIGNIFICANT = 0.1
 #: mm: the part's barrier reaches this far from the painted parting line
@@ -238,7 +240,7 @@ def scalp_roots(sdf: HeadSDF, scalp: Scalp, count: int, seed: int) -> Roots:
         spacing *= np.sqrt(len(chosen) / count) * (0.99 if len(chosen) < count else 1.0)
     if len(chosen) > count:
         chosen = np.sort(rng.choice(chosen, size=count, replace=False))
-    else:
+    elif len(chosen) < count:
         log.warning("the scalp holds %d strand roots, not %d", len(chosen), count)
     return Roots(cand[chosen], tri_ids[pick[chosen]], w[chosen], float(spacing))
 
