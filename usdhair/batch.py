@@ -90,12 +90,15 @@ def up_to_date(shot: Path, output: Path, params: PipelineParams, options: dict[s
     if not output.exists():
         return False
     from .pipeline import request_signature
-    from .usd.writer import recorded_provenance
+    from .usd.writer import STRANDS_SUFFIX, recorded_provenance
 
     recorded = recorded_provenance(output)
     want = request_signature(shot, params, **options)
     vdb = output.with_suffix(".vdb")
-    return all(recorded.get(k) == v for k, v in want.items()) and vdb.exists()
+    # a text layer with strands keeps them in a binary layer beside it
+    strands = output.with_name(output.stem + STRANDS_SUFFIX)
+    beside = strands.exists() or not (params.strands.count > 0 and output.suffix == ".usda")
+    return all(recorded.get(k) == v for k, v in want.items()) and vdb.exists() and beside
 
 
 def _limit_memory(mib: float | None) -> Callable[[], None] | None:

@@ -176,6 +176,7 @@ def _process(args: argparse.Namespace) -> int:
 
         _print_json({"output": str(res.output), "vdb": str(res.vdb) if res.vdb else None,
                      "guides_path": res.guides_path, "guides": n, "strands": m, "strands_path": res.strands_path,
+                     "strands_layer": str(res.strands_layer) if res.strands_layer else None,
                      "summary": res.result.summary,
                      "timings_s": {k: round(v, 4) for k, v in res.result.timings.items()},
                      "seconds": round(elapsed, 3),
@@ -183,6 +184,7 @@ def _process(args: argparse.Namespace) -> int:
     elif not args.quiet:
         also = f" and {', '.join(extra)}" if extra else ""
         strands = f", {m} strands at {res.strands_path}" if m else ""
+        strands += f" in {res.strands_layer.name}" if res.strands_layer else ""
         print(f"wrote {res.output} ({n} guides at {res.guides_path}{strands}){also} in {elapsed:.2f} s")
     return 0
 

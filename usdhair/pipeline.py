@@ -340,6 +340,7 @@ class ProcessResult:
     result: RunResult
     shot_summary: dict[str, Any]
     strands_path: str | None = None
+    strands_layer: Path | None = None
 
 
 def process(shot_path: str | Path, *, output: str | Path | None = None, config: str | Path | None = None,
@@ -386,4 +387,5 @@ def process(shot_path: str | Path, *, output: str | Path | None = None, config: 
                            overlay_only=overlay_only, summary=res.summary, provenance=provenance,
                            strands=res.strands, strands_path=strands_path)
     res.timings["write"] = time.perf_counter() - t1
-    return ProcessResult(written.layer, written.vdb, written.guides_path, res, shot.summary(), written.strands_path)
+    return ProcessResult(written.layer, written.vdb, written.guides_path, res, shot.summary(), written.strands_path,
+                         written.strands_layer)

@@ -8,8 +8,8 @@
   crosses the part.
 * A sphere head under a cap: strands grown from guides that hug the head and run past the
   cap's edge keep every point but the root out of the head (checked by the sphere
-  polyhedron's face planes, and at the clearance by the exact mesh), inside the hair layer,
-  and end at the cap's edge.
+  polyhedron's face planes, and at the clearance by the exact mesh), inside the hair volume
+  as the zoo measures it, and end at the cap's edge.
 * The same seed gives the same strands; another seed other roots.
 """
 
@@ -89,8 +89,9 @@ def test_two_parallel_guides_give_parallel_strands_between_them(flat):
     assert np.all(np.abs(pts[..., 1]) <= 10.0 + 1e-9)
     t = np.linspace(0.0, 1.0, p.point_count)
     want = roots[:, None, :] + t[None, :, None] * shape
-    # but the first few points, which leave the scalp, keep the clearance from the head
-    want[:, 1:, 2] = np.maximum(want[:, 1:, 2], CLEARANCE)
+    # but for the clearance kept from the head: the first step, which leaves the scalp, is
+    # lifted to it, and the rest of the strand with it
+    want[:, 1:, 2] += CLEARANCE - t[1] * shape[2]
     np.testing.assert_allclose(pts, want, atol=1e-6)
     # two guides, k = 4: two slots unused; the nearer guide weighs more
     assert strands.k == 4 and np.all(strands.guide_indices[:, 2:] == -1) and np.all(strands.guide_weights[:, 2:] == 0)
@@ -217,14 +218,16 @@ def test_strands_stay_out_of_the_head_in_the_hair_and_end_at_the_sculpts_edge(sp
     assert len(strands) >= 0.99 * p.count
     pts = strands.points.reshape(len(strands), -1, 3)
     body = pts[:, 1:].reshape(-1, 3)
-    # no point but the root in the head, and none nearer to it than the clearance
-    assert not inside_convex(body, sdf).any()
+    # no point but the root in the head, and none nearer to it than the clearance (which the
+    # level set keeps: on this sphere it is within a few hundredths of a mm of the exact mesh)
+    r = np.linalg.norm(body, axis=1)
+    assert not inside_convex(body[r < R], sdf).any()  # the polyhedron is inside its sphere
     d, _ = sdf.exact_distance(body)
-    assert d.min() >= CLEARANCE - 1e-6
+    assert d.min() >= CLEARANCE - 0.05
+    assert np.mean(d < CLEARANCE + 0.05) > 0.01  # ... and does hold some strands there
     # the roots on the scalp
     assert scalp.distance(strands.roots).max() < 1e-6
     # in the hair layer: under the cap (by the inset) and over the head
-    r = np.linalg.norm(body, axis=1)
     assert r.max() <= HAIR_R - INSET + 0.05 and r.min() > R
     # the guides run on below the cap's edge, and far below it for strands rooted low (their
     # guides' roots are near the crown): the strands end at the edge, every point in the hair

@@ -329,6 +329,25 @@ def test_strands_round_trip_beside_the_guides(shot, curve_type, basis):
     assert pv.GetElementSize() == 3 and pv.GetInterpolation() == UsdGeom.Tokens.uniform
 
 
+def test_a_text_layers_strands_go_into_a_binary_layer_beside_it(shot, tmp_path):
+    out = write_output(shot, _guides(), strands=_strands())
+    assert out.strands_layer == tmp_path / "shot.hair.strands.usdc" and out.strands_layer.exists()
+    layer = Sdf.Layer.FindOrOpen(str(out.layer))
+    assert list(layer.subLayerPaths) == ["./shot.hair.strands.usdc", "./shot.usda"]
+    assert layer.GetPrimAtPath("/Char/HairStrands") is None
+    side = Sdf.Layer.FindOrOpen(str(out.strands_layer))
+    assert side.GetFileFormat().formatId == "usdc" and side.GetPrimAtPath("/Char/HairStrands").typeName == "BasisCurves"
+    assert side.GetPrimAtPath("/Char").specifier == Sdf.SpecifierOver
+    # only the new opinions: the strands layer still, the input no more
+    over = write_output(shot, _guides(), strands=_strands(), output=tmp_path / "over.usda", overlay_only=True)
+    assert list(Sdf.Layer.FindOrOpen(str(over.layer)).subLayerPaths) == ["./over.strands.usdc"]
+    # a binary output holds its strands itself
+    binary = write_output(shot, _guides(), strands=_strands(), output=tmp_path / "b.usdc")
+    assert binary.strands_layer is None and not (tmp_path / "b.strands.usdc").exists()
+    assert len(read_strands(binary.layer)["counts"]) == len(_strands())
+    assert validation_errors(binary.layer, include_warnings=True) == []
+
+
 def test_guides_keep_an_explicit_purpose_beside_strands(shot):
     out = write_output(shot, _guides(), params=PipelineParams().replace({"output.purpose": "default"}),
                        strands=_strands())
@@ -358,5 +377,6 @@ def test_strands_never_take_a_path_the_shot_uses(tmp_path):
     sculpt = stage.GetPrimAtPath("/Char/HairStrands")
     assert sculpt.IsA(UsdGeom.Mesh)
     np.testing.assert_array_equal(np.asarray(UsdGeom.Mesh(sculpt).GetPointsAttr().Get()), before)
-    assert Sdf.Layer.FindOrOpen(str(out.layer)).GetPrimAtPath("/Char/HairStrands") is None
+    for written in (out.layer, out.strands_layer):
+        assert Sdf.Layer.FindOrOpen(str(written)).GetPrimAtPath("/Char/HairStrands") is None
     assert validation_errors(out.layer, include_warnings=True) == []

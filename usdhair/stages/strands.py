@@ -32,8 +32,9 @@ up to :data:`INSET` under it, so strands spread from their guides' depth to the 
   is put back at that depth; a strand whose step points out of the hair (less than
   :data:`KEEP` of it is left without its outward part) or that is past the sculpt's edge or
   above it ends there: strands end at the sculpt's surface or tips, never past them;
-* the head: points inside are pushed out (:func:`usdhair.stages.repulsion.push_out`), and at
-  the end every point near it is checked against the exact mesh;
+* the head: every point but the root is kept :data:`CLEARANCE` off it by its level set
+  (:func:`keep_off`: inside pushed out by :func:`usdhair.stages.repulsion.push_out`, nearer
+  moved out along its gradient), and one the level set cannot clear is moved off the exact mesh;
 * the part: a step that would cross the parting plane where the part is (within
   :data:`PART_ZONE` mm of the painted line, between its ends) is put back on its side.
 
@@ -232,7 +233,7 @@ def scalp_roots(sdf: HeadSDF, scalp: Scalp, count: int, seed: int) -> Roots:
     # the independent set over four candidates a root holds about count roots at this spacing;
     # it is corrected from the count found (roots scale as 1 / spacing²) while it misses by more
     # than 5 %
-    spacing = 0.68 * np.sqrt(area.sum() / count)
+    spacing = 0.672 * np.sqrt(area.sum() / count)
     for _ in range(5):
         chosen = blue_noise(cand, spacing, seed=seed)
         if count <= len(chosen) <= 1.05 * count:
@@ -320,13 +321,14 @@ class Follow:
         a = (x - i0)[None, :, :, None]
         pts = (1 - a) * table[:, i0] + a * table[:, i0 + 1]                                   # (G, L, steps + 1, 3)
         self.points = pts.reshape(G * len(shares), steps + 1, 3)
-        self.steps = np.ascontiguousarray(np.diff(self.points, axis=1).transpose(1, 0, 2))  # (steps, G L, 3)
+        # float32 for the per-step work (its reads dominate); the strands add up in float64
+        self.steps = np.ascontiguousarray(np.diff(self.points, axis=1).transpose(1, 0, 2), dtype=np.float32)
         g = np.where(idx >= 0, idx, 0)  # unused slots have weight 0
         self.slot = g * len(shares) + np.asarray(level)[:, None]
         self.w = w
         wr = w[..., None, None] * rotations(guide_normals[g], normals[:, None, :])          # (n, k, 3, 3)
         # as (n, 3, 3k): one small matrix product per strand sums its k turned, weighted steps
-        self.wr = np.ascontiguousarray(wr.transpose(0, 2, 1, 3).reshape(len(w), 3, -1))
+        self.wr = np.ascontiguousarray(wr.transpose(0, 2, 1, 3).reshape(len(w), 3, -1), dtype=np.float32)
         sig = w >= SIGNIFICANT
         k = w.shape[1]
         self.pairs = sig[:, :, None] & sig[:, None, :] & np.triu(np.ones((k, k), dtype=bool), 1)
@@ -341,7 +343,7 @@ class Follow:
         length = np.sqrt(np.einsum("nkd,nkd->nk", d, d))
         unit = d / np.maximum(length, 1e-12)[..., None]
         div = np.any((np.matmul(unit, unit.transpose(0, 2, 1)) < cos_max) & self.pairs, axis=(1, 2))
-        out = np.matmul(self.wr, d.reshape(len(d), -1, 1))[..., 0]
+        out = np.matmul(self.wr, d.reshape(len(d), -1, 1))[..., 0].astype(np.float64)
         if div.any():
             out[div] = (self.w[div] * length[div]).sum(axis=1)[:, None] * flow.sample(at[div])
         return out, div
@@ -417,9 +419,8 @@ def _constrain(u: np.ndarray, step: np.ndarray, at_u: tuple, surface: SculptSurf
     head and on its side of the part (see the module docstring).
 
     at_u : the sculpt query at ``u`` (signed distance, normal, outer).
-    Returns the new points, (n,) which strands end instead, the query at the new points,
-    (n,) which of them may be within :data:`CLEARANCE` of the head and how many steps the
-    part stopped.
+    Returns the new points, (n,) which strands end instead, the query at the new points and
+    how many steps the part stopped.
     """
     sd_u, n_u, outer_u = at_u
     near = outer_u & (sd_u > -NEAR)
@@ -433,27 +434,25 @@ def _constrain(u: np.ndarray, step: np.ndarray, at_u: tuple, surface: SculptSurf
     q[shallow] -= (sd[shallow] + INSET)[:, None] * n[shallow]
     sd[shallow] = -INSET
     # the memo's word was for the points before they moved under the outer surface
-    close |= shallow
-    rows = np.flatnonzero(close)
-    q[rows], _ = push_out(q[rows], sdf, offset=offset)
+    rows = np.flatnonzero(close | shallow)
+    q[rows] = keep_off(q[rows], sdf, offset)
     blocked = 0
     if barrier is not None:
         # last: the sculpt's normal in the part's crease, and the head's, may lead across it
         q, blocked = barrier(u, q)
-    return q, ends | beyond, (sd, n, outer), close, blocked
+    return q, ends | beyond, (sd, n, outer), blocked
 
 
 def _grow(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: np.ndarray, *, surface: SculptSurface,
           sdf: HeadSDF, flow: FlowField, barrier: PartBarrier | None, max_divergence: float,
-          offset: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+          offset: float) -> tuple[np.ndarray, np.ndarray, dict]:
     """Every strand, all at once, a step at a time: (n, steps + 1, 3) points (a strand's
-    last point repeats after its end), (n,) how many each has, (n, steps + 1) which may be
-    near the head, and counts of what the steps did. Strands grow unlifted; each point is
+    last point repeats after its end), (n,) how many each has and counts of what the steps
+    did. Strands grow unlifted; each point is
     written lifted by the strand's share ``lift`` (n,) (:func:`_lifted`)."""
     n, steps = len(roots), follow.steps.shape[0]
     track = np.empty((n, steps + 1, 3))
     track[:, 0] = roots
-    near = np.zeros((n, steps + 1), dtype=bool)
     used = np.ones(n, dtype=np.int64)
     active = np.ones(n, dtype=bool)
     u = roots.copy()
@@ -464,7 +463,7 @@ def _grow(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: np.ndarray
         step, div = follow.step(j, u, flow, cos_max)
         step += drift
         step[~active] = 0.0  # an ended strand stays where it ended
-        q, ends, at_q, near[:, j + 1], blocked = _constrain(u, step, (sd, nrm, outer), surface, sdf, barrier, offset)
+        q, ends, at_q, blocked = _constrain(u, step, (sd, nrm, outer), surface, sdf, barrier, offset)
         stats["steps"] += int(active.sum())
         stats["flow_steps"] += int((div & active).sum())
         stats["part_blocked"] += blocked
@@ -474,7 +473,7 @@ def _grow(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: np.ndarray
         lifted = _lifted(u, sd, nrm, outer, lift)
         # lifting goes along the sculpt's normal, which tilts towards the part in its crease
         track[:, j + 1] = barrier(u, lifted)[0] if barrier is not None else lifted
-    return track, used, near, stats
+    return track, used, stats
 
 
 def _lifted(q: np.ndarray, sd: np.ndarray, n: np.ndarray, outer: np.ndarray, lift: np.ndarray) -> np.ndarray:
@@ -519,23 +518,33 @@ def resample_rows(track: np.ndarray, used: np.ndarray, m: int) -> np.ndarray:
     return p0 + a[..., None] * (p1 - p0)
 
 
-def clear_head(points: np.ndarray, check: np.ndarray, sdf: HeadSDF, offset: float) -> tuple[np.ndarray, int]:
-    """(n, m, 3) strands whose points (but the roots) in the head or within ``offset`` mm of
-    it by the exact mesh are moved ``offset`` mm out (a copy); and how many moved.
+def keep_off(q: np.ndarray, sdf: HeadSDF, distance: float) -> np.ndarray:
+    """(P, 3) points out of the head and at least ``distance`` mm from it by its level set (a
+    copy): those inside are pushed out, those nearer moved out along its gradient."""
+    q, _ = push_out(q, sdf, offset=distance)
+    f = sdf.near_distance(q)
+    low = np.flatnonzero(f < distance)
+    if len(low):
+        q[low] += (distance - f[low])[:, None] * sdf.gradient(q[low])
+    return q
 
-    check : (n, m) bool, the points that may be that near (the others are not looked at); of
-        those, only the ones the level set also puts near are checked against the exact mesh.
-    """
+
+def clear_head(points: np.ndarray, check: np.ndarray, sdf: HeadSDF, offset: float) -> tuple[np.ndarray, int]:
+    """(n, m, 3) strands with the points of ``check`` (n, m) (but the roots) kept ``offset``
+    mm off the head by its level set (:func:`keep_off`), and any the level set still puts
+    within half of that moved ``offset`` out of the exact mesh (a copy); and how many points
+    the exact mesh moved."""
     out = points.copy()
     flat = out.reshape(-1, 3)
     mask = np.array(check, dtype=bool)
     mask[:, 0] = False
     rows = np.flatnonzero(mask.ravel())
+    flat[rows] = keep_off(flat[rows], sdf, offset)
     f = sdf.near_distance(flat[rows])
     # NaN: outside the level set's crop, where only a point within the head's bounds can be in it
     lo, hi = sdf.bounds
     in_box = np.all((flat[rows] >= lo) & (flat[rows] <= hi), axis=1)
-    rows = rows[(f < 2.0 * offset) | (~np.isfinite(f) & in_box)]
+    rows = rows[(f < 0.5 * offset) | (~np.isfinite(f) & in_box)]
     d, c = sdf.exact_distance(flat[rows])
     bad = d < offset
     rows, d, c = rows[bad], d[bad], c[bad]
@@ -578,9 +587,10 @@ def grow_strands(guides: Guides, *, sdf: HeadSDF, scalp: Scalp, flow: FlowField,
     barrier = None
     if parting_points is not None and len(parting_points) >= 2:
         barrier = PartBarrier(parting_plane(parting_points, gravity), parting_points, gravity)
-    track, used, near, stats = _grow(roots.points, follow, drift, lift, surface=surface, sdf=sdf, flow=flow,
-                                     barrier=barrier, max_divergence=params.max_divergence, offset=push_offset)
-    track, keep, moved = _finish(track, used, near, follow, params.clump, surface, sdf, barrier, stats)
+    track, used, stats = _grow(roots.points, follow, drift, lift, surface=surface, sdf=sdf, flow=flow,
+                               barrier=barrier, max_divergence=params.max_divergence,
+                               offset=max(push_offset, CLEARANCE))
+    track, keep, moved = _finish(track, used, follow, params.clump, surface, sdf, barrier, stats)
     strands = Strands(track.reshape(-1, 3), np.full(int(keep.sum()), track.shape[1]), idx[keep], w[keep], side[keep],
                       roots.triangle[keep])
     lengths = strands.lengths()
@@ -608,27 +618,31 @@ def _setup(guides: Guides, roots: Roots, idx: np.ndarray, w: np.ndarray, sdf: He
     return follow, drift, params.fill * rng.random(len(roots.points))
 
 
-def _finish(track: np.ndarray, used: np.ndarray, near: np.ndarray, follow: Follow, clump: float,
-            surface: SculptSurface, sdf: HeadSDF, barrier: PartBarrier | None,
-            stats: dict) -> tuple[np.ndarray, np.ndarray, int]:
+def _finish(track: np.ndarray, used: np.ndarray, follow: Follow, clump: float, surface: SculptSurface,
+            sdf: HeadSDF, barrier: PartBarrier | None, stats: dict) -> tuple[np.ndarray, np.ndarray, int]:
     """Clumping, strands that ended early resampled to the full count, too short ones dropped,
     the head cleared and the part kept: the (kept, m, 3) strands, which were kept and how many
-    points moved off the head."""
-    m = track.shape[1]
+    points the exact mesh moved off the head."""
+    n, m = track.shape[:2]
+    # the points that grew were kept off the head as they grew; these moved since
+    moved = np.zeros(n, dtype=bool)
     if clump > 0:
         track = _clump(track, follow, clump)
-        near = surface.near_head(track.reshape(-1, 3), CLEARANCE).reshape(near.shape)
+        moved[:] = True
     short = np.flatnonzero(used < m)
     if len(short):
         track[short] = resample_rows(track[short], used[short], m)
-        near[short] = True
+        moved[short] = True
     keep = np.linalg.norm(np.diff(track, axis=1), axis=2).sum(axis=1) >= MIN_LENGTH
-    track, moved = clear_head(track[keep], near[keep], sdf, CLEARANCE)
+    track, moved = track[keep], moved[keep]
+    check = np.zeros(track.shape[:2], dtype=bool)
+    check[moved] = surface.near_head(track[moved].reshape(-1, 3), CLEARANCE).reshape(-1, m)
+    track, exact = clear_head(track, check, sdf, CLEARANCE)
     if barrier is not None:
         # the way off the head may cross the part where its crease comes near the scalp
         track, blocked = barrier.keep_sides(track)
         stats["part_blocked"] += blocked
-    return track, keep, moved
+    return track, keep, exact
 
 
 def _drift(rng: np.random.Generator, normals: np.ndarray, jitter: float) -> np.ndarray:

@@ -10,11 +10,13 @@ authors
   of ``purpose = "render"``, the same curve form, widths from ``strands.root_width`` to
   ``strands.tip_width``, the skin binding and ``usdhair:guideIndices`` /
   ``usdhair:guideWeights`` (k per curve: the guides each strand follows), and a relationship
-  ``usdhair:guides`` to the guides prim those indices refer to;
+  ``usdhair:guides`` to the guides prim those indices refer to; when the output is a text
+  layer (``.usda``) the strands go into a binary layer beside it, ``<output stem>.strands.usdc``,
+  which the output sublayers (as the grids go into the VDB file);
 * ``<hair parent>/HairFlow``: a ``Volume`` with ``field:flow`` and ``field:headSdf``, two
   ``OpenVDBAsset`` prims reading the grids of ``<output stem>.vdb``.
 
-Both files are written to temporary names in the output directory and renamed into place,
+All files are written to temporary names in the output directory and renamed into place,
 so a failed run leaves nothing behind and never clobbers a previous good output.
 """
 
@@ -50,11 +52,14 @@ class OutputPaths:
     guides_path: str
     volume_path: str | None
     strands_path: str | None = None
+    strands_layer: Path | None = None
 
 #: the strands prim's name, beside the guides
 STRANDS_NAME = "HairStrands"
 #: the relationship that marks a strands prim usdhair wrote, to the guides it follows
 GUIDES_REL = "usdhair:guides"
+#: a text layer's strands go into the binary layer ``<output stem><this>``, which it sublayers
+STRANDS_SUFFIX = ".strands.usdc"
 
 
 def default_output(shot_path: str | Path) -> Path:
@@ -179,48 +184,63 @@ def write_output(shot: Shot, guides: Guides, *, output: str | Path | None = None
     gpath = guides_prim_path(shot, guides_path)
     spath = strands_prim_path(shot, strands_path, guides_path) if strands is not None and len(strands) else None
     vpath, vdb_out = (gpath.GetParentPath().AppendChild("HairFlow"), out.with_suffix(".vdb")) if grids else (None, None)
-    tmp_layer, tmp_vdb = _temp_name(out), (_temp_name(vdb_out) if vdb_out else None)
+    # millions of strand points as text are slow to write and three times the size: a text
+    # layer keeps them in a binary layer beside it, as it keeps the grids in a VDB file
+    s_out = out.with_name(out.stem + STRANDS_SUFFIX) if spath is not None and out.suffix == ".usda" else None
+    files = [(f, _temp_name(f)) for f in (vdb_out, s_out, out) if f is not None]  # the layer last
+    tmp = dict(files)
     try:
-        layer = Sdf.Layer.CreateNew(str(tmp_layer))
-        if layer is None:
-            raise OutputError(f"cannot create {tmp_layer}")
-        stage = Usd.Stage.Open(layer)
-        UsdGeom.SetStageUpAxis(stage, shot.up_axis)
-        UsdGeom.SetStageMetersPerUnit(stage, shot.meters_per_unit)
-        if shot.default_prim:
-            layer.defaultPrim = shot.default_prim
-        _author_prims(stage, shot, p, (gpath, guides), (spath, strands), (vpath, grids, vdb_out, tmp_vdb))
+        layer, stage = _new_stage(tmp[out], shot)
+        s_layer, s_stage = _new_stage(tmp[s_out], shot) if s_out else (layer, stage)
+        _author_prims(stage, s_stage, shot, p, (gpath, guides), (spath, strands), (vpath, grids, vdb_out, tmp.get(vdb_out)))
         layer.customLayerData = {"usdhair": _custom_data(shot, out, p, summary, provenance)}
+        del stage, s_stage  # sublayers added to an open stage are composed there and then
+        if s_out is not None:
+            layer.subLayerPaths.append("./" + s_out.name)
         if not overlay_only:
             layer.subLayerPaths.append(_relative_asset(shot.path, out))
-        if not layer.Save():
-            raise OutputError(f"cannot write {tmp_layer}")
-        del stage
-        for tmp, final in ((tmp_vdb, vdb_out), (tmp_layer, out)):  # the VDB file first: the layer reads it
-            if tmp is not None:
-                os.replace(tmp, final)
+        for lyr, final in ((s_layer, s_out), (layer, out)):
+            if final is not None and not lyr.Save():
+                raise OutputError(f"cannot write {tmp[final]}")
+        for final, t in files:
+            os.replace(t, final)
     except OSError as exc:
         raise OutputError(f"cannot write {out}: {exc.strerror or exc}") from None
     finally:
-        for t in (tmp_layer, tmp_vdb):
-            if t is not None and t.exists():
+        for _, t in files:
+            if t.exists():
                 t.unlink()
-    _reload_cached(out)
+    for final in filter(None, (s_out, out)):
+        _reload_cached(final)
     log.info("wrote %s (%d guides%s)%s", out, len(guides), f", {len(strands)} strands" if spath else "",
              f" and {vdb_out}" if vdb_out else "")
-    return OutputPaths(out, vdb_out, str(gpath), str(vpath) if vpath else None, str(spath) if spath else None)
+    return OutputPaths(out, vdb_out, str(gpath), str(vpath) if vpath else None, str(spath) if spath else None, s_out)
 
 
-def _author_prims(stage: Usd.Stage, shot: Shot, p: PipelineParams, guides: tuple, strands: tuple,
-                  volume: tuple) -> None:
-    """The guides (path, record), the strands (path or None, record) and the flow volume
-    (path, grids or None, the VDB file's final and temporary names) with its VDB file."""
+def _new_stage(path: Path, shot: Shot) -> tuple[Sdf.Layer, Usd.Stage]:
+    """A new layer at ``path`` with the shot's upAxis, metersPerUnit and defaultPrim."""
+    layer = Sdf.Layer.CreateNew(str(path))
+    if layer is None:
+        raise OutputError(f"cannot create {path}")
+    stage = Usd.Stage.Open(layer)
+    UsdGeom.SetStageUpAxis(stage, shot.up_axis)
+    UsdGeom.SetStageMetersPerUnit(stage, shot.meters_per_unit)
+    if shot.default_prim:
+        layer.defaultPrim = shot.default_prim
+    return layer, stage
+
+
+def _author_prims(stage: Usd.Stage, strands_stage: Usd.Stage, shot: Shot, p: PipelineParams, guides: tuple,
+                  strands: tuple, volume: tuple) -> None:
+    """The guides (path, record), the strands (path or None, record; into ``strands_stage``)
+    and the flow volume (path, grids or None, the VDB file's final and temporary names) with
+    its VDB file."""
     (gpath, g), (spath, st), (vpath, grids, vdb_out, tmp_vdb) = guides, strands, volume
     parent_xf = _parent_to_world(shot, gpath)
     to_local = mm_world_to_local(shot, parent_xf)
     _author_curves(stage, gpath, shot, g, to_local, p.output, p.output.guides_purpose(spath is not None))
     if spath is not None:
-        _author_strands(stage, spath, shot, st, mm_world_to_local(shot, _parent_to_world(shot, spath)),
+        _author_strands(strands_stage, spath, shot, st, mm_world_to_local(shot, _parent_to_world(shot, spath)),
                         p.output.curve_type, p.strands, gpath)
     if grids:
         _author_volume(stage, vpath, vdb_out, grids, to_local)
