@@ -36,7 +36,9 @@ up to :data:`INSET` under it, so strands spread from their guides' depth to the 
   (:func:`keep_off`: inside pushed out by :func:`usdhair.stages.repulsion.push_out`, nearer
   moved out along its gradient), and one the level set cannot clear is moved off the exact mesh;
 * the part: a step that would cross the parting plane where the part is (within
-  :data:`PART_ZONE` mm of the painted line, between its ends) is put back on its side.
+  :data:`PART_ZONE` mm of the painted line) is put back on its side; so is, at the end, a
+  point that lifting, clumping or resampling took across (then moved off the head along the
+  part, if it must).
 
 Strands that ended early are resampled to ``point_count`` points along what they have; those
 shorter than :data:`MIN_LENGTH` mm are dropped.
@@ -367,50 +369,37 @@ def rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 # ------------------------------------------------------------------------------ constraints
 class PartBarrier:
-    """The part as a wall where it is: the parting plane within :data:`PART_ZONE` mm of the
-    painted line and between its ends (beyond them hair may cross the plane, as it does
-    behind a side part's end)."""
+    """The part as a wall where it is: within :data:`PART_ZONE` mm of the painted line every
+    strand point stays on its strand's side of the parting plane (farther away hair may
+    cross the plane, as it does behind a part's end)."""
 
-    def __init__(self, plane: tuple[np.ndarray, np.ndarray], parting_points: np.ndarray, gravity: np.ndarray) -> None:
+    def __init__(self, plane: tuple[np.ndarray, np.ndarray], parting_points: np.ndarray, side: np.ndarray) -> None:
         self.c, self.n = plane
-        self.along = np.cross(self.n, -np.asarray(gravity, dtype=np.float64))
-        self.along /= np.linalg.norm(self.along)
-        t = (parting_points - self.c) @ self.along
-        self.lo, self.hi = float(t.min()), float(t.max())
         self.tree = cKDTree(parting_points)
+        self.side = side  # (n,) each strand's side: -1/+1, 0 any
 
-    def crossing(self, u: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(r,) bool: the segments u -> q (r, 3) that cross the part, and (r,) u's side."""
-        hu, hq = (u - self.c) @ self.n, (q - self.c) @ self.n
-        rows = np.flatnonzero(hu * hq < 0)
-        hit = np.zeros(len(u), dtype=bool)
-        if len(rows):
-            x = u[rows] + (hu[rows] / (hu[rows] - hq[rows]))[:, None] * (q[rows] - u[rows])
-            t = (x - self.c) @ self.along
-            d, _ = self.tree.query(x, distance_upper_bound=PART_ZONE)
-            hit[rows] = np.isfinite(d) & (t >= self.lo) & (t <= self.hi)
-        return hit, np.sign(hu)
-
-    def __call__(self, u: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, int]:
-        """``q`` with the points that crossed the part put back 0.5 mm on u's side (a copy),
-        and how many."""
-        hit, side = self.crossing(u, q)
+    def __call__(self, q: np.ndarray, side: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Points (n, 3), one of each strand (or of strands of ``side``), with those on the
+        other side where the part is put back 0.5 mm on theirs (a copy), and which."""
+        side = self.side if side is None else side
+        h = (q - self.c) @ self.n
+        wrong = np.flatnonzero(np.sign(h) * side < 0)
+        hit = np.zeros(len(q), dtype=bool)
+        if len(wrong):
+            d, _ = self.tree.query(q[wrong], distance_upper_bound=PART_ZONE)
+            hit[wrong[np.isfinite(d)]] = True
         if not hit.any():
-            return q, 0
+            return q, hit
         q = q.copy()
-        h = (q[hit] - self.c) @ self.n
-        q[hit] -= (h - 0.5 * side[hit])[:, None] * self.n
-        return q, int(hit.sum())
+        q[hit] -= (h[hit] - 0.5 * side[hit])[:, None] * self.n
+        return q, hit
 
-    def keep_sides(self, strands: np.ndarray) -> tuple[np.ndarray, int]:
-        """(n, m, 3) strands with every point that crossed the part from the point before it put
-        back (a copy), and how many."""
-        out = strands.copy()
-        moved = 0
-        for j in range(1, out.shape[1]):
-            out[:, j], k = self(out[:, j - 1], out[:, j])
-            moved += k
-        return out, moved
+    def keep_sides(self, strands: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r, m, 3) strands (those of ``keep``, a mask over all) with their points kept on
+        their side where the part is (a copy), and (r, m) which moved."""
+        n, m = strands.shape[:2]
+        out, hit = self(strands.reshape(-1, 3), np.repeat(self.side[keep], m))
+        return out.reshape(n, m, 3), hit.reshape(n, m)
 
 
 def _constrain(u: np.ndarray, step: np.ndarray, at_u: tuple, surface: SculptSurface, sdf: HeadSDF,
@@ -433,14 +422,15 @@ def _constrain(u: np.ndarray, step: np.ndarray, at_u: tuple, surface: SculptSurf
     shallow = outer & ~beyond & (sd > -INSET)
     q[shallow] -= (sd[shallow] + INSET)[:, None] * n[shallow]
     sd[shallow] = -INSET
-    # the memo's word was for the points before they moved under the outer surface
-    rows = np.flatnonzero(close | shallow)
-    q[rows] = keep_off(q[rows], sdf, offset)
-    blocked = 0
+    crossed = np.zeros(len(q), dtype=bool)
     if barrier is not None:
-        # last: the sculpt's normal in the part's crease, and the head's, may lead across it
-        q, blocked = barrier(u, q)
-    return q, ends | beyond, (sd, n, outer), blocked
+        # after the move under the surface: the sculpt's normal leans across the part in its crease
+        q, crossed = barrier(q)
+    # last the head, which wins where the two disagree (the memo's word was for the points
+    # before they moved)
+    rows = np.flatnonzero(close | shallow | crossed)
+    q[rows] = keep_off(q[rows], sdf, offset)
+    return q, ends | beyond, (sd, n, outer), int(crossed.sum())
 
 
 def _grow(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: np.ndarray, *, surface: SculptSurface,
@@ -470,9 +460,7 @@ def _grow(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: np.ndarray
         active &= ~ends
         used += active
         u[active], sd[active], nrm[active], outer[active] = q[active], at_q[0][active], at_q[1][active], at_q[2][active]
-        lifted = _lifted(u, sd, nrm, outer, lift)
-        # lifting goes along the sculpt's normal, which tilts towards the part in its crease
-        track[:, j + 1] = barrier(u, lifted)[0] if barrier is not None else lifted
+        track[:, j + 1] = _lifted(u, sd, nrm, outer, lift)
     return track, used, stats
 
 
@@ -529,16 +517,31 @@ def keep_off(q: np.ndarray, sdf: HeadSDF, distance: float) -> np.ndarray:
     return q
 
 
-def clear_head(points: np.ndarray, check: np.ndarray, sdf: HeadSDF, offset: float) -> tuple[np.ndarray, int]:
+def clear_head(points: np.ndarray, check: np.ndarray, sdf: HeadSDF, offset: float,
+               plane: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """(n, m, 3) strands with the points of ``check`` (n, m) (but the roots) kept ``offset``
     mm off the head by its level set (:func:`keep_off`), and any the level set still puts
     within half of that moved ``offset`` out of the exact mesh (a copy); and how many points
-    the exact mesh moved."""
+    the exact mesh moved.
+
+    plane : a unit normal: the points move only parallel to that plane (the part's: they
+        stay on their side), as far as it takes them ``offset`` off the head (at most 3
+        times as far as straight out would).
+    """
     out = points.copy()
     flat = out.reshape(-1, 3)
     mask = np.array(check, dtype=bool)
     mask[:, 0] = False
     rows = np.flatnonzero(mask.ravel())
+    if plane is not None:
+        rows = rows[sdf.near_distance(flat[rows]) < offset]
+        d, c = sdf.exact_distance(flat[rows])
+        a = (flat[rows] - c) * np.where(d < 0, -1.0, 1.0)[:, None]
+        a /= np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
+        t = a - np.outer(a @ plane, plane)
+        along = np.maximum(np.linalg.norm(t, axis=1), 1.0 / 3.0)
+        flat[rows] += (np.maximum(offset - d, 0.0) / along ** 2)[:, None] * t
+        return out, len(rows)
     flat[rows] = keep_off(flat[rows], sdf, offset)
     f = sdf.near_distance(flat[rows])
     # NaN: outside the level set's crop, where only a point within the head's bounds can be in it
@@ -586,7 +589,7 @@ def grow_strands(guides: Guides, *, sdf: HeadSDF, scalp: Scalp, flow: FlowField,
     follow, drift, lift = _setup(guides, roots, idx, w, sdf, params)
     barrier = None
     if parting_points is not None and len(parting_points) >= 2:
-        barrier = PartBarrier(parting_plane(parting_points, gravity), parting_points, gravity)
+        barrier = PartBarrier(parting_plane(parting_points, gravity), parting_points, side)
     track, used, stats = _grow(roots.points, follow, drift, lift, surface=surface, sdf=sdf, flow=flow,
                                barrier=barrier, max_divergence=params.max_divergence,
                                offset=max(push_offset, CLEARANCE))
@@ -636,12 +639,20 @@ def _finish(track: np.ndarray, used: np.ndarray, follow: Follow, clump: float, s
     keep = np.linalg.norm(np.diff(track, axis=1), axis=2).sum(axis=1) >= MIN_LENGTH
     track, moved = track[keep], moved[keep]
     check = np.zeros(track.shape[:2], dtype=bool)
-    check[moved] = surface.near_head(track[moved].reshape(-1, 3), CLEARANCE).reshape(-1, m)
+    if barrier is not None:
+        # lifting, clumping and resampling may each have stepped across the part
+        track, check = barrier.keep_sides(track, keep)
+        stats["part_blocked"] += int(check.sum())
+    # then the head, which wins: no point is in it, whatever the part
+    check[moved] = True
+    check &= surface.near_head(track.reshape(-1, 3), CLEARANCE).reshape(check.shape)
     track, exact = clear_head(track, check, sdf, CLEARANCE)
     if barrier is not None:
-        # the way off the head may cross the part where its crease comes near the scalp
-        track, blocked = barrier.keep_sides(track)
-        stats["part_blocked"] += blocked
+        # where the part's crease comes near the scalp the way off the head may cross it:
+        # back to their side, then off the head along the part
+        track, crossed = barrier.keep_sides(track, keep)
+        track, more = clear_head(track, crossed, sdf, CLEARANCE, plane=barrier.n)
+        exact += more
     return track, keep, exact
 
 
