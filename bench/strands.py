@@ -8,8 +8,8 @@ against each shot's ground truth with :func:`usdhair.evaluate.strand_metrics`.
 Shots come from ``--zoo`` when it holds them (``zooNNN.usdc`` and ``zooNNN.truth.npz``, read
 only), else they are generated into ``--out`` as ``bench/zoo.py`` does. Per shot, three runs
 of the CLI, each in its own process: without strands (the baseline), with ``--count``
-strands (``.usda``, the default output; scored) and with ``--big`` strands (``.usdc``; time,
-peak memory and size). ``extra_s`` is the strands stage plus the extra time writing takes,
+strands (``.usda``, the default output, its strands in ``.strands.usdc`` beside it; scored)
+and with ``--big`` strands (``.usdc``; time, peak memory and size). ``extra_s`` is the strands stage plus the extra time writing takes,
 against the baseline: the time beyond the guides' own. ``strands.jsonl`` in ``--out`` has one
 object per shot, ``strands.md`` the table: per metric the worst shot, the 10 % point from the
 worst end and the median. ``--docs`` writes that table into ``docs/strands.md``.
@@ -45,7 +45,7 @@ TARGETS = {
 REPORTED = ["strand_in_volume_share", "outer_within_3mm", "strand_dir_err_deg_median", "guide_dir_err_deg_median",
             "strand_dir_err_deg_p90", "strand_stray_mm_max", "strand_points_inside_head", "strands_crossing_part",
             "truth_crossing_part", "extra_s", "strands_s", "big_extra_s", "big_peak_rss_mib", "peak_rss_mib",
-            "layer_mib", "layer_usdc_mib", "big_layer_mib", "strands", "ended_early_share"]
+            "layer_mib", "strands_layer_mib", "big_layer_mib", "strands", "ended_early_share"]
 #: larger is better for these (the others: smaller is better)
 HIGHER = {"strand_in_volume_share", "outer_within_3mm", "strands"}
 
@@ -63,10 +63,14 @@ def shot_files(seed: int, zoo_dir: Path | None, out: Path) -> tuple[Path, Path]:
 
 
 def cli(shot: Path, layer: Path, *args: str) -> dict:
-    """``usdhair process`` in a process of its own; its --json and wall time."""
+    """``usdhair process`` in a process of its own; its --json and wall time.
+
+    It runs under ``sh``, which forks it: Linux keeps a process's peak memory across
+    ``execve``, so a child forked straight from this process (gigabytes after scoring) would
+    report this one's peak as its own."""
     cmd = [sys.executable, "-m", "usdhair", "process", str(shot), "-o", str(layer), "--json", "-q", *args]
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=str(ROOT),
+    proc = subprocess.run(["sh", "-c", '"$@"; exit $?', "sh", *cmd], capture_output=True, text=True, cwd=str(ROOT),
                           env={**os.environ, "PYTHONHASHSEED": "0", "PYTHONPATH": str(ROOT)})
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)}: exit {proc.returncode}: {proc.stderr.strip()[-500:]}")
@@ -117,17 +121,14 @@ def run_shot(seed: int, args) -> dict:
     run = cli(shot, layer, "--strands", str(args.count))
     big_layer = args.out / f"{name}.big.hair.usdc"
     big = cli(shot, big_layer, "--strands", str(args.big))
-    usdc = args.out / f"{name}.hair.usdc"
-    from pxr import Sdf
-
-    Sdf.Layer.FindOrOpen(str(layer)).Export(str(usdc))
+    side = layer.with_name(layer.stem + ".strands.usdc")  # where a text layer keeps its strands
     row = {"name": name, "seed": seed, "guides": run["guides"], "strands": run["strands"],
            "strands_s": run["timings_s"]["strands"],
            "extra_s": run["timings_s"]["strands"] + run["timings_s"]["write"] - base["timings_s"]["write"],
            "big_strands": big["strands"], "big_extra_s": big["timings_s"]["strands"] + big["timings_s"]["write"]
            - base["timings_s"]["write"], "peak_rss_mib": run["peak_rss_mib"], "big_peak_rss_mib": big["peak_rss_mib"],
            "base_peak_rss_mib": base["peak_rss_mib"], "guides_s": sum(v for k, v in base["timings_s"].items()),
-           "layer_mib": layer.stat().st_size / 2 ** 20, "layer_usdc_mib": usdc.stat().st_size / 2 ** 20,
+           "layer_mib": layer.stat().st_size / 2 ** 20, "strands_layer_mib": side.stat().st_size / 2 ** 20,
            "big_layer_mib": big_layer.stat().st_size / 2 ** 20,
            "ended_early_share": run["summary"]["strands"]["ended_early"] / max(run["strands"], 1),
            "summary": run["summary"]["strands"]}

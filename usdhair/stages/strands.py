@@ -74,7 +74,8 @@ KEEP = 0.3
 FAR = 3.0
 #: a point more than FAR from the sculpt is under it when it lies within acos(UNDER) (45°) of
 #: the inward normal of the sample nearest it (beside an open shell's edge, its curved normal
-#: there would take in much of the space past it with a wider cone)
+#: there would take in much of the space past it with a wider cone), or, that sample's face
+#: turned to the head, in the gap: within acos(UNDER) of its outward normal
 UNDER = 0.7
 #: guides with a smaller weight do not count when deciding whether a strand's guides diverge
 SIGNIFICANT = 0.1
@@ -97,7 +98,11 @@ SAMPLE_SPACING = 2.0
 #: a sample's normal is the mean of this many nearest samples' face normals
 SMOOTHING = 12
 #: mm: the memo of nearest samples and head distances is kept per voxel of this size
-VOXEL = 1.0
+VOXEL = 1.5
+#: mm: a point farther than this from every sample of the sculpt is far out of the hair
+REACH = 60.0
+#: memo voxels farther than FINE mm from every COARSE-th sample take the nearest of those
+COARSE, FINE = 9, 14.0
 
 
 class SculptSurface:
@@ -124,7 +129,10 @@ class SculptSurface:
         tri = pts[np.asarray(triangles, dtype=np.int64)]
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         self.samples, owner = face_samples(tri, max_area=spacing ** 2)
-        self.tree = cKDTree(self.samples)
+        # larger leaves: queries from off the surface visit fewer of them (1.6 times faster)
+        self.tree = cKDTree(self.samples, leafsize=32)
+        # every COARSE-th sample: most voxels are far enough from the surface for it to do
+        self._coarse = cKDTree(self.samples[::COARSE], leafsize=32)
         faces = (n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30))[owner]
         # each sample's normal is the mean of its SMOOTHING nearest faces': a strand lifted
         # along faceted normals would zig-zag from one face to the next
@@ -148,7 +156,7 @@ class SculptSurface:
             new = key[~seen]
             cells = np.stack([new >> 42, (new >> 21) & (2 ** 21 - 1), new & (2 ** 21 - 1)], axis=1) - 2 ** 20
             centres = (cells + 0.5) * VOXEL
-            _, sample = self.tree.query(centres, workers=-1)
+            sample = self._nearest(centres)
             at = pos[~seen]
             self._keys = np.insert(self._keys, at, new)
             self._sample = np.insert(self._sample, at, sample)
@@ -156,6 +164,17 @@ class SculptSurface:
             # every voxel moves up by the new ones inserted before it
             pos = pos + np.cumsum(~seen) - (~seen)
         return pos[inverse.ravel()]
+
+    def _nearest(self, centres: np.ndarray) -> np.ndarray:
+        """(V,) the sample nearest each point, -1 where none is within :data:`REACH`: from
+        the coarse samples where they are far enough for it not to matter (their nearest is
+        then at most FINE mm nearer than it: no decision looks beyond LIFT_DEPTH and FAR)."""
+        d, i = self._coarse.query(centres, workers=-1, distance_upper_bound=REACH)
+        sample = np.where(i < self._coarse.n, i * COARSE, -1)
+        fine = np.flatnonzero(d < FINE)
+        if len(fine):
+            sample[fine] = self.tree.query(centres[fine], workers=-1)[1]
+        return sample
 
     def query(self, q: np.ndarray) -> tuple[np.ndarray, ...]:
         """For (P, 3) points: (P,) signed distance along the sample's normal (mm, negative
@@ -166,8 +185,10 @@ class SculptSurface:
         i = self._sample[pos]
         e = q - self.samples[i]
         n = self.normals[i]
-        return (np.einsum("ij,ij->i", e, n), np.linalg.norm(e, axis=1), n, self.outer[i],
-                self._may_touch(self._head[pos], CLEARANCE))
+        sd, dist = np.einsum("ij,ij->i", e, n), np.linalg.norm(e, axis=1)
+        far = i < 0
+        sd[far], dist[far] = np.inf, np.inf
+        return sd, dist, n, self.outer[i] | far, self._may_touch(self._head[pos], CLEARANCE)
 
     def near_head(self, q: np.ndarray, distance: float) -> np.ndarray:
         """(P,) bool: the points that may lie within ``distance`` mm of the head or in it."""
@@ -175,9 +196,10 @@ class SculptSurface:
         return self._may_touch(self._head[pos], distance)
 
     def _may_touch(self, f: np.ndarray, distance: float) -> np.ndarray:
-        # the level set is a distance only up to sdf.near; a voxel's points are within half
-        # its diagonal of its centre; NaN (outside its crop) may be anything
-        return ~(np.minimum(f, self.sdf.near) - 0.5 * np.sqrt(3.0) * VOXEL > distance)
+        # beyond its band the level set holds the band's width, no more than the distance; a
+        # voxel's points are within half its diagonal of its centre; NaN (outside its crop)
+        # may be anything
+        return ~(np.minimum(f, self.sdf.band) - 0.5 * np.sqrt(3.0) * VOXEL > distance)
 
 
 def face_samples(tri: np.ndarray, *, max_area: float) -> tuple[np.ndarray, np.ndarray]:
@@ -418,7 +440,10 @@ def _constrain(u: np.ndarray, step: np.ndarray, at_u: tuple, surface: SculptSurf
     ends = near & (np.linalg.norm(kept, axis=1) < KEEP * np.linalg.norm(step, axis=1))
     q = u + kept
     sd, dist, n, outer, close = surface.query(q)
-    beyond = outer & (dist > FAR) & (sd > -UNDER * dist)
+    # past the sculpt: far from it and not under it; beside a face turned to the head (a
+    # closed sculpt's inner shell, a curl's underside) a point may also lie in the gap below
+    # it, between it and the head
+    beyond = (dist > FAR) & (sd > -UNDER * dist) & (outer | (sd < UNDER * dist))
     shallow = outer & ~beyond & (sd > -INSET)
     q[shallow] -= (sd[shallow] + INSET)[:, None] * n[shallow]
     sd[shallow] = -INSET
@@ -429,7 +454,7 @@ def _constrain(u: np.ndarray, step: np.ndarray, at_u: tuple, surface: SculptSurf
     # last the head, which wins where the two disagree (the memo's word was for the points
     # before they moved)
     rows = np.flatnonzero(close | shallow | crossed)
-    q[rows] = keep_off(q[rows], sdf, offset)
+    q[rows] = keep_off(q[rows], sdf, offset, prev=u[rows])
     return q, ends | beyond, (sd, n, outer), int(crossed.sum())
 
 
@@ -460,19 +485,27 @@ def _grow(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: np.ndarray
         active &= ~ends
         used += active
         u[active], sd[active], nrm[active], outer[active] = q[active], at_q[0][active], at_q[1][active], at_q[2][active]
-        track[:, j + 1] = _lifted(u, sd, nrm, outer, lift)
+        track[:, j + 1] = _lifted(u, sd, nrm, outer, lift, surface, sdf)
     return track, used, stats
 
 
-def _lifted(q: np.ndarray, sd: np.ndarray, n: np.ndarray, outer: np.ndarray, lift: np.ndarray) -> np.ndarray:
+def _lifted(q: np.ndarray, sd: np.ndarray, n: np.ndarray, outer: np.ndarray, lift: np.ndarray,
+            surface: SculptSurface, sdf: HeadSDF) -> np.ndarray:
     """Points (r, 3) under the outer surface (signed distance ``sd``, normal ``n`` there)
     moved the share ``lift`` (r,) of the way up to :data:`INSET` under it: fully within
-    LIFT_DEPTH[0] mm of it, not at all beyond LIFT_DEPTH[1] (the roots' gap to the scalp)."""
+    LIFT_DEPTH[0] mm of it, not at all beyond LIFT_DEPTH[1] (the roots' gap to the scalp).
+    A point the lift would take nearer than :data:`CLEARANCE` to the head (where the sculpt
+    folds back towards it) stays where it is."""
     depth = -sd
     lo, hi = LIFT_DEPTH
     ramp = np.clip((hi - depth) / (hi - lo), 0.0, 1.0)
     amount = np.where(outer & (depth > INSET), (depth - INSET) * lift * ramp, 0.0)
-    return q + amount[:, None] * n
+    out = q + amount[:, None] * n
+    near = np.flatnonzero(surface.near_head(out, CLEARANCE))
+    # NaN (outside the level set's crop) is no nearer than the point it came from
+    back = near[sdf.near_distance(out[near]) < CLEARANCE]
+    out[back] = q[back]
+    return out
 
 
 # ------------------------------------------------------------------------------ finishing
@@ -506,10 +539,28 @@ def resample_rows(track: np.ndarray, used: np.ndarray, m: int) -> np.ndarray:
     return p0 + a[..., None] * (p1 - p0)
 
 
-def keep_off(q: np.ndarray, sdf: HeadSDF, distance: float) -> np.ndarray:
+def keep_off(q: np.ndarray, sdf: HeadSDF, distance: float, prev: np.ndarray | None = None) -> np.ndarray:
     """(P, 3) points out of the head and at least ``distance`` mm from it by its level set (a
-    copy): those inside are pushed out, those nearer moved out along its gradient."""
-    q, _ = push_out(q, sdf, offset=distance)
+    copy), those nearer moved out along its gradient.
+
+    prev : (P, 3) where each point stepped from (out of the head): a point that stepped into
+        the head slides along it instead (the step loses its part into the head at ``prev``),
+        or stays at ``prev``; without it, points inside are pushed out to the nearest surface
+        (:func:`usdhair.stages.repulsion.push_out`), which inside a head with inner shells
+        (a mouth, eyes) need not be its outside.
+    """
+    if prev is None:
+        q, _ = push_out(q, sdf, offset=distance)
+    else:
+        q = q.copy()
+        inside = np.flatnonzero(sdf.is_inside(q))
+        if len(inside):
+            g = sdf.gradient(prev[inside])
+            d = q[inside] - prev[inside]
+            d -= np.minimum(np.einsum("ij,ij->i", d, g), 0.0)[:, None] * g
+            q[inside] = prev[inside] + d
+            still = inside[sdf.is_inside(q[inside])]
+            q[still] = prev[still]
     f = sdf.near_distance(q)
     low = np.flatnonzero(f < distance)
     if len(low):
