@@ -10,7 +10,9 @@ only), else they are generated into ``--out`` as ``bench/zoo.py`` does. Per shot
 of the CLI, each in its own process: without strands (the baseline), with ``--count``
 strands (``.usda``, the default output, its strands in ``.strands.usdc`` beside it; scored)
 and with ``--big`` strands (``.usdc``; time, peak memory and size). ``extra_s`` is the strands stage plus the extra time writing takes,
-against the baseline: the time beyond the guides' own. ``strands.jsonl`` in ``--out`` has one
+against the baseline: the time beyond the guides' own (wall clock; ``extra_cpu_s`` the extra
+CPU seconds of the whole run, which a machine busy with other work inflates less;
+``load_1min`` how busy it was). ``strands.jsonl`` in ``--out`` has one
 object per shot, ``strands.md`` the table: per metric the worst shot, the 10 % point from the
 worst end and the median. ``--docs`` writes that table into ``docs/strands.md``.
 """
@@ -21,6 +23,7 @@ import argparse
 import json
 import math
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -44,7 +47,8 @@ TARGETS = {
 }
 REPORTED = ["strand_in_volume_share", "outer_within_3mm", "strand_dir_err_deg_median", "guide_dir_err_deg_median",
             "strand_dir_err_deg_p90", "strand_stray_mm_max", "strand_points_inside_head", "strands_crossing_part",
-            "truth_crossing_part", "extra_s", "strands_s", "big_extra_s", "big_peak_rss_mib", "peak_rss_mib",
+            "truth_crossing_part", "extra_s", "extra_cpu_s", "strands_s", "big_extra_s", "big_extra_cpu_s",
+            "big_peak_rss_mib", "peak_rss_mib", "load_1min",
             "layer_mib", "strands_layer_mib", "big_layer_mib", "strands", "ended_early_share"]
 #: larger is better for these (the others: smaller is better)
 HIGHER = {"strand_in_volume_share", "outer_within_3mm", "strands"}
@@ -70,12 +74,16 @@ def cli(shot: Path, layer: Path, *args: str) -> dict:
     report this one's peak as its own."""
     cmd = [sys.executable, "-m", "usdhair", "process", str(shot), "-o", str(layer), "--json", "-q", *args]
     t0 = time.perf_counter()
+    c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     proc = subprocess.run(["sh", "-c", '"$@"; exit $?', "sh", *cmd], capture_output=True, text=True, cwd=str(ROOT),
                           env={**os.environ, "PYTHONHASHSEED": "0", "PYTHONPATH": str(ROOT)})
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)}: exit {proc.returncode}: {proc.stderr.strip()[-500:]}")
     info = json.loads(proc.stdout)
     info["wall_s"] = time.perf_counter() - t0
+    # CPU seconds, user and system: what a busy machine inflates least
+    info["cpu_s"] = (c1.ru_utime - c0.ru_utime) + (c1.ru_stime - c0.ru_stime)
     return info
 
 
@@ -125,6 +133,8 @@ def run_shot(seed: int, args) -> dict:
     row = {"name": name, "seed": seed, "guides": run["guides"], "strands": run["strands"],
            "strands_s": run["timings_s"]["strands"],
            "extra_s": run["timings_s"]["strands"] + run["timings_s"]["write"] - base["timings_s"]["write"],
+           "extra_cpu_s": run["cpu_s"] - base["cpu_s"], "big_extra_cpu_s": big["cpu_s"] - base["cpu_s"],
+           "load_1min": os.getloadavg()[0],
            "big_strands": big["strands"], "big_extra_s": big["timings_s"]["strands"] + big["timings_s"]["write"]
            - base["timings_s"]["write"], "peak_rss_mib": run["peak_rss_mib"], "big_peak_rss_mib": big["peak_rss_mib"],
            "base_peak_rss_mib": base["peak_rss_mib"], "guides_s": sum(v for k, v in base["timings_s"].items()),

@@ -87,6 +87,8 @@ LIFT_DEPTH = (4.0, 8.0)
 #: mm: at the end no strand point but the root is closer to the head's exact mesh (nearer, the
 #: winding number of a head with holes is not a clear inside or outside)
 CLEARANCE = 0.5
+#: mm: a point in one of the head's openings is at most this far from the patch closing it
+OPENING_NEAR = 2.5
 #: mm: shorter strands are dropped
 MIN_LENGTH = 1.0
 #: guides are tabulated at this many points per strand point
@@ -612,6 +614,31 @@ def clear_head(points: np.ndarray, check: np.ndarray, sdf: HeadSDF, offset: floa
     return out, len(rows)
 
 
+def in_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
+    """(P,) bool: points in one of the head's openings (a neck, a mouth) as the head is
+    authored, open: its winding number there is at least a half, though the patch that
+    closes the opening for the distance field (:func:`usdhair.geometry.close_holes`) leaves
+    them outside. Only points the level set puts within :data:`OPENING_NEAR` of the closed
+    head and within an opening's reach (its loop's radius round its centre) are looked at."""
+    out = np.zeros(len(points), dtype=bool)
+    patch = sdf.triangles[sdf.own_triangles:]
+    if not len(patch) or not len(points):
+        return out
+    centre = patch[:, 2]  # close_holes fans each loop round its centroid, the third corner
+    ids, inv = np.unique(centre, return_inverse=True)
+    reach = np.zeros(len(ids))
+    np.maximum.at(reach, inv.ravel(), np.linalg.norm(sdf.points[patch[:, 0]] - sdf.points[centre], axis=1))
+    # near the patch, as the level set sees it (NaN: outside its crop, looked at too)
+    cand = np.flatnonzero(~(sdf.near_distance(points) >= OPENING_NEAR))
+    d = np.linalg.norm(points[cand, None, :] - sdf.points[ids][None], axis=2)
+    cand = cand[np.any(d <= reach[None] + CLEARANCE, axis=1)]
+    if len(cand):
+        from ..geometry import MeshProximity
+
+        out[cand] = MeshProximity(sdf.points, sdf.triangles[:sdf.own_triangles]).winding(points[cand]) >= 0.5
+    return out
+
+
 # ------------------------------------------------------------------------------ the stage
 def grow_strands(guides: Guides, *, sdf: HeadSDF, scalp: Scalp, flow: FlowField, surface: SculptSurface,
                  params: StrandsParams, gravity: np.ndarray, parting_points: np.ndarray | None = None,
@@ -698,6 +725,7 @@ def _finish(track: np.ndarray, used: np.ndarray, follow: Follow, clump: float, s
     check[moved] = True
     check &= surface.near_head(track.reshape(-1, 3), CLEARANCE).reshape(check.shape)
     track, exact = clear_head(track, check, sdf, CLEARANCE)
+    track, keep = _end_at_openings(track, keep, sdf)
     if barrier is not None:
         # where the part's crease comes near the scalp the way off the head may cross it:
         # back to their side, then off the head along the part
@@ -705,6 +733,28 @@ def _finish(track: np.ndarray, used: np.ndarray, follow: Follow, clump: float, s
         track, more = clear_head(track, crossed, sdf, CLEARANCE, plane=barrier.n)
         exact += more
     return track, keep, exact
+
+
+def _end_at_openings(track: np.ndarray, keep: np.ndarray, sdf: HeadSDF) -> tuple[np.ndarray, np.ndarray]:
+    """Strands (kept, m, 3) that run into an opening of the head (:func:`in_openings`: a
+    ponytail's tail by the neck) ended before it and resampled, those left too short
+    dropped; and ``keep`` (a mask over all strands) updated."""
+    m = track.shape[1]
+    bad = in_openings(track[:, 1:].reshape(-1, 3), sdf).reshape(len(track), m - 1)
+    rows = np.flatnonzero(bad.any(axis=1))
+    if not len(rows):
+        return track, keep
+    first = np.argmax(bad[rows], axis=1) + 1  # points before the first one in an opening
+    ok = first >= 2
+    track = track.copy()
+    track[rows[ok]] = resample_rows(track[rows[ok]], first[ok], m)
+    short = np.linalg.norm(np.diff(track[rows], axis=1), axis=2).sum(axis=1) < MIN_LENGTH
+    drop = rows[~ok | short]
+    kept = np.ones(len(track), dtype=bool)
+    kept[drop] = False
+    keep = keep.copy()
+    keep[np.flatnonzero(keep)[drop]] = False
+    return track[kept], keep
 
 
 def _drift(rng: np.random.Generator, normals: np.ndarray, jitter: float) -> np.ndarray:
