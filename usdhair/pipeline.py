@@ -203,13 +203,17 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
         guides, summary["clearance"] = clear_head(guides, sdf, p.repulsion, segment_length=seg, order=order)
     with timer.stage("containment"):
         guides, summary["containment"] = contain_guides(guides, volume, sdf, p.containment)
+    contained = len(guides)
     with timer.stage("completion"):
         guides, summary["completion"] = complete_coverage(
             guides, flow=flow, sdf=sdf, volume=volume, scalp=scalp, params=p.completion, step=p.scalp.step, segment_length=seg,
             push_offset=p.repulsion.push_offset, attach_distance=p.scalp.attach_distance, clear=clear)
     with timer.stage("containment"):
-        # what completion traced and cleared is held to the same bound
-        guides, after = contain_guides(guides, volume, sdf, p.containment)
+        # what completion traced and cleared (after the guides it was given) is held to the
+        # same bound; the guides before it are contained already
+        traced, after = contain_guides(guides.select(np.arange(contained, len(guides))), volume, sdf,
+                                       p.containment)
+        guides = Guides.concat([guides.select(np.arange(contained)), traced])
     summary["containment"] = {k: v + after[k] for k, v in summary["containment"].items()}
     rd = scalp.distance(guides.roots) if len(guides) else np.zeros(0)
     summary["scalp"] = {**conn.summary(), "roots_on_scalp": int(np.sum(rd <= p.scalp.attach_distance)),

@@ -35,6 +35,7 @@ class HairVolume:
         self.closed = closed
         self.head = head
         self.sculpt = MeshProximity(points, triangles)
+        self._own: MeshProximity | None = None
 
     def signed_distance(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(P,) distance to the sculpt, negative on its inner side; the closest points; and
@@ -51,7 +52,7 @@ class HairVolume:
     def _own_head(self) -> MeshProximity:
         """The head as authored, without the patches that close its holes for the distance
         field: past a hem, next to the neck, the nearest head point must be on the neck."""
-        if getattr(self, "_own", None) is None:
+        if self._own is None:
             h = self.head
             self._own = (MeshProximity(h.points, h.triangles[:h.own_triangles]) if h.holes_closed
                          else h.proximity)
