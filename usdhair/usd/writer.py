@@ -520,10 +520,6 @@ def read_guides(path: str | Path, guides_path: str | None = None) -> dict[str, A
         prim = found[0]
     else:
         prim = stage.GetPrimAtPath(guides_path)
-    curves = UsdGeom.Curves(prim)
-    pts = np.asarray(curves.GetPointsAttr().Get(), dtype=np.float64)
-    counts = np.asarray(curves.GetCurveVertexCountsAttr().Get(), dtype=np.int64)
-    splits = np.cumsum(counts)[:-1]
     primvars, dcc = {}, {}
     for pv in UsdGeom.PrimvarsAPI(prim).GetPrimvars():
         name = pv.GetPrimvarName()
@@ -533,18 +529,27 @@ def read_guides(path: str | Path, guides_path: str | None = None) -> dict[str, A
             primvars[name[len("usdhair:"):]] = arr
         else:
             dcc[str(name)] = arr
+    return {**_curves_record(stage, prim), "primvars": primvars, "dcc_primvars": dcc, "prim": prim.GetTypeName(),
+            "custom": dict(stage.GetRootLayer().customLayerData).get("usdhair", {})}
+
+
+def _curves_record(stage: Usd.Stage, prim: Usd.Prim) -> dict[str, Any]:
+    """What :func:`read_guides` and :func:`read_strands` both return of a curves prim: its
+    path, points (stage units, parent space), counts, curves, the parent's transform, mm per
+    stage unit, widths and purpose; and a BasisCurves' type, basis and wrap (None otherwise)."""
+    curves = UsdGeom.Curves(prim)
+    pts = np.asarray(curves.GetPointsAttr().Get(), dtype=np.float64)
+    counts = np.asarray(curves.GetCurveVertexCountsAttr().Get(), dtype=np.int64)
     basis = UsdGeom.BasisCurves(prim) if prim.IsA(UsdGeom.BasisCurves) else None
     parent = prim.GetParent()
     parent_xf = (np.asarray(UsdGeom.XformCache().GetLocalToWorldTransform(parent), dtype=np.float64)
                  if parent and parent.GetPath() != Sdf.Path.absoluteRootPath else np.eye(4))
-    return {"path": str(prim.GetPath()), "points": pts, "counts": counts, "curves": np.split(pts, splits),
+    return {"path": str(prim.GetPath()), "points": pts, "counts": counts, "curves": np.split(pts, np.cumsum(counts)[:-1]),
             "parent_to_world": parent_xf, "mm_per_unit": 1000.0 * float(UsdGeom.GetStageMetersPerUnit(stage)),
-            "primvars": primvars, "dcc_primvars": dcc, "prim": prim.GetTypeName(),
             "type": basis.GetTypeAttr().Get() if basis else None, "wrap": basis.GetWrapAttr().Get() if basis else None,
             "basis": basis.GetBasisAttr().Get() if basis else None,
             "widths": np.asarray(curves.GetWidthsAttr().Get()),
-            "purpose": UsdGeom.Imageable(prim).GetPurposeAttr().Get(),
-            "custom": dict(stage.GetRootLayer().customLayerData).get("usdhair", {})}
+            "purpose": UsdGeom.Imageable(prim).GetPurposeAttr().Get()}
 
 
 def read_strands(path: str | Path, strands_path: str | None = None) -> dict[str, Any] | None:
@@ -567,20 +572,13 @@ def read_strands(path: str | Path, strands_path: str | None = None) -> dict[str,
         prim = found[0]
     else:
         prim = stage.GetPrimAtPath(strands_path)
-    curves = UsdGeom.BasisCurves(prim)
-    pts = np.asarray(curves.GetPointsAttr().Get(), dtype=np.float64)
-    counts = np.asarray(curves.GetCurveVertexCountsAttr().Get(), dtype=np.int64)
+    record = _curves_record(stage, prim)
+    n = len(record["counts"])
     api = UsdGeom.PrimvarsAPI(prim)
     k = api.GetPrimvar("usdhair:guideIndices").GetElementSize()
     dcc = {str(pv.GetPrimvarName()): np.asarray(pv.Get()) for pv in api.GetPrimvars()
            if not pv.GetPrimvarName().startswith("usdhair:")}
-    parent = prim.GetParent()
-    parent_xf = (np.asarray(UsdGeom.XformCache().GetLocalToWorldTransform(parent), dtype=np.float64)
-                 if parent and parent.GetPath() != Sdf.Path.absoluteRootPath else np.eye(4))
-    return {"path": str(prim.GetPath()), "points": pts, "counts": counts, "curves": np.split(pts, np.cumsum(counts)[:-1]),
-            "parent_to_world": parent_xf, "mm_per_unit": 1000.0 * float(UsdGeom.GetStageMetersPerUnit(stage)),
-            "guide_indices": np.asarray(api.GetPrimvar("usdhair:guideIndices").Get()).reshape(len(counts), k),
-            "guide_weights": np.asarray(api.GetPrimvar("usdhair:guideWeights").Get()).reshape(len(counts), k),
-            "dcc_primvars": dcc, "guides": [str(t) for t in prim.GetRelationship(GUIDES_REL).GetTargets()],
-            "type": curves.GetTypeAttr().Get(), "basis": curves.GetBasisAttr().Get(), "wrap": curves.GetWrapAttr().Get(),
-            "widths": np.asarray(curves.GetWidthsAttr().Get()), "purpose": UsdGeom.Imageable(prim).GetPurposeAttr().Get()}
+    return {**record,
+            "guide_indices": np.asarray(api.GetPrimvar("usdhair:guideIndices").Get()).reshape(n, k),
+            "guide_weights": np.asarray(api.GetPrimvar("usdhair:guideWeights").Get()).reshape(n, k),
+            "dcc_primvars": dcc, "guides": [str(t) for t in prim.GetRelationship(GUIDES_REL).GetTargets()]}
