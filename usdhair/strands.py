@@ -110,6 +110,11 @@ class Strands:
 
 
 def _frozen(values: Any, dtype) -> np.ndarray:
+    """A read-only array: ``values`` itself when it already is one of ``dtype`` (a record made
+    by :meth:`Strands.replace`, or from arrays frozen for it: millions of points are not
+    copied), else a frozen copy."""
+    if isinstance(values, np.ndarray) and values.dtype == dtype and not values.flags.writeable:
+        return values
     a = np.array(values, dtype=dtype)
     a.setflags(write=False)
     return a

@@ -89,6 +89,8 @@ LIFT_DEPTH = (4.0, 8.0)
 CLEARANCE = 0.5
 #: mm: a point in one of the head's openings is at most this far from the patch closing it
 OPENING_NEAR = 2.5
+#: points looked at a chunk at a time in the passes over every point of every strand
+CHUNK = 500_000
 #: mm: shorter strands are dropped
 MIN_LENGTH = 1.0
 #: guides are tabulated at this many points per strand point
@@ -402,9 +404,11 @@ class PartBarrier:
         self.tree = cKDTree(parting_points)
         self.side = side  # (n,) each strand's side: -1/+1, 0 any
 
-    def __call__(self, q: np.ndarray, side: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(self, q: np.ndarray, side: np.ndarray | None = None,
+                 in_place: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Points (n, 3), one of each strand (or of strands of ``side``), with those on the
-        other side where the part is put back 0.5 mm on theirs (a copy), and which."""
+        other side where the part is put back 0.5 mm on theirs (a copy, or ``q`` itself), and
+        which."""
         side = self.side if side is None else side
         h = (q - self.c) @ self.n
         wrong = np.flatnonzero(np.sign(h) * side < 0)
@@ -414,16 +418,16 @@ class PartBarrier:
             hit[wrong[np.isfinite(d)]] = True
         if not hit.any():
             return q, hit
-        q = q.copy()
+        q = q if in_place else q.copy()
         q[hit] -= (h[hit] - 0.5 * side[hit])[:, None] * self.n
         return q, hit
 
-    def keep_sides(self, strands: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(r, m, 3) strands (those of ``keep``, a mask over all) with their points kept on
-        their side where the part is (a copy), and (r, m) which moved."""
+    def keep_sides(self, strands: np.ndarray) -> np.ndarray:
+        """(n, m) which points of the strands (n, m, 3) were put back on their side where the
+        part is, in place (the strands' own array, not a copy: they are millions of points)."""
         n, m = strands.shape[:2]
-        out, hit = self(strands.reshape(-1, 3), np.repeat(self.side[keep], m))
-        return out.reshape(n, m, 3), hit.reshape(n, m)
+        flat = strands.reshape(-1, 3)  # a view: strands is contiguous
+        return self(flat, np.repeat(self.side, m), in_place=True)[1].reshape(n, m)
 
 
 def _constrain(u: np.ndarray, step: np.ndarray, at_u: tuple, surface: SculptSurface, sdf: HeadSDF,
@@ -511,14 +515,12 @@ def _lifted(q: np.ndarray, sd: np.ndarray, n: np.ndarray, outer: np.ndarray, lif
 
 
 # ------------------------------------------------------------------------------ finishing
-def _clump(track: np.ndarray, follow: Follow, clump: float) -> np.ndarray:
+def _clump(track: np.ndarray, follow: Follow, clump: float) -> None:
     """Each strand drawn towards its nearest guide, by ``clump`` times the share of its length
-    (0 at the root); a copy."""
-    out = track.copy()
+    (0 at the root), in place."""
     steps = track.shape[1] - 1
     for j in range(1, steps + 1):
-        out[:, j] += clump * (j / steps) * (follow.nearest(j) - track[:, j])
-    return out
+        track[:, j] += clump * (j / steps) * (follow.nearest(j) - track[:, j])
 
 
 def resample_rows(track: np.ndarray, used: np.ndarray, m: int) -> np.ndarray:
@@ -571,18 +573,17 @@ def keep_off(q: np.ndarray, sdf: HeadSDF, distance: float, prev: np.ndarray | No
 
 
 def clear_head(points: np.ndarray, check: np.ndarray, sdf: HeadSDF, offset: float,
-               plane: np.ndarray | None = None) -> tuple[np.ndarray, int]:
-    """(n, m, 3) strands with the points of ``check`` (n, m) (but the roots) kept ``offset``
-    mm off the head by its level set (:func:`keep_off`), and any the level set still puts
-    within half of that moved ``offset`` out of the exact mesh (a copy); and how many points
-    the exact mesh moved.
+               plane: np.ndarray | None = None) -> int:
+    """The points of ``check`` (n, m) (but the roots) of the strands ``points`` (n, m, 3)
+    kept ``offset`` mm off the head by its level set (:func:`keep_off`), and any the level set
+    still puts within half of that moved ``offset`` out of the exact mesh, in place (the
+    strands' own array); how many points the exact mesh moved.
 
     plane : a unit normal: the points move only parallel to that plane (the part's: they
         stay on their side), as far as it takes them ``offset`` off the head (at most 3
         times as far as straight out would).
     """
-    out = points.copy()
-    flat = out.reshape(-1, 3)
+    flat = points.reshape(-1, 3)  # a view: points is contiguous
     mask = np.array(check, dtype=bool)
     mask[:, 0] = False
     rows = np.flatnonzero(mask.ravel())
@@ -594,9 +595,12 @@ def clear_head(points: np.ndarray, check: np.ndarray, sdf: HeadSDF, offset: floa
         t = a - np.outer(a @ plane, plane)
         along = np.maximum(np.linalg.norm(t, axis=1), 1.0 / 3.0)
         flat[rows] += (np.maximum(offset - d, 0.0) / along ** 2)[:, None] * t
-        return out, len(rows)
-    flat[rows] = keep_off(flat[rows], sdf, offset)
-    f = sdf.near_distance(flat[rows])
+        return len(rows)
+    # a chunk at a time: the level set's gradient samples it six times a point
+    for i in range(0, len(rows), CHUNK // 8):
+        part = rows[i:i + CHUNK // 8]
+        flat[part] = keep_off(flat[part], sdf, offset)
+    f = chunked(sdf.near_distance, flat[rows])
     # NaN: outside the level set's crop, where only a point within the head's bounds can be in it
     lo, hi = sdf.bounds
     in_box = np.all((flat[rows] >= lo) & (flat[rows] <= hi), axis=1)
@@ -611,7 +615,14 @@ def clear_head(points: np.ndarray, check: np.ndarray, sdf: HeadSDF, offset: floa
         away[on] = sdf.surface_normal_near(c[on])
         size[on] = 1.0
     flat[rows] = c + offset * away / size
-    return out, len(rows)
+    return len(rows)
+
+
+def chunked(fn, points: np.ndarray, size: int = CHUNK) -> np.ndarray:
+    """``fn`` (P, 3) -> (P,) of millions of points, a chunk at a time: its temporaries are a
+    few times the points' size, and the memory peak with them."""
+    return np.concatenate([fn(points[i:i + size]) for i in range(0, len(points), size)]) if len(points) else \
+        fn(points)
 
 
 def in_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
@@ -629,9 +640,11 @@ def in_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
     reach = np.zeros(len(ids))
     np.maximum.at(reach, inv.ravel(), np.linalg.norm(sdf.points[patch[:, 0]] - sdf.points[centre], axis=1))
     # near the patch, as the level set sees it (NaN: outside its crop, looked at too)
-    cand = np.flatnonzero(~(sdf.near_distance(points) >= OPENING_NEAR))
-    d = np.linalg.norm(points[cand, None, :] - sdf.points[ids][None], axis=2)
-    cand = cand[np.any(d <= reach[None] + CLEARANCE, axis=1)]
+    cand = np.flatnonzero(~(chunked(sdf.near_distance, points) >= OPENING_NEAR))
+    within = np.zeros(len(cand), dtype=bool)
+    for c, r in zip(sdf.points[ids], reach):
+        within |= np.einsum("ij,ij->i", points[cand] - c, points[cand] - c) <= (r + CLEARANCE) ** 2
+    cand = cand[within]
     if len(cand):
         from ..geometry import MeshProximity
 
@@ -671,8 +684,11 @@ def grow_strands(guides: Guides, *, sdf: HeadSDF, scalp: Scalp, flow: FlowField,
     track, used, stats = _grow(roots.points, follow, drift, lift, surface=surface, sdf=sdf, flow=flow,
                                barrier=barrier, max_divergence=params.max_divergence,
                                offset=max(push_offset, CLEARANCE))
-    track, keep, moved = _finish(track, used, follow, params.clump, surface, sdf, barrier, stats)
-    strands = Strands(track.reshape(-1, 3), np.full(int(keep.sum()), track.shape[1]), idx[keep], w[keep], side[keep],
+    keep, moved = _finish(track, used, follow, params.clump, surface, sdf, barrier, stats)
+    track = track[keep]
+    points = track.reshape(-1, 3)
+    points.setflags(write=False)  # the record keeps it as it is, no copy
+    strands = Strands(points, np.full(int(keep.sum()), track.shape[1]), idx[keep], w[keep], side[keep],
                       roots.triangle[keep])
     lengths = strands.lengths()
     summary = {"requested": params.count, "count": len(strands), "spacing_mm": round(roots.spacing, 4),
@@ -701,60 +717,51 @@ def _setup(guides: Guides, roots: Roots, idx: np.ndarray, w: np.ndarray, sdf: He
 
 def _finish(track: np.ndarray, used: np.ndarray, follow: Follow, clump: float, surface: SculptSurface,
             sdf: HeadSDF, barrier: PartBarrier | None, stats: dict) -> tuple[np.ndarray, np.ndarray, int]:
-    """Clumping, strands that ended early resampled to the full count, too short ones dropped,
-    the head cleared and the part kept: the (kept, m, 3) strands, which were kept and how many
-    points the exact mesh moved off the head."""
+    """Clumping, strands that ended early resampled to the full count, those that run into
+    an opening of the head ended before it, too short ones dropped, the head cleared and the
+    part kept, in place on ``track`` (n, m, 3) (millions of points: no copies): which strands
+    were kept, and how many points the exact mesh moved off the head."""
     n, m = track.shape[:2]
     # the points that grew were kept off the head as they grew; these moved since
     moved = np.zeros(n, dtype=bool)
     if clump > 0:
-        track = _clump(track, follow, clump)
+        _clump(track, follow, clump)
         moved[:] = True
     short = np.flatnonzero(used < m)
     if len(short):
         track[short] = resample_rows(track[short], used[short], m)
         moved[short] = True
+    moved |= _end_at_openings(track, sdf)
     keep = np.linalg.norm(np.diff(track, axis=1), axis=2).sum(axis=1) >= MIN_LENGTH
-    track, moved = track[keep], moved[keep]
-    check = np.zeros(track.shape[:2], dtype=bool)
+    check = np.zeros((n, m), dtype=bool)
     if barrier is not None:
         # lifting, clumping and resampling may each have stepped across the part
-        track, check = barrier.keep_sides(track, keep)
+        check = barrier.keep_sides(track)
         stats["part_blocked"] += int(check.sum())
     # then the head, which wins: no point is in it, whatever the part
     check[moved] = True
-    check &= surface.near_head(track.reshape(-1, 3), CLEARANCE).reshape(check.shape)
-    track, exact = clear_head(track, check, sdf, CLEARANCE)
-    track, keep = _end_at_openings(track, keep, sdf)
+    check &= chunked(lambda q: surface.near_head(q, CLEARANCE), track.reshape(-1, 3)).reshape(n, m)
+    exact = clear_head(track, check, sdf, CLEARANCE)
     if barrier is not None:
         # where the part's crease comes near the scalp the way off the head may cross it:
         # back to their side, then off the head along the part
-        track, crossed = barrier.keep_sides(track, keep)
-        track, more = clear_head(track, crossed, sdf, CLEARANCE, plane=barrier.n)
-        exact += more
-    return track, keep, exact
+        exact += clear_head(track, barrier.keep_sides(track), sdf, CLEARANCE, plane=barrier.n)
+    return keep, exact
 
 
-def _end_at_openings(track: np.ndarray, keep: np.ndarray, sdf: HeadSDF) -> tuple[np.ndarray, np.ndarray]:
-    """Strands (kept, m, 3) that run into an opening of the head (:func:`in_openings`: a
-    ponytail's tail by the neck) ended before it and resampled, those left too short
-    dropped; and ``keep`` (a mask over all strands) updated."""
+def _end_at_openings(track: np.ndarray, sdf: HeadSDF) -> np.ndarray:
+    """Strands (n, m, 3) that run into an opening of the head (:func:`in_openings`: a
+    ponytail's tail by the neck) ended before it and resampled, in place; (n,) which (one
+    whose first step is in an opening keeps its root alone, and is dropped as too short)."""
     m = track.shape[1]
     bad = in_openings(track[:, 1:].reshape(-1, 3), sdf).reshape(len(track), m - 1)
     rows = np.flatnonzero(bad.any(axis=1))
-    if not len(rows):
-        return track, keep
-    first = np.argmax(bad[rows], axis=1) + 1  # points before the first one in an opening
-    ok = first >= 2
-    track = track.copy()
-    track[rows[ok]] = resample_rows(track[rows[ok]], first[ok], m)
-    short = np.linalg.norm(np.diff(track[rows], axis=1), axis=2).sum(axis=1) < MIN_LENGTH
-    drop = rows[~ok | short]
-    kept = np.ones(len(track), dtype=bool)
-    kept[drop] = False
-    keep = keep.copy()
-    keep[np.flatnonzero(keep)[drop]] = False
-    return track[kept], keep
+    if len(rows):
+        first = np.argmax(bad[rows], axis=1) + 1  # points before the first one in an opening
+        track[rows] = resample_rows(track[rows], first, m)
+    out = np.zeros(len(track), dtype=bool)
+    out[rows] = True
+    return out
 
 
 def _drift(rng: np.random.Generator, normals: np.ndarray, jitter: float) -> np.ndarray:
