@@ -36,17 +36,25 @@ def material(name: str, build) -> bpy.types.Material:
     return mat
 
 
+def set_inputs(node, **values) -> None:
+    """Socket values by socket name (spaces as underscores); by name, not by key: Blender 5
+    looks keys up by identifier."""
+    for socket in node.inputs:
+        key = socket.name.replace(" ", "_")
+        if key in values:
+            socket.default_value = values[key]
+
+
 def hair_bsdf(nodes):
     bsdf = nodes.new("ShaderNodeBsdfHairPrincipled")
-    bsdf.inputs["Melanin"].default_value = 0.55
-    bsdf.inputs["Roughness"].default_value = 0.35
+    bsdf.parametrization = "MELANIN"
+    set_inputs(bsdf, Melanin=0.55, Melanin_Redness=0.45, Roughness=0.35, Radial_Roughness=0.4)
     return bsdf
 
 
 def skin_bsdf(nodes):
     bsdf = nodes.new("ShaderNodeBsdfPrincipled")
-    bsdf.inputs["Base Color"].default_value = (0.8, 0.62, 0.52, 1.0)
-    bsdf.inputs["Roughness"].default_value = 0.6
+    set_inputs(bsdf, Base_Color=(0.8, 0.62, 0.52, 1.0), Roughness=0.6)
     return bsdf
 
 
@@ -90,7 +98,7 @@ def camera_and_lights(curves, heads, size: int) -> None:
     cam = bpy.data.objects.new("camera", cam_data)
     bpy.context.scene.collection.objects.link(cam)
     fov = 2 * math.atan(cam_data.sensor_width / (2 * cam_data.lens))
-    cam.location = centre + view * (1.15 * radius / math.tan(fov / 2))
+    cam.location = centre + view * (0.75 * radius / math.tan(fov / 2))
     cam.rotation_euler = (centre - cam.location).to_track_quat("-Z", "Y").to_euler()
     bpy.context.scene.camera = cam
     for name, energy, direction in (("key", 4.0, (0.6, -0.8, 0.9)), ("rim", 3.0, (-0.7, 0.9, 0.6))):

@@ -409,7 +409,8 @@ def test_report_warns_about_roots_off_the_scalp_and_steered_guides():
 def test_blender_imports_the_layer(tiny):
     bpy = pytest.importorskip("bpy")
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    bpy.ops.wm.usd_import(filepath=str(tiny.res.output))
+    # the guides have purpose "guide" beside strands: Blender imports those when asked
+    bpy.ops.wm.usd_import(filepath=str(tiny.res.output), import_guide=True)
     curves = {o.name: len(o.data.curves) for o in bpy.data.objects if o.type == "CURVES"}
     # both curve prims: the guides and the strands
     assert sorted(curves.values()) == sorted([len(tiny.res.result.guides), len(tiny.res.result.strands)]), curves

@@ -33,15 +33,17 @@ up to :data:`INSET` under it, so strands spread from their guides' depth to the 
   :data:`KEEP` of it is left without its outward part) or that is past the sculpt's edge or
   above it ends there: strands end at the sculpt's surface or tips, never past them;
 * the head: every point but the root is kept :data:`CLEARANCE` off it by its level set
-  (:func:`keep_off`: inside pushed out by :func:`usdhair.stages.repulsion.push_out`, nearer
-  moved out along its gradient), and one the level set cannot clear is moved off the exact mesh;
-* the part: a step that would cross the parting plane where the part is (within
-  :data:`PART_ZONE` mm of the painted line) is put back on its side; so is, at the end, a
-  point that lifting, clumping or resampling took across (then moved off the head along the
-  part, if it must).
+  (:func:`keep_off`: a step into the head slides along it instead, one nearer is moved out
+  along its gradient), a point the level set cannot clear is moved off the exact mesh, and a
+  strand that runs into one of the head's openings as authored (a ponytail's tail by the neck
+  cut, :func:`in_openings`) ends before it;
+* the part: within :data:`PART_ZONE` mm of the painted line every point stays on its strand's
+  side of the parting plane; where the head and the part disagree (a crease near the scalp)
+  the head wins, the point moving off it along the part.
 
 Strands that ended early are resampled to ``point_count`` points along what they have; those
-shorter than :data:`MIN_LENGTH` mm are dropped.
+shorter than :data:`MIN_LENGTH` mm are dropped. The passes over every point of every strand
+work in place and a chunk at a time (200,000 strands of 32 points are 6.4 million points).
 """
 
 from __future__ import annotations
