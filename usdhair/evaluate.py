@@ -40,6 +40,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .curves import length, resample, resampled_with_tangents
+from .geometry import is_closed
 
 #: strategies whose guides come from curvature analysis of the sculpt
 CURVATURE_KINDS = frozenset({"shortest", "skeleton", "groove", "joined"})
@@ -144,15 +145,6 @@ def winding(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray) -> n
     bvh = igl.FastWindingNumberBVH()
     bvh.init(np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(triangles, dtype=np.int64))
     return np.asarray(bvh.winding_number(q))
-
-
-def is_closed(triangles: np.ndarray) -> bool:
-    """No edge used by a single triangle."""
-    t = np.asarray(triangles, dtype=np.int64)
-    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
-    n = int(t.max()) + 1
-    _, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
-    return bool(np.all(counts >= 2))
 
 
 def stray_distances(points: np.ndarray, hair_points: np.ndarray, hair_triangles: np.ndarray,

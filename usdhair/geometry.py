@@ -63,6 +63,15 @@ class MeshProximity:
         return self.winding(points) > 0.5
 
 
+def is_closed(triangles: np.ndarray) -> bool:
+    """Whether every edge is used by two triangles or more (no boundary edge)."""
+    t = np.asarray(triangles, dtype=np.int64)
+    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    n = int(t.max()) + 1
+    _, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
+    return bool(np.all(counts >= 2))
+
+
 def boundary_loops(triangles: np.ndarray) -> list[np.ndarray]:
     """Closed loops of boundary edges, each as vertex indices in the order of its edges
     (the direction the adjacent triangles traverse them)."""

@@ -174,6 +174,7 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     from .stages.flowfield import flow_field
     from .stages.repulsion import repulse_guides
     from .stages.scalp import connect_to_scalp
+    from .geometry import is_closed
     from .stages.volume import HairVolume
 
     seg, order = p.plausibility.segment_length, p.guides.spline_order
@@ -192,6 +193,13 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
                             "median_replaced": flow.median_replaced, "sculpt_closed": bool(prep.closed),
                             "source": p.flowfield.source if len(guides) else "combing (no guides)"}
     volume = HairVolume(prep.points, prep.triangles, closed=prep.closed, head=sdf)
+    # containment holds guides to the sculpt as the artist authored it (what the hair volume
+    # is): preparation's remesh moves the surface a little, and beside a hem, where two
+    # folds lie almost equally far, the nearest of them can change with it
+    same = (prep.triangles.shape == sculpt.triangles.shape and np.array_equal(prep.triangles, sculpt.triangles)
+            and np.array_equal(prep.points, sculpt.points))
+    authored = volume if same else HairVolume(sculpt.points, sculpt.triangles, closed=is_closed(sculpt.triangles),
+                                              head=sdf)
     with timer.stage("scalp"):
         plane = parting_plane(sculpt.parting_points, sculpt.gravity) if p.direction.flow == "falling" else None
         guides, conn = connect_to_scalp(guides, sdf=sdf, flow=flow, scalp=scalp, params=p.scalp,
@@ -202,7 +210,7 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     with timer.stage("clearance"):
         guides, summary["clearance"] = clear_head(guides, sdf, p.repulsion, segment_length=seg, order=order)
     with timer.stage("containment"):
-        guides, summary["containment"] = contain_guides(guides, volume, sdf, p.containment)
+        guides, summary["containment"] = contain_guides(guides, authored, p.containment)
     contained = len(guides)
     with timer.stage("completion"):
         guides, summary["completion"] = complete_coverage(
@@ -211,7 +219,7 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     with timer.stage("containment"):
         # what completion traced and cleared (after the guides it was given) is held to the
         # same bound; the guides before it are contained already
-        traced, after = contain_guides(guides.select(np.arange(contained, len(guides))), volume, sdf,
+        traced, after = contain_guides(guides.select(np.arange(contained, len(guides))), authored,
                                        p.containment)
         guides = Guides.concat([guides.select(np.arange(contained)), traced])
     summary["containment"] = {k: v + after[k] for k, v in summary["containment"].items()}

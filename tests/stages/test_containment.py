@@ -42,7 +42,7 @@ def arc(radius: float, n: int = 40) -> np.ndarray:
 def test_guides_inside_are_kept_exactly(volume):
     vol, sdf = volume
     guides = Guides.make([arc(90.0), arc(94.0)], "groove", group=np.arange(2))
-    out, counts = contain_guides(guides, vol, sdf, ContainmentParams())
+    out, counts = contain_guides(guides, vol, ContainmentParams())
     assert counts == {"cut": 0, "dropped": 0, "points_removed": 0}
     for a, b in zip(out.curves, guides.curves):
         np.testing.assert_array_equal(a, b)
@@ -57,7 +57,7 @@ def test_a_guide_is_cut_at_its_first_point_past_the_margin(volume):
     guide = np.concatenate([inside, out_part])
     guides = Guides.make([guide], "groove", group=np.array([7]))
     margin = 2.0
-    out, counts = contain_guides(guides, vol, sdf, ContainmentParams(margin=margin))
+    out, counts = contain_guides(guides, vol, ContainmentParams(margin=margin))
     radius = np.linalg.norm(guide, axis=1)
     first_out = int(np.argmax(radius > HAIR + margin + 0.05))  # the sphere mesh is within 0.05 mm of 95
     assert counts["cut"] == 1 and counts["dropped"] == 0
@@ -74,10 +74,10 @@ def test_a_guide_left_too_short_is_dropped(volume):
     short = radial(R, 140.0, 31)
     keep = arc(90.0)
     guides = Guides.make([short, keep], "field", group=np.arange(2))
-    out, counts = contain_guides(guides, vol, sdf, ContainmentParams(min_length=20.0))
+    out, counts = contain_guides(guides, vol, ContainmentParams(min_length=20.0))
     assert counts["dropped"] == 1 and len(out) == 1
     np.testing.assert_array_equal(out.curves[0], keep)
-    off, counts = contain_guides(guides, vol, sdf, ContainmentParams(enabled=False))
+    off, counts = contain_guides(guides, vol, ContainmentParams(enabled=False))
     assert len(off) == 2 and counts["dropped"] == 0
 
 
@@ -105,3 +105,29 @@ def test_containment_agrees_with_the_stray_metric_round_an_open_hem(ball):
     assert np.all(inside[stray == 0.0])
     assert not np.any(inside[stray > margin + 0.5])
     assert (stray == 0.0).sum() > 20 and (stray > margin + 0.5).sum() > 20   # both kinds on the grid
+
+
+def test_a_tip_sliding_down_the_head_below_the_hair_is_cut(ball):
+    # a closed lump of hair (radius 30) on top of the sphere head, and a guide from the scalp
+    # under it that runs down the side of the head 0.3 mm off it to the equator: on the head
+    # the volume test is judged 1 mm off it, as the stray metric judges it, so the part of
+    # the guide the metric puts past the margin is cut (the old rule counted every point
+    # within 0.5 mm of the head as inside, and kept the whole guide)
+    from usdhair.evaluate import stray_distances
+
+    from ..stagekit import sphere
+    _, _, sdf = ball
+    hp, ht = sphere(30.0, 4, centre=(0.0, 95.0, 0.0))
+    vol = HairVolume(hp, ht, closed=True, head=sdf)
+    t = np.linspace(0.0, np.pi / 2, 60)
+    guide = (R + 0.3) * np.stack([np.sin(t), np.cos(t), np.zeros_like(t)], axis=1)
+    guide[0] = [0.0, R, 0.0]
+    margin = 4.5
+    stray = stray_distances(guide, hp, ht, sdf.points, sdf.triangles)
+    assert stray[-1] > 40.0 and np.all(stray[:5] == 0.0)  # the case: in under the lump, far out at the end
+    np.testing.assert_array_equal(vol.contains(guide[1:], margin=margin, beside_edge=True), stray[1:] <= margin)
+    out, counts = contain_guides(Guides.make([guide], "groove"), vol, ContainmentParams(margin=margin,
+                                                                                         min_length=5.0))
+    first_out = int(np.argmax(stray > margin))
+    assert counts["cut"] == 1
+    np.testing.assert_array_equal(out.curves[0], guide[:first_out])

@@ -9,8 +9,9 @@ between the head and the sculpt counting as inside wherever it is, as for the zo
 metric: growth crosses the gap beside a hem on its way to the scalp) it is cut,
 and what is left before the cut is kept when it is at least ``min_length`` mm long, else the
 guide is dropped (the completion stage, run after, traces the region again through the flow
-field, inside the volume). Points within :data:`ON_HEAD` mm of the head (the root on the
-scalp) always count as inside: the volume's test is defined off the head's surface.
+field, inside the volume). The root (on the scalp, where the volume's test is not defined)
+always counts as inside; other points on the head are judged 1 mm off it, where the test is
+defined (a tip that slid down the neck below the hem is outside).
 """
 
 from __future__ import annotations
@@ -20,20 +21,16 @@ import numpy as np
 from ..curves import length
 from ..guides import Guides
 from ..params import ContainmentParams
-from .headsdf import HeadSDF
 from .volume import HairVolume
 
-#: mm: points this close to the head count as inside the hair (the root, the scalp side of the gap)
-ON_HEAD = 0.5
 
-
-def contain_guides(guides: Guides, volume: HairVolume, sdf: HeadSDF, params: ContainmentParams) -> tuple[Guides, dict]:
+def contain_guides(guides: Guides, volume: HairVolume, params: ContainmentParams) -> tuple[Guides, dict]:
     """The guides cut where they first leave the hair volume (see the module docstring).
 
     Parameters
     ----------
     guides : polylines (mm), root first.
-    volume : the hair volume; sdf : the head's distance field.
+    volume : the hair volume (with the head's distance field).
     params : ``margin`` (mm outside the volume a point may lie), ``min_length`` (mm).
 
     Returns
@@ -46,7 +43,7 @@ def contain_guides(guides: Guides, volume: HairVolume, sdf: HeadSDF, params: Con
         return guides, counts
     sizes = np.array([len(c) for c in guides.curves])
     pts = np.concatenate(guides.curves)
-    inside = volume.contains(pts, margin=params.margin, beside_edge=True) | (np.abs(sdf.distance(pts)) <= ON_HEAD)
+    inside = volume.contains(pts, margin=params.margin, beside_edge=True)
     # the root is on the scalp, where the volume's test is not defined
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     inside[starts] = True

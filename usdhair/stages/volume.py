@@ -19,6 +19,10 @@ from .headsdf import HeadSDF
 #: a point is under the sculpt when the nearest sculpt point lies within acos(UNDER) of the
 #: sculpt's normal there, seen from it
 UNDER = 0.3
+#: mm: a point this close to the head (as authored) is judged this far off it, along the
+#: head's outward direction: on the head the nearest head point is the point itself, and
+#: whether it lies between head and sculpt is not defined there (the zoo's metric does the same)
+NEAR_HEAD = 1.0
 
 
 class HairVolume:
@@ -44,7 +48,8 @@ class HairVolume:
         n = self.sculpt.face_normals[tri]
         side = np.einsum("ij,ij->i", np.atleast_2d(p) - c, n)
         if self.closed:
-            inside = self.sculpt.is_inside(p)
+            # either winding: a closed sculpt as authored may face inwards
+            inside = np.abs(self.sculpt.winding(p)) > 0.5
         else:
             inside = side < 0
         return np.where(inside, -d, d), c, n
@@ -63,12 +68,20 @@ class HairVolume:
         a point between the head and the sculpt counts as inside even where it is not under
         the sculpt (past an open shell's hem, in the gap round a closed one's edge): the hair
         volume as the zoo's stray metric defines it, the head taken as authored (its holes
-        open)."""
-        p = np.atleast_2d(p)
+        open), points within :data:`NEAR_HEAD` of it judged that far off it."""
+        p = np.atleast_2d(np.asarray(p, dtype=np.float64))
+        head = self._own_head() if beside_edge else self.head.proximity
+        c_h, d_h, _ = head.query(p)
+        if beside_edge:
+            on = np.flatnonzero(d_h < NEAR_HEAD)
+            if len(on):
+                p = p.copy()
+                p[on] = c_h[on] + NEAR_HEAD * self.head.outward(c_h[on])
+                c_h[on] = head.query(p[on])[0]
         d, c_s, n_s = self.signed_distance(p)
-        c_h, _, _ = (self._own_head() if beside_edge else self.head.proximity).query(p)
         to_s = c_s - p
-        between = np.einsum("ij,ij->i", c_h - p, to_s) < 0
+        to_h = c_h - p
+        between = np.einsum("ij,ij->i", to_h, to_s) < 0
         # and under the sculpt, not beside its edge: seen from the nearest sculpt point, the
         # point lies on the head's side of it, along its normal (a point past an open shell's
         # hem is between the neck and the hem edge, but the hair ends there); a closed
