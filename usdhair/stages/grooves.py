@@ -158,7 +158,11 @@ def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, thresho
     n = len(seeds)
     x = seeds.copy()
     t = t0 / np.maximum(np.linalg.norm(t0, axis=1, keepdims=True), 1e-12)
-    paths = [[s.copy()] for s in seeds]
+    # every trace's points, row k trace k, its first L[k] columns used (grown by doubling):
+    # one array, so that the round's points are gathered without a Python loop per trace
+    paths = np.zeros((n, 64, 3))
+    paths[:, 0] = seeds
+    L = np.ones(n, dtype=np.int64)
     last_good = np.ones(n, dtype=np.int64)
     valley_steps = np.zeros(n, dtype=np.int64)
     gap = np.zeros(n)
@@ -188,26 +192,29 @@ def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, thresho
         stop |= np.einsum("ij,ij->i", new_t, t[idx]) < MAX_TURN_COS
         merged = taken.near(y, MERGE) & ~stop
         if it > 3:
-            # the other traces of this round, where they have been
-            own = np.concatenate([np.full(len(p), k) for k, p in enumerate(paths)])
-            pts = np.concatenate([np.array(p) for p in paths])
+            # the other traces of this round, where they have been (trace by trace, in order)
+            own = np.repeat(np.arange(n), L)
+            pts = paths[np.arange(paths.shape[1])[None, :] < L[:, None]]
             d, i = cKDTree(pts).query(y, k=4, distance_upper_bound=MERGE)
             other = np.isfinite(d) & (own[np.minimum(i, len(own) - 1)] != idx[:, None]) \
                 & (ids[own[np.minimum(i, len(own) - 1)]] != ids[idx][:, None])
             merged |= other.any(axis=1) & ~stop
         stop |= merged
-        for k in np.flatnonzero(~stop):
-            paths[idx[k]].append(y[k].copy())
-            if in_valley[k]:
-                last_good[idx[k]] = len(paths[idx[k]])
-                valley_steps[idx[k]] += 1
-        for k in np.flatnonzero(merged):
-            paths[idx[k]].append(y[k].copy())  # reach the other valley: grooves meet in a Y
-            last_good[idx[k]] = len(paths[idx[k]])
+        # the traces going on, and those that reach another valley (grooves meet in a Y),
+        # take this step's point
+        grow = ~stop | merged
+        if L.max() >= paths.shape[1]:
+            paths = np.concatenate([paths, np.zeros_like(paths)], axis=1)
+        g = idx[grow]
+        paths[g, L[g]] = y[grow]
+        L[g] += 1
+        good = idx[(~stop & in_valley) | merged]
+        last_good[good] = L[good]
+        valley_steps[idx[~stop & in_valley]] += 1
         x[idx[~stop]] = y[~stop]
         t[idx[~stop]] = new_t[~stop]
         active[idx[stop]] = False
-    return [np.array(p[:max(last_good[k], 1)]) for k, p in enumerate(paths)], valley_steps * step
+    return [paths[k, :max(last_good[k], 1)].copy() for k in range(n)], valley_steps * step
 
 
 def _seed_cells(points: np.ndarray) -> np.ndarray:

@@ -98,7 +98,15 @@ class HeadSDF:
         far = ~np.isfinite(f) | (np.abs(f) > self.near)
         if far.any():
             _, d, _ = self.proximity.query(p[far])
-            inside = np.where(np.isfinite(f[far]), f[far] < 0, self.proximity.is_inside(p[far]))
+            # the level set's sign holds beyond its band; only points off the crop need the
+            # (costly) winding number, and only those within the head's bounds can be inside
+            inside = f[far] < 0
+            miss = np.flatnonzero(~np.isfinite(f[far]))
+            if len(miss):
+                lo, hi = self.bounds
+                q = p[far][miss]
+                box = np.all((q >= lo) & (q <= hi), axis=1)
+                inside[miss[box]] = self.proximity.is_inside(q[box])
             f = f.copy()
             f[far] = np.where(inside, -d, d)
         return f
