@@ -17,6 +17,8 @@
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,7 +126,8 @@ def shepard(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, *, pow
         # Squared distances by the expansion |t|² + |s|² − 2 t·s (a BLAS product), and
         # w = (d²)^(−p/2): no square roots, a few seconds for a million voxel-source pairs.
         s2 = (s * s).sum(axis=1)
-        for lo in range(0, len(t), chunk):
+
+        def rows(lo: int) -> None:
             tc = t[lo:lo + chunk]
             d2 = (tc * tc).sum(axis=1)[:, None] + s2[None, :] - 2.0 * (tc @ s.T)
             np.maximum(d2, 1e-18, out=d2)
@@ -135,6 +138,15 @@ def shepard(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, *, pow
             else:
                 w = d2 ** (-0.5 * power)
             out[lo:lo + chunk] = w @ v
+        starts = range(0, len(t), chunk)
+        # chunks are independent, and NumPy releases the GIL in them: one thread per core
+        workers = len(_parts(len(t), least=chunk))
+        if workers > 1:
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                list(pool.map(rows, starts))
+        else:
+            for lo in starts:
+                rows(lo)
     n = np.linalg.norm(out, axis=1, keepdims=True)
     return np.divide(out, n, out=np.zeros_like(out), where=n > 0)
 
@@ -154,6 +166,18 @@ def _ball_sums(rel: np.ndarray, values: np.ndarray, shape: tuple, ball: np.ndarr
         # the ball is centred at (r, r, r): output (x + 2r) holds the sum around input x + r
         s[:, c] = conv[rel[:, 0] + 2 * r, rel[:, 1] + 2 * r, rel[:, 2] + 2 * r]
     return s
+
+
+def _parts(n: int, least: int = 2048) -> list[slice]:
+    """``range(n)`` in contiguous slices, one per available core (each at least ``least``
+    long, so that a small job is not split)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    k = max(1, min(cores, n // least))
+    edges = np.linspace(0, n, k + 1).astype(int)
+    return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
 def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: float, radius: float,
@@ -187,7 +211,6 @@ def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: floa
     present[rel[:, 0] + r, rel[:, 1] + r, rel[:, 2] + r] = True
     c = rel[cand] + r
     sc = s[cand].astype(np.float32)
-    best_score = np.full(len(cand), -np.inf, dtype=np.float32)
     best_dir = directions[cand].astype(np.float32)
     # Flat indices: one gather per block of offsets instead of three-array fancy indexing.
     strides = np.array([pad[1] * pad[2], pad[2], 1])
@@ -195,17 +218,29 @@ def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: floa
     offsets = (np.argwhere(ball > 0) - r) @ strides
     flat_dirs = dense.reshape(-1, 3)
     flat_present = present.ravel()
-    rows = np.arange(len(cand))
-    for lo_o in range(0, len(offsets), 256):
-        q = base[:, None] + offsets[None, lo_o:lo_o + 256]      # (C, B)
-        vals = flat_dirs[q]                                        # (C, B, 3)
-        score = np.einsum("cbj,cj->cb", vals, sc)
-        score[~flat_present[q]] = -np.inf
-        j = np.argmax(score, axis=1)
-        top = score[rows, j]
-        better = top > best_score
-        best_score[better] = top[better]
-        best_dir[better] = vals[rows[better], j[better]]
+
+    def argmax_over_ball(part: slice) -> None:
+        rows = np.arange(part.stop - part.start)
+        best_score = np.full(len(rows), -np.inf, dtype=np.float32)
+        bd = best_dir[part]
+        for lo_o in range(0, len(offsets), 256):
+            q = base[part, None] + offsets[None, lo_o:lo_o + 256]      # (C, B)
+            vals = flat_dirs[q]                                        # (C, B, 3)
+            score = np.einsum("cbj,cj->cb", vals, sc[part])
+            score[~flat_present[q]] = -np.inf
+            j = np.argmax(score, axis=1)
+            top = score[rows, j]
+            better = top > best_score
+            best_score[better] = top[better]
+            bd[better] = vals[rows[better], j[better]]
+    # the candidates are independent and NumPy's gathers and products release the GIL: the
+    # cores share them (the same result as one pass)
+    parts = _parts(len(cand))
+    if len(parts) > 1:
+        with ThreadPoolExecutor(max_workers=len(parts)) as pool:
+            list(pool.map(argmax_over_ball, parts))
+    else:
+        argmax_over_ball(parts[0])
     cos_full = np.cos(np.radians(angle))
     replace = np.einsum("ij,ij->i", best_dir, directions[cand]) < cos_full
     out[cand[replace]] = best_dir[replace]
