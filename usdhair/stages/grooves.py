@@ -178,7 +178,10 @@ def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, thresho
         tt /= np.maximum(np.linalg.norm(tt, axis=1, keepdims=True), 1e-12)
         b = np.cross(nrm, tt)
         in_valley = q.concavity(y) < threshold
-        off = np.where(in_valley, _snap(q, y, nrm, b), 0.0)
+        # only a trace in a valley snaps to its bottom (the rest would be thrown away)
+        off = np.zeros(len(y))
+        if in_valley.any():
+            off[in_valley] = _snap(q, y[in_valley], nrm[in_valley], b[in_valley])
         y = y + off[:, None] * b
         a = q.along[j] * np.sign(np.einsum("ij,ij->i", q.along[j], tt))[:, None]
         move = y - x[idx]
