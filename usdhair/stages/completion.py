@@ -82,12 +82,17 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
     p = roots.copy()
     active = np.ones(n, dtype=bool)
     entered = np.zeros(n, dtype=bool)
+    # the sculpt's signed distance and normal at each trace's point: the end-of-step test
+    # computes them for the next step
+    here_d, here_n = np.zeros(n), np.zeros((n, 3))
+    if n:
+        here_d, _, here_n = volume.signed_distance(roots)
     for s_i in range(steps):
         idx = np.flatnonzero(active)
         if len(idx) == 0:
             break
         pa = p[idx]
-        ds, _, nu = volume.signed_distance(pa)
+        ds, nu = here_d[idx], here_n[idx]
         entered[idx] |= ds < -0.5 * DEPTH if volume.closed else ds > -1.5 * DEPTH
         rise = ~entered[idx]
         d, ends = _trace_direction(pa, flow.sample(pa), rise, ds, nu, sdf)
@@ -98,8 +103,10 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
         inside_now = entered[idx] & ~rise
         q[inside_now] += (0.5 * (-DEPTH - dq[inside_now]))[:, None] * nq[inside_now]
         q, _ = push_out(q, sdf, offset=push_offset)
-        stop = ends | ~volume.contains(q, margin=1.0)
+        at_q = volume.signed_distance(q)
+        stop = ends | ~volume.contains(q, margin=1.0, sculpt=at_q)
         keep = idx[~stop]
+        here_d[keep], here_n[keep] = at_q[0][~stop], at_q[2][~stop]
         track[keep, s_i + 1] = q[~stop]
         used[keep] += 1
         active[idx[stop]] = False

@@ -63,12 +63,15 @@ class HairVolume:
                          else h.proximity)
         return self._own
 
-    def contains(self, p: np.ndarray, margin: float = 0.0, *, beside_edge: bool = False) -> np.ndarray:
+    def contains(self, p: np.ndarray, margin: float = 0.0, *, beside_edge: bool = False,
+                 sculpt: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """(P,) bool: in the volume, or within ``margin`` mm outside it. With ``beside_edge``
         a point between the head and the sculpt counts as inside even where it is not under
         the sculpt (past an open shell's hem, in the gap round a closed one's edge): the hair
         volume as the zoo's stray metric defines it, the head taken as authored (its holes
-        open), points within :data:`NEAR_HEAD` of it judged that far off it."""
+        open), points within :data:`NEAR_HEAD` of it judged that far off it. ``sculpt``: what
+        :meth:`signed_distance` gave for these points, when the caller has it already (not
+        with ``beside_edge``, which may judge a point elsewhere)."""
         p = np.atleast_2d(np.asarray(p, dtype=np.float64))
         head = self._own_head() if beside_edge else self.head.proximity
         c_h, d_h, _ = head.query(p)
@@ -78,7 +81,7 @@ class HairVolume:
                 p = p.copy()
                 p[on] = c_h[on] + NEAR_HEAD * self.head.outward(c_h[on])
                 c_h[on] = head.query(p[on])[0]
-        d, c_s, n_s = self.signed_distance(p)
+        d, c_s, n_s = self.signed_distance(p) if sculpt is None or beside_edge else sculpt
         to_s = c_s - p
         to_h = c_h - p
         between = np.einsum("ij,ij->i", to_h, to_s) < 0
