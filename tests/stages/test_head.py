@@ -166,3 +166,28 @@ def test_close_holes_keeps_orientation():
     P, T, holes = close_holes(pts, tris[keep])
     m = trimesh.Trimesh(P, T, process=False)
     assert holes == 1 and m.is_watertight and m.is_winding_consistent and m.volume > 0
+
+
+def test_median_filter_and_shepard_do_not_depend_on_how_rows_are_shared(monkeypatch):
+    # the cores share the candidates (and Shepard's chunks): any split gives the same field,
+    # bit for bit, as one pass
+    from usdhair.stages import flowfield
+
+    rng = np.random.default_rng(11)
+    idx = _grid(16)
+    dirs = rng.normal(size=(len(idx), 3)) * 0.5 + [0, 0, 1]
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    src, val = rng.normal(size=(300, 3)) * 20, rng.normal(size=(300, 3))
+    tgt = rng.normal(size=(5000, 3)) * 20
+
+    def run(k):
+        monkeypatch.setattr(flowfield, "_parts", lambda n, least=2048: [
+            slice(int(a), int(b)) for a, b in zip(np.linspace(0, n, k + 1)[:-1].astype(int),
+                                                  np.linspace(0, n, k + 1)[1:].astype(int))])
+        return (median_filter(idx, dirs, voxel_size=1.0, radius=2.5, angle=18.0),
+                shepard(tgt, src, val, chunk=512))
+    (one, n1), s1 = run(1)
+    (three, n3), s3 = run(3)
+    assert n1 == n3 and n1 > 100
+    np.testing.assert_array_equal(one, three)
+    np.testing.assert_array_equal(s1, s3)
