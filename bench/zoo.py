@@ -254,6 +254,10 @@ def contact_sheet(rows: list[dict], out: Path, png: Path, width: int = 260) -> N
     fig.tight_layout()
     fig.savefig(png, metadata={"Software": None})
     plt.close(fig)
+    # 256 colours: the sheet is flat shading and lines, and a third of the size in the repo
+    from PIL import Image
+
+    Image.open(png).convert("RGB").quantize(256, method=Image.Quantize.MEDIANCUT).save(png, optimize=True)
 
 
 def main(argv: list[str] | None = None) -> int:
