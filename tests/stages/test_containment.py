@@ -131,3 +131,32 @@ def test_a_tip_sliding_down_the_head_below_the_hair_is_cut(ball):
     first_out = int(np.argmax(stray > margin))
     assert counts["cut"] == 1
     np.testing.assert_array_equal(out.curves[0], guide[:first_out])
+
+
+@pytest.mark.parametrize("flip", [False, True])
+def test_points_on_the_head_under_the_hair_are_inside_whichever_way_the_head_faces(flip):
+    # a guide lying on the scalp under an open hair cap (r = 95) is in the gap between head
+    # and hair, 0.3 mm off the head or on it, whether the head mesh faces out or in: its
+    # point is judged 1 mm away from the head, never 1 mm into it (where it would not be
+    # between the head and the hair)
+    from ..stagekit import hair_cap, sphere
+    from .conftest import head_sdf
+
+    pts, tris = sphere(R, 5)
+    if flip:
+        tris = tris[:, ::-1].copy()
+    sdf = head_sdf(pts, tris)
+    hp, quads = hair_cap(HAIR, 40)
+    ht = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    n = np.cross(hp[ht[:, 1]] - hp[ht[:, 0]], hp[ht[:, 2]] - hp[ht[:, 0]])
+    if np.mean(np.einsum("ij,ij->i", n, hp[ht].mean(axis=1)) > 0) < 0.5:
+        ht = ht[:, ::-1]
+    vol = HairVolume(hp, ht, closed=False, head=sdf)
+    t = np.linspace(0.1, 1.0, 12)
+    dirs = np.stack([np.sin(t), np.cos(t), np.zeros_like(t)], axis=1)
+    off_head = (R + 0.3) * dirs
+    on_mesh = sdf.proximity.query(R * dirs)[0]
+    assert vol.contains(off_head, margin=4.5, beside_edge=True).all()
+    assert vol.contains(on_mesh, margin=4.5, beside_edge=True).all()
+    # and beyond the margin above the hair, outside
+    assert not vol.contains((HAIR + 6.0) * dirs, margin=4.5, beside_edge=True).any()

@@ -78,8 +78,16 @@ class HairVolume:
         if beside_edge:
             on = np.flatnonzero(d_h < NEAR_HEAD)
             if len(on):
+                # away from the head: from its nearest point to the point, or where the point
+                # is on it, the distance field's gradient (whatever way the mesh faces)
+                v = p[on] - c_h[on]
+                size = np.linalg.norm(v, axis=1, keepdims=True)
+                flat = size[:, 0] < 1e-6
+                v = v / np.maximum(size, 1e-12)
+                if flat.any():
+                    v[flat] = self.head.gradient(p[on][flat])
                 p = p.copy()
-                p[on] = c_h[on] + NEAR_HEAD * self.head.outward(c_h[on])
+                p[on] = c_h[on] + NEAR_HEAD * v
                 c_h[on] = head.query(p[on])[0]
         d, c_s, n_s = self.signed_distance(p) if sculpt is None or beside_edge else sculpt
         to_s = c_s - p
