@@ -318,3 +318,22 @@ def test_blue_noise_edge_cases():
     assert blue_noise(np.zeros((5, 3)), 1.0).shape == (1,)  # coincident points: one kept
     far = np.eye(3) * 100
     assert blue_noise(far, 1.0).tolist() == [0, 1, 2]
+
+
+@pytest.mark.parametrize("block", [64, 1000, None])
+def test_blue_noise_in_blocks_is_the_greedy_subset(block, monkeypatch):
+    # a block of priorities at a time (points near an earlier block's kept ones dropped, the
+    # rest resolved among themselves) gives exactly the sequential greedy subset, on random
+    # points and on a lattice whose neighbours lie exactly ``spacing`` apart (ties)
+    from usdhair import geometry
+
+    if block is not None:
+        monkeypatch.setattr(geometry, "BLUE_NOISE_BLOCK", block)
+    rng = np.random.default_rng(2)
+    lattice = np.stack(np.meshgrid(np.arange(30.0), np.arange(30.0), [0.0]), -1).reshape(-1, 3) * 2.0
+    for pts, spacing in ((rng.uniform(0, 60, size=(3000, 3)), 4.0), (lattice, 2.0)):
+        order = np.argsort(-np.random.default_rng(0).permutation(len(pts)))  # the default priority
+        np.testing.assert_array_equal(blue_noise(pts, spacing), greedy(pts, spacing, order))
+        priority = rng.permutation(len(pts)).astype(float)
+        np.testing.assert_array_equal(blue_noise(pts, spacing, priority=priority),
+                                      greedy(pts, spacing, np.argsort(priority)))

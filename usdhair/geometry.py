@@ -165,9 +165,13 @@ def blue_noise(points: np.ndarray, spacing: float, *, seed: int = 0, priority: n
     """Indices of a maximal subset of ``points`` no two closer than ``spacing``, in a fixed
     pseudo-random priority (deterministic), or in ``priority`` (lower first) when given.
 
-    Luby's parallel maximal independent set on the graph of pairs closer than ``spacing``:
-    each round keeps every point whose priority beats all its live neighbours', then drops
-    their neighbours; a few rounds of array operations instead of a loop over points.
+    The subset is the greedy one: points taken in priority order, each kept unless a kept
+    point lies within ``spacing``. It is built a block of priorities at a time: a block's
+    points near a point kept in an earlier block are dropped at once (one tree query), and
+    the survivors are resolved among themselves by Luby's parallel rounds (a point wins
+    when it beats every live neighbour; a round of array operations), which give the
+    greedy choice. Building every pair within ``spacing`` at once cost seconds and
+    gigabytes on a dense sculpt (some 190 neighbours a vertex at 1M triangles).
     """
     from scipy.spatial import cKDTree
 
@@ -177,6 +181,30 @@ def blue_noise(points: np.ndarray, spacing: float, *, seed: int = 0, priority: n
         return np.zeros(0, dtype=np.int64)
     prio = np.random.default_rng(seed).permutation(n) if priority is None else np.argsort(np.argsort(
         -np.asarray(priority, dtype=np.float64), kind="stable"), kind="stable")
+    # the greedy order: Luby's rounds below let the higher ``prio`` win
+    order = np.argsort(-prio, kind="stable")
+    kept: list[np.ndarray] = []
+    block = BLUE_NOISE_BLOCK
+    for lo in range(0, n, block):
+        idx = order[lo:lo + block]
+        if kept:
+            near = cKDTree(pts[np.concatenate(kept)]).query_ball_point(pts[idx], spacing, return_length=True)
+            idx = idx[near == 0]
+        if len(idx):
+            kept.append(idx[_luby(pts[idx], prio[idx], spacing)])
+    return np.sort(np.concatenate(kept)) if kept else np.zeros(0, dtype=np.int64)
+
+
+#: points per block of :func:`blue_noise` (a block's pairs among its survivors are built at once)
+BLUE_NOISE_BLOCK = 32768
+
+
+def _luby(pts: np.ndarray, prio: np.ndarray, spacing: float) -> np.ndarray:
+    """(K,) bool: the greedy maximal subset of ``pts`` no two within ``spacing``, in the
+    order of ``prio`` (higher first), by Luby's rounds on the pairs within ``spacing``."""
+    from scipy.spatial import cKDTree
+
+    n = len(pts)
     pairs = cKDTree(pts).query_pairs(spacing, output_type="ndarray")
     a, b = (pairs[:, 0], pairs[:, 1]) if len(pairs) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
     alive = np.ones(n, dtype=bool)
@@ -185,7 +213,7 @@ def blue_noise(points: np.ndarray, spacing: float, *, seed: int = 0, priority: n
         live = alive[a] & alive[b]
         la, lb = a[live], b[live]
         beaten = np.zeros(n, dtype=bool)
-        # a point is beaten by a live neighbour of higher priority
+        # a point is beaten by a live neighbour of higher priority (the higher ``prio``)
         beaten[np.where(prio[la] < prio[lb], la, lb)] = True
         win = alive & ~beaten
         chosen |= win
@@ -194,4 +222,4 @@ def blue_noise(points: np.ndarray, spacing: float, *, seed: int = 0, priority: n
         gone[lb[win[la]]] = True
         gone[la[win[lb]]] = True
         alive &= ~gone
-    return np.flatnonzero(chosen)
+    return chosen
