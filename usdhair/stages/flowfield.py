@@ -138,15 +138,8 @@ def shepard(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, *, pow
             else:
                 w = d2 ** (-0.5 * power)
             out[lo:lo + chunk] = w @ v
-        starts = range(0, len(t), chunk)
         # chunks are independent, and NumPy releases the GIL in them: one thread per core
-        workers = len(_parts(len(t), least=chunk))
-        if workers > 1:
-            with ThreadPoolExecutor(max_workers=workers) as pool:
-                list(pool.map(rows, starts))
-        else:
-            for lo in starts:
-                rows(lo)
+        _on_cores(rows, range(0, len(t), chunk), len(_parts(len(t), least=chunk)))
     n = np.linalg.norm(out, axis=1, keepdims=True)
     return np.divide(out, n, out=np.zeros_like(out), where=n > 0)
 
@@ -178,6 +171,16 @@ def _parts(n: int, least: int = 2048) -> list[slice]:
     k = max(1, min(cores, n // least))
     edges = np.linspace(0, n, k + 1).astype(int)
     return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def _on_cores(job, items, workers: int) -> None:
+    """``job(item)`` for every item, on ``workers`` threads (in this thread when one)."""
+    if workers > 1:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            list(pool.map(job, items))
+    else:
+        for item in items:
+            job(item)
 
 
 def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: float, radius: float,
@@ -236,11 +239,7 @@ def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: floa
     # the candidates are independent and NumPy's gathers and products release the GIL: the
     # cores share them (the same result as one pass)
     parts = _parts(len(cand))
-    if len(parts) > 1:
-        with ThreadPoolExecutor(max_workers=len(parts)) as pool:
-            list(pool.map(argmax_over_ball, parts))
-    else:
-        argmax_over_ball(parts[0])
+    _on_cores(argmax_over_ball, parts, len(parts))
     cos_full = np.cos(np.radians(angle))
     replace = np.einsum("ij,ij->i", best_dir, directions[cand]) < cos_full
     out[cand[replace]] = best_dir[replace]

@@ -98,15 +98,12 @@ class HeadSDF:
         far = ~np.isfinite(f) | (np.abs(f) > self.near)
         if far.any():
             _, d, _ = self.proximity.query(p[far])
-            # the level set's sign holds beyond its band; only points off the crop need the
-            # (costly) winding number, and only those within the head's bounds can be inside
+            # the level set's sign holds beyond its band; only points off the crop need
+            # :meth:`is_inside`'s (costly) winding number
             inside = f[far] < 0
-            miss = np.flatnonzero(~np.isfinite(f[far]))
-            if len(miss):
-                lo, hi = self.bounds
-                q = p[far][miss]
-                box = np.all((q >= lo) & (q <= hi), axis=1)
-                inside[miss[box]] = self.proximity.is_inside(q[box])
+            miss = ~np.isfinite(f[far])
+            if miss.any():
+                inside[miss] = self.is_inside(p[far][miss])
             f = f.copy()
             f[far] = np.where(inside, -d, d)
         return f
