@@ -177,3 +177,20 @@ def test_the_partings_crease_is_not_traced(grooved):
     assert len(guides) > 0
     for c in guides.curves:
         assert np.abs(c[:, 0]).min() > PARTING_CLEAR - 1.0
+
+
+def test_the_parting_keeps_exactly_the_vertices_within_its_clearance(grooved):
+    from scipy.spatial import cKDTree
+
+    from usdhair.stages.grooves import SurfaceQuery
+
+    _, _, curv, _ = grooved
+    parting = np.stack([np.zeros(61), np.linspace(-30.0, 30.0, 61), np.full(61, -AMP)], 1)
+    # one parting point exactly PARTING_CLEAR from a vertex: the bounded query must not
+    # change the strict test there
+    parting = np.concatenate([parting, curv.points[:1] + [PARTING_CLEAR, 0.0, 0.0]])
+    q = SurfaceQuery(curv, parting)
+    d, _ = cKDTree(parting).query(curv.points)  # unbounded
+    expected = (curv.outer if curv.outer is not None else True) & (d > PARTING_CLEAR)
+    np.testing.assert_array_equal(q.usable, expected)
+    assert not q.usable[0] and (~q.usable).sum() > 100 and q.usable.sum() > 100

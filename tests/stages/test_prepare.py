@@ -48,3 +48,18 @@ def test_subdivision_never_grows_past_the_bound(monkeypatch):
     out = prepare_sculpt(pts, tris, PrepareParams(coarse_edge=2.5), outward=_outward)
     assert out.summary["subdivision_capped"] and len(out.triangles) <= 20_000
     assert len(out.triangles) == 320 * 4 ** 2  # the most levels under the bound (4 ** 3 * 320 > 20k)
+
+
+def test_distinct_rows_counts_as_numpy_unique_over_rows():
+    from usdhair.stages.prepare import distinct_rows
+
+    rng = np.random.default_rng(3)
+    a = rng.integers(-50, 50, (5000, 3))
+    a[:1000] = a[2000:3000]                       # repeated rows
+    assert distinct_rows(a) == len(np.unique(a, axis=0))
+    # a column order must matter: (1, 2, 3) and (3, 2, 1) are two rows
+    assert distinct_rows(np.array([[1, 2, 3], [3, 2, 1], [1, 2, 3]])) == 2
+    # values whose mixed-radix key would overflow int64 take NumPy's path, same count
+    huge = np.array([[0, 0, 0], [2 ** 40, -(2 ** 40), 2 ** 40], [0, 0, 0], [2 ** 40, -(2 ** 40), 2 ** 40 - 1]])
+    assert distinct_rows(huge) == 3
+    assert distinct_rows(np.zeros((0, 3), dtype=np.int64)) == 0

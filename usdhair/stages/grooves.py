@@ -64,7 +64,10 @@ class SurfaceQuery:
         self.outer = curv.outer if curv.outer is not None else np.ones(len(self.p), dtype=bool)
         self.usable = self.outer.copy()
         if parting_points is not None and len(parting_points):
-            d, _ = cKDTree(parting_points).query(self.p)
+            # bounded: a parting is a thin strip, and a tree of it answers an unbounded
+            # nearest query from far away slowly (19 s for the 2M bench's 1M vertices, 0.2 s
+            # bounded); beyond the bound the distance is inf, and the test the same
+            d, _ = cKDTree(parting_points).query(self.p, distance_upper_bound=2.0 * PARTING_CLEAR)
             self.usable &= d > PARTING_CLEAR
         self.tree = cKDTree(self.p)
         # the base's normals: the surface's normals averaged over a groove's width, so that the

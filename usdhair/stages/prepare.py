@@ -47,18 +47,36 @@ def _edges(tris: np.ndarray) -> np.ndarray:
     return np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
 
 
+def distinct_rows(a: np.ndarray) -> int:
+    """The number of distinct rows of an (N, 3) int array.
+
+    One 1-D unique over a mixed-radix key of the three columns wherever it fits in int64
+    (NumPy's unique over rows sorts opaque byte strings: 0.8 s for 1M rows, the key 0.1 s);
+    the same count as ``len(np.unique(a, axis=0))``, which it falls back to otherwise.
+    """
+    a = np.asarray(a, dtype=np.int64)
+    if not len(a):
+        return 0
+    lo = a.min(axis=0)
+    span = a.max(axis=0) - lo + 1
+    if float(np.prod(span.astype(np.float64))) >= 2.0 ** 62:
+        return len(np.unique(a, axis=0))
+    r = a - lo
+    return len(np.unique((r[:, 0] * span[1] + r[:, 1]) * span[2] + r[:, 2]))
+
+
 def defects(points: np.ndarray, triangles: np.ndarray, merge_distance: float) -> dict[str, int]:
     """Counts of what pymeshlab would repair, by linear-time checks."""
     t = np.asarray(triangles, dtype=np.int64)
     n = len(points)
     out: dict[str, int] = {}
     q = np.floor(points / merge_distance).astype(np.int64)
-    out["close_vertices"] = int(n - len(np.unique(q, axis=0)))
+    out["close_vertices"] = int(n - distinct_rows(q))
     p = points[t]
     area2 = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
     repeated = (t[:, 0] == t[:, 1]) | (t[:, 1] == t[:, 2]) | (t[:, 2] == t[:, 0])
     out["null_faces"] = int(np.sum(repeated | (area2 <= 1e-12)))
-    out["duplicate_faces"] = int(len(t) - len(np.unique(np.sort(t, axis=1), axis=0)))
+    out["duplicate_faces"] = int(len(t) - distinct_rows(np.sort(t, axis=1)))
     e = _edges(t)
     key = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
     uniq, counts = np.unique(key, return_counts=True)
