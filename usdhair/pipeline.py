@@ -126,7 +126,8 @@ def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, 
                               parting_points=sculpt.parting_points)
         raw, extended = extend_along_grooves(raw, prep.points, prep.triangles, curv.measure(p.curvature.measure),
                                              along, outer=curv.outer, threshold=p.curvature.threshold,
-                                             length=p.guides.extend, parting_points=sculpt.parting_points)
+                                             length=p.guides.extend, parting_points=sculpt.parting_points,
+                                             proximity=prep.proximity)
     summary["guides"] = {"strategy": p.guides.strategy, "count": len(raw), "extended_mm": extended,
                          "chosen": str(raw.kind[0]) if len(raw) else "none"}
     with timer.stage("plausibility"):
@@ -144,7 +145,8 @@ def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, 
         from .curves import resample
 
         joined, summary["connection"]["extended_to_parting_mm"] = extend_roots_to_parting(
-            joined, prep.points, prep.triangles, sculpt.parting_points, reach=p.guides.extend, stop=PARTING_STOP)
+            joined, prep.points, prep.triangles, sculpt.parting_points, reach=p.guides.extend, stop=PARTING_STOP,
+            proximity=prep.proximity)
         joined = joined.replace(curves=[resample(c, p.plausibility.segment_length) for c in joined.curves])
     summary["guides_out"] = len(joined)
     return joined, (prep, lines)
@@ -192,7 +194,7 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     summary["flowfield"] = {"voxels": int(len(flow.index)), "known_voxels": int(flow.known.sum()),
                             "median_replaced": flow.median_replaced, "sculpt_closed": bool(prep.closed),
                             "source": p.flowfield.source if len(guides) else "combing (no guides)"}
-    volume = HairVolume(prep.points, prep.triangles, closed=prep.closed, head=sdf)
+    volume = HairVolume(prep.points, prep.triangles, closed=prep.closed, head=sdf, proximity=prep.proximity)
     # containment holds guides to the sculpt as the artist authored it (what the hair volume
     # is): preparation's remesh moves the surface a little, and beside a hem, where two
     # folds lie almost equally far, the nearest of them can change with it

@@ -63,3 +63,18 @@ def test_distinct_rows_counts_as_numpy_unique_over_rows():
     huge = np.array([[0, 0, 0], [2 ** 40, -(2 ** 40), 2 ** 40], [0, 0, 0], [2 ** 40, -(2 ** 40), 2 ** 40 - 1]])
     assert distinct_rows(huge) == 3
     assert distinct_rows(np.zeros((0, 3), dtype=np.int64)) == 0
+
+
+def test_the_prepared_sculpts_proximity_is_built_once_and_exact():
+    from usdhair.stages.volume import HairVolume
+
+    pts, tris = _sphere(100.0, 3)
+    out = prepare_sculpt(pts, tris, PrepareParams(coarse_edge=0.0), outward=_outward)
+    prox = out.proximity
+    assert out.proximity is prox                      # cached: one tree for every stage
+    q = np.array([[0.0, 0.0, 150.0], [10.0, -5.0, 20.0]])
+    _, d, _ = prox.query(q)
+    # distances to the inscribed polyhedron: within its sagitta of the sphere's
+    assert np.all(np.abs(d - np.abs(np.linalg.norm(q, axis=1) - 100.0)) < 1.0)
+    volume = HairVolume(out.points, out.triangles, closed=True, head=None, proximity=prox)
+    assert volume.sculpt is prox

@@ -275,7 +275,7 @@ def generate_guides(points: np.ndarray, triangles: np.ndarray, groups: Groups, p
 def extend_along_grooves(guides: Guides, points: np.ndarray, triangles: np.ndarray, k_min: np.ndarray,
                          along: np.ndarray, *, outer: np.ndarray | None, threshold: float, length: float,
                          step: float = 0.5, max_turn: float = 35.0,
-                         parting_points: np.ndarray | None = None) -> tuple[Guides, int]:
+                         parting_points: np.ndarray | None = None, proximity=None) -> tuple[Guides, int]:
     """Each guide carried on at both ends along its groove, on the sculpt, until the groove
     fades (the surface across it is no longer concave, half the curvature ``threshold``), turns
     away from the guide by more than ``max_turn`` degrees (a parting's crease runs across the
@@ -286,7 +286,8 @@ def extend_along_grooves(guides: Guides, points: np.ndarray, triangles: np.ndarr
     and out (at a parting, a whorl, a soft hairline, in a hem), and the guide's root must be
     where the strand leaves the scalp, not where its groove is deepest.
 
-    Returns the guides (dense polylines) and the number of millimetres added.
+    ``proximity``: the sculpt's :class:`~usdhair.geometry.MeshProximity`, when one is built
+    already. Returns the guides (dense polylines) and the number of millimetres added.
     """
     from ..geometry import MeshProximity
 
@@ -294,7 +295,7 @@ def extend_along_grooves(guides: Guides, points: np.ndarray, triangles: np.ndarr
         return guides, 0
     from .grooves import PARTING_CLEAR
 
-    prox = MeshProximity(points, triangles)
+    prox = proximity if proximity is not None else MeshProximity(points, triangles)
     ptree = cKDTree(parting_points) if parting_points is not None and len(parting_points) else None
     curves = [np.asarray(c, dtype=np.float64) for c in guides.curves]
     ends = np.array([[c[0], c[-1]] for c in curves]).reshape(-1, 3)
@@ -348,14 +349,16 @@ def _point_back(c: np.ndarray, distance: float) -> np.ndarray:
 
 
 def extend_roots_to_parting(guides: Guides, points: np.ndarray, triangles: np.ndarray, parting_points: np.ndarray,
-                            *, reach: float, stop: float, step: float = 0.5, max_turn: float = 40.0) -> tuple[Guides, int]:
+                            *, reach: float, stop: float, step: float = 0.5, max_turn: float = 40.0,
+                            proximity=None) -> tuple[Guides, int]:
     """Carry each root within ``reach`` mm of the painted parting on towards it, over the
     sculpt along the guide's own direction, until ``stop`` mm from the parting line (or the
     surface turns by more than ``max_turn`` degrees: the crease's wall).
 
     Beyond the paper: hair leaves the scalp at the parting, but its groove only starts a few mm
     beside the crease and is shallow there, so curvature finds the guide's root late; the
-    growth to the scalp then starts from the wrong place. Returns the guides and mm added.
+    growth to the scalp then starts from the wrong place. ``proximity`` as for
+    :func:`extend_along_grooves`. Returns the guides and mm added.
     """
     from ..geometry import MeshProximity
 
@@ -368,7 +371,7 @@ def extend_roots_to_parting(guides: Guides, points: np.ndarray, triangles: np.nd
     sel = np.flatnonzero(d0 < reach)
     if len(sel) == 0:
         return guides, 0
-    prox = MeshProximity(points, triangles)
+    prox = proximity if proximity is not None else MeshProximity(points, triangles)
     p = roots[sel].copy()
     t = p - np.array([_point_back(curves[i], 4.0) for i in sel])
     t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)

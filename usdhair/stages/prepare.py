@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy import sparse
@@ -35,12 +36,21 @@ class PreparedSculpt:
     points : (N, 3) mm; triangles : (M, 3), counter-clockwise seen from outside the hair.
     closed : whether every edge has two faces.
     summary : what was repaired, flipped or resampled.
+    proximity : exact closest points on it (:class:`~usdhair.geometry.MeshProximity`), built
+        on first use and shared by the stages that query the sculpt (its tree took 2.4 s per
+        build at 2M triangles, and three stages built their own).
     """
 
     points: np.ndarray
     triangles: np.ndarray
     closed: bool
     summary: dict = field(default_factory=dict)
+
+    @cached_property
+    def proximity(self):
+        from ..geometry import MeshProximity
+
+        return MeshProximity(self.points, self.triangles)
 
 
 def _edges(tris: np.ndarray) -> np.ndarray:

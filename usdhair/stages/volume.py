@@ -33,12 +33,15 @@ class HairVolume:
     points, triangles : the prepared sculpt (mm), oriented away from the head.
     closed : whether it is a closed surface.
     head : the head's distance field.
+    proximity : the sculpt's :class:`MeshProximity`, when one is built already (of these
+        points and triangles).
     """
 
-    def __init__(self, points: np.ndarray, triangles: np.ndarray, *, closed: bool, head: HeadSDF) -> None:
+    def __init__(self, points: np.ndarray, triangles: np.ndarray, *, closed: bool, head: HeadSDF,
+                 proximity: MeshProximity | None = None) -> None:
         self.closed = closed
         self.head = head
-        self.sculpt = MeshProximity(points, triangles)
+        self.sculpt = proximity if proximity is not None else MeshProximity(points, triangles)
         self._own: MeshProximity | None = None
 
     def signed_distance(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
