@@ -110,7 +110,7 @@ def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, 
         curv = vertex_curvature(prep.points, prep.triangles, p.curvature,
                                 outward=outward if p.curvature.outer_only else None)
         kept = kept_triangles(curv.measure(p.curvature.measure), prep.triangles, threshold=p.curvature.threshold,
-                              mask=curv.outer, rule=p.curvature.kept, points=prep.points)
+                              mask=curv.outer, rule=p.curvature.kept, points=prep.points, averaging=curv.averaging)
         along, strength = curv.along()
         visible = curv.outer if curv.outer is not None else np.ones(len(prep.points), dtype=bool)
         lines = SculptLines(prep.points[visible], along[visible], strength[visible])

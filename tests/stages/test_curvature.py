@@ -183,6 +183,13 @@ def test_majority_rule_bridges_a_noisy_vertex_in_a_groove():
     mask = ~((x >= 14) & (x <= 16))
     masked = kept_triangles(values, tris, threshold=-0.5, rule="majority", points=pts, mask=mask)
     assert not masked[np.sum(~mask[tris], axis=1) >= 2].any()
+    # the curvature stage's own averaging matrix (of the mesh as given) gives the same triangles
+    from usdhair.params import CurvatureParams
+    from usdhair.stages.curvature import umbrella, vertex_curvature
+
+    A = vertex_curvature(pts, tris, CurvatureParams(scale=3.0)).averaging
+    assert A is not None and (abs(A - umbrella(pts, tris)) > 0).nnz == 0
+    np.testing.assert_array_equal(kept_triangles(values, tris, threshold=-0.5, rule="majority", averaging=A), loose)
 
 
 def test_inputs_are_not_mutated():

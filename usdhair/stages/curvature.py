@@ -40,6 +40,8 @@ class Curvature:
     outer : (N,) bool, vertices whose surface faces away from the head (all True when unknown).
     flow, flow_strength : (N, 3), (N,) the strand-direction line field (see :func:`line_field`).
     points : (N, 3) the denoised vertex positions the curvatures were measured on (mm).
+    averaging : the (N, N) :func:`umbrella` of the mesh as given (before denoising) when the
+        measurement scale built it, for :func:`kept_triangles` to reuse (2 s at 2M triangles).
     """
 
     gaussian: np.ndarray
@@ -53,6 +55,7 @@ class Curvature:
     flow: np.ndarray | None = None
     flow_strength: np.ndarray | None = None
     points: np.ndarray | None = None
+    averaging: sparse.csr_matrix | None = None
 
     def measure(self, name: str) -> np.ndarray:
         return {"gaussian": self.gaussian, "mean": self.mean, "min_principal": self.k_min}[name]
@@ -140,7 +143,7 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
     if A is not None:
         flow, strength = line_field(curv, A, passes_for(FLOW_RADIUS_FACTOR * p.scale, edge))
     return Curvature(curv.gaussian, curv.mean, curv.k_min, curv.k_max, curv.dir_min, curv.dir_max, curv.normals,
-                     outer, flow, strength, pts)
+                     outer, flow, strength, pts, A)
 
 
 #: the surface is denoised over this share of the curvature scale before it is measured
@@ -263,13 +266,15 @@ def _face_tensors(p: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 
 def kept_triangles(values: np.ndarray, triangles: np.ndarray, *, threshold: float,
-                   mask: np.ndarray | None = None, rule: str = "all", points: np.ndarray | None = None) -> np.ndarray:
+                   mask: np.ndarray | None = None, rule: str = "all", points: np.ndarray | None = None,
+                   averaging: sparse.csr_matrix | None = None) -> np.ndarray:
     """(M,) bool: the triangles of the strand grooves.
 
     ``rule = all`` (the paper's): triangles whose three vertices have ``values`` below
     ``threshold``. ``majority``: a vertex passes when its value is below the threshold or most
     of its neighbours' are (``points`` needed for the neighbourhood), and a triangle is kept
-    when two of its vertices pass. Vertices outside ``mask`` never pass.
+    when two of its vertices pass. Vertices outside ``mask`` never pass. ``averaging``: the
+    mesh's :func:`umbrella` when built already (:attr:`Curvature.averaging`).
     """
     t = np.asarray(triangles)
     ok = np.asarray(values) < threshold
@@ -277,7 +282,8 @@ def kept_triangles(values: np.ndarray, triangles: np.ndarray, *, threshold: floa
         ok &= np.asarray(mask, dtype=bool)
     if rule == "all":
         return np.all(ok[t], axis=1)
-    share = umbrella(points, t) @ ok.astype(np.float64)
+    A = averaging if averaging is not None else umbrella(points, t)
+    share = A @ ok.astype(np.float64)
     ok = ok | (share > 0.5)
     if mask is not None:
         ok &= np.asarray(mask, dtype=bool)
