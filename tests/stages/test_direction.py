@@ -187,3 +187,57 @@ def test_a_hanging_tail_is_rooted_at_its_top():
     for c in bare.curves:
         np.testing.assert_allclose(c[0], tip)
 
+
+
+def _pulled_back(hem: bool):
+    """The back of a head (the scalp is z = 0, up is +y) with hair lying 5 mm out, pulled to a
+    tie at the origin: a column 8 mm round out to z = 50 and a tail hanging from it to
+    y = -120; optionally a thick hem 20 mm out along the nape's hairline (1 mm samples)."""
+    xs, ys = np.meshgrid(np.arange(-60.0, 60.5), np.arange(-80.0, 60.5))
+    parts = [np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 5.0)], axis=1)]
+    b = np.linspace(0.0, 2 * np.pi, 50, endpoint=False)
+    z, bb = np.meshgrid(np.arange(5.0, 50.5), b)
+    parts.append(np.stack([8 * np.cos(bb.ravel()), 8 * np.sin(bb.ravel()), z.ravel()], axis=1))
+    y, bb = np.meshgrid(np.arange(-120.0, 0.5), b)
+    parts.append(np.stack([8 * np.cos(bb.ravel()), y.ravel(), 50.0 + 8 * np.sin(bb.ravel())], axis=1))
+    if hem:
+        hx, hy = np.meshgrid(np.arange(-60.0, 60.5), np.arange(-80.0, -71.5))
+        parts.append(np.stack([hx.ravel(), hy.ravel(), np.full(hx.size, 20.0)], axis=1))
+    return np.concatenate(parts)
+
+
+@pytest.mark.parametrize("hem", [False, True])
+def test_hair_pulled_back_to_a_tie_is_rooted_away_from_it(hem):
+    # hair from the nape's hairline rises to the tie, from the top comes down to it: the
+    # root is the end away from the tie either way, whatever gravity says; the tail itself
+    # still hangs from its top. Before, the nape's guides were rooted at their top (the
+    # higher end), and a thick hem there made its end look like a hanging hem's tips.
+    from usdhair.stages.direction import sculpt_reach
+
+    pts = _pulled_back(hem)
+    scalp_distance = lambda q: np.abs(np.atleast_2d(q)[:, 2])  # noqa: E731
+    reach = sculpt_reach(pts, scalp_distance)
+    nape_root, nape_tip = np.array([20.0, -70.0, 5.0]), np.array([20.0, -12.0, 5.0])
+    top_root, top_tip = np.array([-20.0, 55.0, 5.0]), np.array([-20.0, 12.0, 5.0])
+    tail_top, tail_tip = np.array([0.0, -10.0, 58.0]), np.array([0.0, -110.0, 58.0])
+    guides = record([line(nape_tip, nape_root), line(top_root, top_tip), line(tail_tip, tail_top)])
+    out, _ = orient_guides(guides, G, DirectionParams(method="flow"), scalp_distance=scalp_distance, reach=reach)
+    np.testing.assert_allclose(out.curves[0][0], nape_root)
+    np.testing.assert_allclose(out.curves[1][0], top_root)
+    np.testing.assert_allclose(out.curves[2][0], tail_top)
+    # where the tail leaves the lying hair: round the tie's column
+    assert reach.attachment_distance(nape_tip[None])[0] < 40.0
+
+
+def test_a_stray_lock_off_the_head_orients_nothing():
+    # 150 mm² of hair hanging is a lock, not where the lying hair flows (TAIL_AREA)
+    from usdhair.stages.direction import TAIL_AREA, sculpt_reach
+
+    xs, ys = np.meshgrid(np.arange(-60.0, 60.5), np.arange(-80.0, 60.5))
+    lying = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 5.0)], axis=1)
+    lock = np.stack([np.zeros(30), np.full(30, -40.0), np.linspace(35.0, 64.0, 30)], axis=1)
+    reach = sculpt_reach(np.concatenate([lying, lock]), lambda q: np.abs(np.atleast_2d(q)[:, 2]))
+    assert reach.hangs(lock).any() and reach.hangs(lock).sum() * 9.0 < TAIL_AREA
+    assert reach.attachment_distance(lying[:3]) is None
+    tied = sculpt_reach(_pulled_back(False), lambda q: np.abs(np.atleast_2d(q)[:, 2]))
+    assert tied.attachment_distance(lying[:3]) is not None

@@ -17,6 +17,13 @@ side by side are made to agree (the hair flows as a whole):
   sculpt reaches far from the scalp is the tip: a hanging hem, a tie with its tail (hair
   pulled back converges at the tie, though it rises to get there); and the end nearer the
   scalp is the root. Both tell nothing for hair lying flat on the head;
+* where hair hangs (a tail, hanging lengths: sculpt points more than :data:`TAIL` mm off the
+  scalp, :data:`TAIL_AREA` mm² of them or more), the hair lying on the head flows into it: for a
+  guide lying on the head at both ends, the end nearer to where the hanging hair leaves the
+  lying hair is the tip, in place of the reach. The reach alone is fooled by a thick hem at a
+  pulled-back hairline (a fold or curl 15–25 mm off the scalp, where the crown's hair is 10):
+  it read the hairline as a hanging hem's tips, and rooted the front of a ponytail at the
+  crown (zoo117: 30 % of its groove guides' points reversed);
 * gravity: the higher end is the root (``rising`` reverses it), the weakest hint;
 * off the head: a guide both of whose ends stand off the head (:meth:`SculptReach.off_head`:
   on a tail, a hem hanging free) hangs, and its higher end is its root; the reach and the
@@ -49,6 +56,12 @@ HANG_SCALE = 20.0
 #: mm: sculpt points up to this much farther from the scalp than the hair nearest it lie on the
 #: head (a closed sculpt's outer shell over its inner one, thick hair), not out from it
 LYING = 15.0
+#: mm off the scalp beyond the hair lying on it where hair hangs (a tail, hanging lengths; a
+#: thick hem stands 15–25 mm off), and the least area of it (mm²) that holds hair the lying hair
+#: flows into (less is a stray lock, which must not orient the whole head)
+TAIL, TAIL_AREA = 25.0, 2000.0
+#: mm of difference in the ends' distances to the hanging hair that make the evidence firm
+ATTACH_SCALE = 20.0
 #: neighbours: sample points closer than this (mm), tangents within acos(0.8)
 NEIGHBOUR_DISTANCE, NEIGHBOUR_COS = 12.0, 0.8
 AGREEMENT = 0.5
@@ -123,9 +136,17 @@ def _evidence(guides: Guides, ends: np.ndarray, g: np.ndarray, params: Direction
             # a guide off the head at both ends (on a tail, a free hem) hangs: its higher end
             # is the root, and nearness to the scalp or the reach tells nothing (a tail's top
             # may stand farther from the head than its tip)
-            tail = reach.off_head(ends.reshape(-1, 3)).reshape(n, 2).all(axis=1)
+            off = reach.off_head(ends.reshape(-1, 3)).reshape(n, 2)
+            tail = off.all(axis=1)
             hang = np.clip((height[:, 0] - height[:, 1]) / HANG_SCALE, -1.0, 1.0)
             term = np.where(tail, hang, term)
+            # on the head at both ends (a thick hem included): its tip is the end nearer the
+            # hanging hair
+            da = reach.attachment_distance(ends.reshape(-1, 3))
+            if da is not None:
+                da = da.reshape(n, 2)
+                lying = ~reach.hangs(ends.reshape(-1, 3)).reshape(n, 2).any(axis=1)
+                term = np.where(lying, np.clip((da[:, 0] - da[:, 1]) / ATTACH_SCALE, -1.0, 1.0), term)
             score -= np.where(tail, sign * W_SCALP * np.clip((d[:, 1] - d[:, 0]) / 20.0, -1.0, 1.0), 0.0)
         score += sign * W_REACH * term
     by_parting = np.zeros(n, dtype=bool)
@@ -188,11 +209,36 @@ class SculptReach:
 
     samples: np.ndarray      # (S, 3) blue-noise sculpt points (mm)
     excess: np.ndarray       # (S,) e(s), mm
+    spacing: float = 3.0     # mm between the samples
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_tree", cKDTree(self.samples))
         far = self.excess > 1.0
         object.__setattr__(self, "_far", (cKDTree(self.samples[far]), self.excess[far]) if far.any() else None)
+        object.__setattr__(self, "_attachment", self._hanging_attachment())
+
+    def _hanging_attachment(self) -> cKDTree | None:
+        """A tree of the samples where hanging hair leaves the lying hair: hanging (more than
+        :data:`TAIL` mm off) and within two spacings of a lying sample; None when less than
+        :data:`TAIL_AREA` mm² of the sculpt hangs."""
+        hangs = self.excess > TAIL
+        if hangs.sum() * self.spacing ** 2 < TAIL_AREA or hangs.all():
+            return None
+        d, _ = cKDTree(self.samples[~hangs]).query(self.samples[hangs], distance_upper_bound=2.0 * self.spacing)
+        edge = self.samples[hangs][np.isfinite(d)]
+        return cKDTree(edge) if len(edge) else None
+
+    def hangs(self, q: np.ndarray) -> np.ndarray:
+        """(P,) bool: the nearest sample hangs, more than :data:`TAIL` mm farther from the scalp
+        than the hair lying on the head (a thick hem does not)."""
+        return self.excess[self._tree.query(np.atleast_2d(q))[1]] > TAIL
+
+    def attachment_distance(self, q: np.ndarray) -> np.ndarray | None:
+        """(P,) mm from each point to where hanging hair leaves the lying hair, or None when
+        nothing hangs (see :data:`TAIL`)."""
+        if self._attachment is None:
+            return None
+        return self._attachment.query(np.atleast_2d(q))[0]
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
         q = np.atleast_2d(q)
@@ -217,4 +263,4 @@ def sculpt_reach(points: np.ndarray, scalp_distance, *, spacing: float = 3.0) ->
 
     sample = np.asarray(points)[blue_noise(points, spacing)]
     far = scalp_distance(sample)
-    return SculptReach(sample, np.maximum(far - np.percentile(far, 20), 0.0))
+    return SculptReach(sample, np.maximum(far - np.percentile(far, 20), 0.0), spacing)
