@@ -142,7 +142,8 @@ def _evidence(guides: Guides, ends: np.ndarray, g: np.ndarray, params: Direction
             term = np.where(tail, hang, term)
             # on the head at both ends (a thick hem included): its tip is the end nearer the
             # hanging hair
-            da = reach.attachment_distance(ends.reshape(-1, 3))
+            da = (reach.attachment_distance(ends.reshape(-1, 3)) if hasattr(reach, "attachment_distance")
+                  else None)
             if da is not None:
                 da = da.reshape(n, 2)
                 lying = ~reach.hangs(ends.reshape(-1, 3)).reshape(n, 2).any(axis=1)
