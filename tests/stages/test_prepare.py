@@ -78,3 +78,30 @@ def test_the_prepared_sculpts_proximity_is_built_once_and_exact():
     assert np.all(np.abs(d - np.abs(np.linalg.norm(q, axis=1) - 100.0)) < 1.0)
     volume = HairVolume(out.points, out.triangles, closed=True, head=None, proximity=prox)
     assert volume.sculpt is prox
+
+
+def test_pieces_are_turned_away_from_the_head_and_only_open_ones_ask_the_head():
+    from usdhair.stages.prepare import orient_outwards
+
+    asked = []
+
+    def outward(p):
+        asked.append(len(p))
+        return _outward(p)
+    # a closed sphere wound inwards (its faces reversed) and an open cap of a larger one, also
+    # facing inwards: both must be flipped
+    pts, tris = _sphere(100.0, 3)
+    cap_pts, cap_tris = _sphere(130.0, 3)
+    keep = np.all(cap_pts[cap_tris][:, :, 2] > 60.0, axis=1)
+    t_all = np.concatenate([tris[:, ::-1], cap_tris[keep][:, ::-1] + len(pts)])
+    p_all = np.concatenate([pts, cap_pts])
+    out, flipped = orient_outwards(p_all, t_all, outward)
+    assert flipped == 2 and asked == [int(keep.sum())]     # the head asked for the cap's faces alone
+    tri = p_all[out]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    assert np.all(np.einsum("ij,ij->i", normal, tri.mean(axis=1)) > 0)   # all face away from the centre
+    # a closed sculpt alone never needs the head
+    asked.clear()
+    out, flipped = orient_outwards(pts, tris[:, ::-1], outward)
+    assert flipped == 1 and asked == []
+    np.testing.assert_array_equal(out, tris)

@@ -150,13 +150,20 @@ def orient_outwards(points: np.ndarray, triangles: np.ndarray, outward) -> tuple
     centroid = p.mean(axis=1)
     # closed pieces: signed volume; open ones: the area they turn away from the head
     vol = np.bincount(lab, weights=np.einsum("ij,ij->i", centroid, cross))
-    facing = np.bincount(lab, weights=np.einsum("ij,ij->i", outward(centroid), cross))
     e = _edges(t)
     n = int(t.max()) + 1
     key = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
     uniq, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
     open_edge = counts[inv] == 1
     piece_open = np.bincount(np.tile(lab, 3), weights=open_edge.astype(float), minlength=lab.max() + 1) > 0
+    # the head's outward direction only where it is used, on the open pieces' faces (an exact
+    # head query per face: 3.6 s for a closed 2M-triangle sculpt, which needs none); the
+    # per-piece sums are the same, their faces summed in the same order
+    facing = np.zeros(len(vol))
+    in_open = piece_open[lab]
+    if in_open.any():
+        facing = np.bincount(lab[in_open], weights=np.einsum("ij,ij->i", outward(centroid[in_open]), cross[in_open]),
+                             minlength=len(vol))
     flip = np.where(piece_open, facing < 0, vol < 0)
     sel = flip[lab]
     t[sel] = t[sel][:, ::-1]
