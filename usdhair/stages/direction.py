@@ -132,21 +132,21 @@ def _evidence(guides: Guides, ends: np.ndarray, g: np.ndarray, params: Direction
     if reach is not None:
         r = reach(ends.reshape(-1, 3)).reshape(n, 2)
         term = np.tanh((r[:, 1] - r[:, 0]) / 2.0)
-        if hasattr(reach, "off_head"):
+        if isinstance(reach, SculptReach):
+            # one look-up of the ends' excess serves both rules below
+            excess = reach.nearest_excess(ends.reshape(-1, 3)).reshape(n, 2)
             # a guide off the head at both ends (on a tail, a free hem) hangs: its higher end
             # is the root, and nearness to the scalp or the reach tells nothing (a tail's top
             # may stand farther from the head than its tip)
-            off = reach.off_head(ends.reshape(-1, 3)).reshape(n, 2)
-            tail = off.all(axis=1)
+            tail = (excess > LYING).all(axis=1)
             hang = np.clip((height[:, 0] - height[:, 1]) / HANG_SCALE, -1.0, 1.0)
             term = np.where(tail, hang, term)
             # on the head at both ends (a thick hem included): its tip is the end nearer the
             # hanging hair
-            da = (reach.attachment_distance(ends.reshape(-1, 3)) if hasattr(reach, "attachment_distance")
-                  else None)
+            da = reach.attachment_distance(ends.reshape(-1, 3))
             if da is not None:
                 da = da.reshape(n, 2)
-                lying = ~reach.hangs(ends.reshape(-1, 3)).reshape(n, 2).any(axis=1)
+                lying = ~(excess > TAIL).any(axis=1)
                 term = np.where(lying, np.clip((da[:, 0] - da[:, 1]) / ATTACH_SCALE, -1.0, 1.0), term)
             score -= np.where(tail, sign * W_SCALP * np.clip((d[:, 1] - d[:, 0]) / 20.0, -1.0, 1.0), 0.0)
         score += sign * W_REACH * term
@@ -229,10 +229,14 @@ class SculptReach:
         edge = self.samples[hangs][np.isfinite(d)]
         return cKDTree(edge) if len(edge) else None
 
+    def nearest_excess(self, q: np.ndarray) -> np.ndarray:
+        """(P,) e(s) of the sample nearest each point (mm)."""
+        return self.excess[self._tree.query(np.atleast_2d(q))[1]]
+
     def hangs(self, q: np.ndarray) -> np.ndarray:
         """(P,) bool: the nearest sample hangs, more than :data:`TAIL` mm farther from the scalp
         than the hair lying on the head (a thick hem does not)."""
-        return self.excess[self._tree.query(np.atleast_2d(q))[1]] > TAIL
+        return self.nearest_excess(q) > TAIL
 
     def attachment_distance(self, q: np.ndarray) -> np.ndarray | None:
         """(P,) mm from each point to where hanging hair leaves the lying hair, or None when
@@ -254,7 +258,7 @@ class SculptReach:
     def off_head(self, q: np.ndarray) -> np.ndarray:
         """(P,) bool: the nearest sample is more than :data:`LYING` mm farther from the scalp
         than the hair lying on the head (on a tail, a hem hanging free)."""
-        return self.excess[self._tree.query(np.atleast_2d(q))[1]] > LYING
+        return self.nearest_excess(q) > LYING
 
 
 def sculpt_reach(points: np.ndarray, scalp_distance, *, spacing: float = 3.0) -> SculptReach:
