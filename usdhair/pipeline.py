@@ -257,10 +257,10 @@ def grow(guides: Guides, shot, sculpt: Sculpt, prep, sdf, scalp, flow, p: Pipeli
     from .stages.strands import SculptSurface, grow_strands
 
     with timer.stage("strands"):
-        surface = SculptSurface(prep.points, prep.triangles, sdf=sdf)
         # rising hair ignores the parting, as its guides do
         parting = sculpt.parting_points if p.direction.flow == "falling" else None
-        strands, summary["strands"] = grow_strands(guides, sdf=sdf, scalp=scalp, flow=flow, surface=surface,
+        strands, summary["strands"] = grow_strands(guides, sdf=sdf, scalp=scalp, flow=flow,
+                                                   surface=lambda: SculptSurface(prep.points, prep.triangles, sdf=sdf),
                                                    params=p.strands, gravity=sculpt.gravity, parting_points=parting,
                                                    push_offset=p.repulsion.push_offset)
         # every root was sampled on one of the head's own triangles: no search needed

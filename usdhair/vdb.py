@@ -177,15 +177,20 @@ def sample_trilinear(values: np.ndarray, index_origin: np.ndarray, world_to_inde
     ok = np.all((base >= 0) & (base + 1 < shape), axis=1)
     b = np.where(ok[:, None], base, 0)
     extra = values.shape[3:]
+    # one flat index per point and a constant offset per corner: a gather with one index
+    # array is twice as fast as with three (the sum is the same, term by term)
+    block = np.ascontiguousarray(values)
+    flat = block.reshape((-1,) + extra)
+    sx, sy = int(shape[1] * shape[2]), int(shape[2])
+    lin = b[:, 0] * sx + b[:, 1] * sy + b[:, 2]
     out = np.zeros((len(pts),) + extra, dtype=np.float64)
     for dx in (0, 1):
         wx = frac[:, 0] if dx else 1 - frac[:, 0]
         for dy in (0, 1):
-            wy = frac[:, 1] if dy else 1 - frac[:, 1]
+            wxy = wx * (frac[:, 1] if dy else 1 - frac[:, 1])
             for dz in (0, 1):
-                wz = frac[:, 2] if dz else 1 - frac[:, 2]
-                w = wx * wy * wz
-                v = values[b[:, 0] + dx, b[:, 1] + dy, b[:, 2] + dz]
+                w = wxy * (frac[:, 2] if dz else 1 - frac[:, 2])
+                v = flat[lin + (dx * sx + dy * sy + dz)]
                 out += (w[:, None] * v) if extra else w * v
     out[~ok] = outside
     return out

@@ -181,7 +181,7 @@ def test_median_filter_and_shepard_do_not_depend_on_how_rows_are_shared(monkeypa
     tgt = rng.normal(size=(5000, 3)) * 20
 
     def run(k):
-        monkeypatch.setattr(flowfield, "_parts", lambda n, least=2048: [
+        monkeypatch.setattr(flowfield, "core_slices", lambda n, least=2048: [
             slice(int(a), int(b)) for a, b in zip(np.linspace(0, n, k + 1)[:-1].astype(int),
                                                   np.linspace(0, n, k + 1)[1:].astype(int))])
         return (median_filter(idx, dirs, voxel_size=1.0, radius=2.5, angle=18.0),

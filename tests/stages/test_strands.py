@@ -151,6 +151,30 @@ def test_a_strand_next_to_the_part_takes_only_its_own_sides_guides(flat):
     assert not part_crossings(pts, part, -UP, inset=0.0).any()
 
 
+def test_strands_grown_on_several_cores_are_those_grown_on_one(flat, monkeypatch):
+    """The growth splits the strands into slabs, one a thread, each with a memo of its own:
+    the strands, their order and the stage's counts are those of one slab, bit for bit (here
+    with the part stopping steps, clumping and jitter, so that every per-strand array is
+    split)."""
+    import usdhair.stages.strands as stage
+
+    sdf, surface, _ = flat
+    scalp = strip_scalp(sdf, (0.0, 40.0), (-8.0, 8.0))
+    part = np.stack([np.linspace(-10.0, 60.0, 71), np.zeros(71), np.full(71, SHEET_Z)], axis=1)
+    guides = Guides.make([straight((x, 6.0, 0), (x, -38.0, 6.0)) for x in (0.0, 20.0, 40.0)]
+                         + [straight((x, -1.0, 0), (x, -38.0, 6.0)) for x in (10.0, 30.0)], "groove",
+                         region=[1, 1, 1, -1, -1])
+    kw = dict(sdf=sdf, scalp=scalp, flow=uniform_flow((0, 1, 0), (-20, -40, -5), (120, 40, 15)), gravity=-UP,
+              parting_points=part, params=StrandsParams(count=900, neighbours=3, clump=0.3, jitter=1.0))
+    monkeypatch.setattr(stage, "core_slices", lambda n, least: [slice(0, n)])
+    one, one_summary = grow_strands(guides, surface=surface.with_own_memo(), **kw)
+    monkeypatch.setattr(stage, "core_slices", lambda n, least: [slice(0, n // 3), slice(n // 3, n // 2), slice(n // 2, n)])
+    three, three_summary = grow_strands(guides, surface=surface.with_own_memo(), **kw)
+    assert one_summary["part_blocked_steps"] > 0 and one_summary == three_summary
+    for name in ("points", "counts", "guide_indices", "guide_weights", "side", "root_triangle"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(three, name), err_msg=name)
+
+
 def test_the_same_seed_gives_the_same_strands(flat):
     sdf, surface, flow = flat
     scalp = strip_scalp(sdf, (0.0, 20.0), (-10.0, 10.0))

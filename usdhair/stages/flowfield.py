@@ -30,6 +30,10 @@ from ..limits import MemoryBudget
 from ..params import FlowfieldParams
 
 
+#: points from which a nearest-voxel query is worth both cores
+PARALLEL_QUERY = 8192
+
+
 @dataclass(eq=False)
 class FlowField:
     """Unit hair directions on a voxel grid (voxel centres at ``index * voxel_size``, mm).
@@ -58,7 +62,9 @@ class FlowField:
 
     def sample(self, points: np.ndarray) -> np.ndarray:
         """(P, 3) direction of the field voxel nearest each point (the paper's H(p))."""
-        _, i = self._tree.query(np.atleast_2d(points))
+        p = np.atleast_2d(points)
+        # both cores only for many points: threads cost more than they save below some thousands
+        _, i = self._tree.query(p, workers=-1 if len(p) >= PARALLEL_QUERY else 1)
         return self.directions[i]
 
     def to_grid(self, name: str = "flow"):
@@ -139,7 +145,7 @@ def shepard(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, *, pow
                 w = d2 ** (-0.5 * power)
             out[lo:lo + chunk] = w @ v
         # chunks are independent, and NumPy releases the GIL in them: one thread per core
-        _on_cores(rows, range(0, len(t), chunk), len(_parts(len(t), least=chunk)))
+        _on_cores(rows, range(0, len(t), chunk), len(core_slices(len(t), least=chunk)))
     n = np.linalg.norm(out, axis=1, keepdims=True)
     return np.divide(out, n, out=np.zeros_like(out), where=n > 0)
 
@@ -161,7 +167,7 @@ def _ball_sums(rel: np.ndarray, values: np.ndarray, shape: tuple, ball: np.ndarr
     return s
 
 
-def _parts(n: int, least: int = 2048) -> list[slice]:
+def core_slices(n: int, least: int = 2048) -> list[slice]:
     """``range(n)`` in contiguous slices, one per available core (each at least ``least``
     long, so that a small job is not split)."""
     try:
@@ -238,7 +244,7 @@ def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: floa
             bd[better] = vals[rows[better], j[better]]
     # the candidates are independent and NumPy's gathers and products release the GIL: the
     # cores share them (the same result as one pass)
-    parts = _parts(len(cand))
+    parts = core_slices(len(cand))
     _on_cores(argmax_over_ball, parts, len(parts))
     cos_full = np.cos(np.radians(angle))
     replace = np.einsum("ij,ij->i", best_dir, directions[cand]) < cos_full

@@ -44,12 +44,17 @@ up to :data:`INSET` under it, so strands spread from their guides' depth to the 
 Strands that ended early are resampled to ``point_count`` points along what they have; those
 shorter than :data:`MIN_LENGTH` mm are dropped. The passes over every point of every strand
 work in place and a chunk at a time (200,000 strands of 32 points are 6.4 million points).
+Every strand grows alone, so the strands grow on every core, a slab of the scalp a thread,
+and are the same as on one.
 """
 
 from __future__ import annotations
 
+import copy
 import logging
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -59,7 +64,7 @@ from ..guides import Guides
 from ..interop import barycentric, parting_plane, parting_side, with_point_count
 from ..params import StrandsParams
 from ..strands import Strands
-from .flowfield import FlowField
+from .flowfield import FlowField, core_slices
 from .headsdf import HeadSDF
 from .repulsion import push_out
 from .scalp import Scalp
@@ -105,6 +110,8 @@ SAMPLE_SPACING = 2.0
 SMOOTHING = 12
 #: mm: the memo of nearest samples and head distances is kept per voxel of this size
 VOXEL = 1.5
+#: strands a thread grows at least (fewer are not worth a thread)
+GROW_LEAST = 4096
 #: mm: a point farther than this from every sample of the sculpt is far out of the hair
 REACH = 60.0
 #: memo voxels farther than FINE mm from every COARSE-th sample take the nearest of those
@@ -142,7 +149,7 @@ class SculptSurface:
         faces = (n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30))[owner]
         # each sample's normal is the mean of its SMOOTHING nearest faces': a strand lifted
         # along faceted normals would zig-zag from one face to the next
-        _, near = self.tree.query(self.samples, k=min(SMOOTHING, len(self.samples)))
+        _, near = self.tree.query(self.samples, k=min(SMOOTHING, len(self.samples)), workers=-1)
         mean = faces[near.reshape(len(self.samples), -1)].sum(axis=1)
         self.normals = mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-30)
         self.outer = ~_faces_head(self.samples, self.normals, sdf)
@@ -150,6 +157,13 @@ class SculptSurface:
         self._keys = np.zeros(0, dtype=np.int64)
         self._sample = np.zeros(0, dtype=np.int64)
         self._head = np.zeros(0)
+
+    def with_own_memo(self) -> "SculptSurface":
+        """The same surface with an empty memo of its own (for a thread: the memo is a pure
+        cache, a voxel's entry depends on the voxel alone, so answers are the same)."""
+        other = copy.copy(self)
+        other._keys, other._sample, other._head = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
+        return other
 
     def _voxels(self, q: np.ndarray) -> np.ndarray:
         """(P,) index of each point's voxel in the memo, filling in the voxels not seen yet."""
@@ -361,7 +375,15 @@ class Follow:
         self.wr = np.ascontiguousarray(wr.transpose(0, 2, 1, 3).reshape(len(w), 3, -1), dtype=np.float32)
         sig = w >= SIGNIFICANT
         k = w.shape[1]
-        self.pairs = sig[:, :, None] & sig[:, None, :] & np.triu(np.ones((k, k), dtype=bool), 1)
+        # (a, b, (n,) both significant) for each pair of slots
+        self.pairs = [(a, b, sig[:, a] & sig[:, b]) for a in range(k) for b in range(a + 1, k)]
+
+    def rows(self, r: np.ndarray) -> "Follow":
+        """What the strands ``r`` follow (the guides' tables shared, not copied)."""
+        other = copy.copy(self)
+        other.slot, other.w, other.wr = self.slot[r], self.w[r], self.wr[r]
+        other.pairs = [(a, b, sig[r]) for a, b, sig in self.pairs]
+        return other
 
     def step(self, j: int, at: np.ndarray, flow: FlowField, cos_max: float) -> tuple[np.ndarray, np.ndarray]:
         """(n, 3) every strand's j-th step from ``at`` (n, 3): its guides' steps turned and
@@ -372,7 +394,10 @@ class Follow:
         d = self.steps[j][self.slot]                                                          # (n, k, 3)
         length = np.sqrt(np.einsum("nkd,nkd->nk", d, d))
         unit = d / np.maximum(length, 1e-12)[..., None]
-        div = np.any((np.matmul(unit, unit.transpose(0, 2, 1)) < cos_max) & self.pairs, axis=(1, 2))
+        div = np.zeros(len(d), dtype=bool)
+        # pair by pair: a batch of tiny (k, k) products is ten times slower
+        for a, b, sig in self.pairs:
+            div |= sig & (np.einsum("nd,nd->n", unit[:, a], unit[:, b]) < cos_max)
         out = np.matmul(self.wr, d.reshape(len(d), -1, 1))[..., 0].astype(np.float64)
         if div.any():
             out[div] = (self.w[div] * length[div]).sum(axis=1)[:, None] * flow.sample(at[div])
@@ -405,6 +430,12 @@ class PartBarrier:
         self.c, self.n = plane
         self.tree = cKDTree(parting_points)
         self.side = side  # (n,) each strand's side: -1/+1, 0 any
+
+    def rows(self, r: np.ndarray) -> "PartBarrier":
+        """The barrier for the strands ``r``."""
+        other = copy.copy(self)
+        other.side = self.side[r]
+        return other
 
     def __call__(self, q: np.ndarray, side: np.ndarray | None = None,
                  in_place: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -495,6 +526,41 @@ def _grow(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: np.ndarray
         u[active], sd[active], nrm[active], outer[active] = q[active], at_q[0][active], at_q[1][active], at_q[2][active]
         track[:, j + 1] = _lifted(u, sd, nrm, outer, lift, surface, sdf)
     return track, used, stats
+
+
+def _grow_on_cores(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: np.ndarray, *,
+                   surface: SculptSurface, barrier: PartBarrier | None, clump: float,
+                   **options) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, dict]:
+    """:func:`_grow` and :func:`_finish` on every core: each thread grows and finishes the
+    strands of one slab of the scalp (along the roots' widest axis, so that neighbours, which
+    meet the same voxels, share a memo) with a memo of its own. Every strand grows and is
+    finished alone, so the strands are the ones one core gives. Returns the strands (n, m, 3),
+    (n,) how many points each grew, (n,) which are kept, how many points the exact mesh moved
+    off the head and the counts of what the steps did."""
+    def slab(r: np.ndarray | None, memo: SculptSurface) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, dict]:
+        # r None: every strand, in place (no copies of what the strands follow)
+        f, b = (follow, barrier) if r is None else (follow.rows(r), None if barrier is None else barrier.rows(r))
+        track, used, stats = _grow(roots if r is None else roots[r], f, drift if r is None else drift[r],
+                                   lift if r is None else lift[r], surface=memo, barrier=b, **options)
+        keep, moved = _finish(track, used, f, clump, memo, options["sdf"], b, stats)
+        return track, used, keep, moved, stats
+
+    slices = core_slices(len(roots), least=GROW_LEAST)
+    if len(slices) == 1:
+        return slab(None, surface)
+    order = np.argsort(roots[:, int(np.argmax(np.ptp(roots, axis=0)))], kind="stable")
+    parts = [order[s] for s in slices]
+    with ThreadPoolExecutor(max_workers=len(parts)) as pool:
+        results = list(pool.map(slab, parts, [surface.with_own_memo() for _ in parts]))
+    track = np.empty((len(roots),) + results[0][0].shape[1:])
+    used = np.empty(len(roots), dtype=np.int64)
+    keep = np.empty(len(roots), dtype=bool)
+    stats = dict.fromkeys(results[0][4], 0)
+    for r, (t, u, k, _, st) in zip(parts, results):
+        track[r], used[r], keep[r] = t, u, k
+        for key in stats:
+            stats[key] += st[key]
+    return track, used, keep, sum(res[3] for res in results), stats
 
 
 def _lifted(q: np.ndarray, sd: np.ndarray, n: np.ndarray, outer: np.ndarray, lift: np.ndarray,
@@ -655,7 +721,8 @@ def in_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------ the stage
-def grow_strands(guides: Guides, *, sdf: HeadSDF, scalp: Scalp, flow: FlowField, surface: SculptSurface,
+def grow_strands(guides: Guides, *, sdf: HeadSDF, scalp: Scalp, flow: FlowField,
+                 surface: SculptSurface | Callable[[], SculptSurface],
                  params: StrandsParams, gravity: np.ndarray, parting_points: np.ndarray | None = None,
                  push_offset: float = 0.2) -> tuple[Strands, dict]:
     """Dense strands grown from the guides (see the module docstring).
@@ -664,7 +731,8 @@ def grow_strands(guides: Guides, *, sdf: HeadSDF, scalp: Scalp, flow: FlowField,
     ----------
     guides : the final guides, mm, root first, with ``region`` (their parting side) set.
     sdf, scalp : the head's distance field and its scalp; flow : the hair-flow field.
-    surface : the sculpt (:class:`SculptSurface`).
+    surface : the sculpt (:class:`SculptSurface`), or a function that makes it (called on a
+        second thread while the roots are placed).
     params : count, seed, points, k, divergence, fill, clump and jitter (:class:`StrandsParams`).
     gravity : (3,) unit; parting_points : (L, 3) mm on the painted part, or None (no
         parting, or rising hair, which ignores it).
@@ -675,18 +743,22 @@ def grow_strands(guides: Guides, *, sdf: HeadSDF, scalp: Scalp, flow: FlowField,
     The strands (``point_count`` points each, mm; not yet bound to the head's faces) and the
     stage's counts.
     """
-    roots = scalp_roots(sdf, scalp, params.count, params.seed)
-    side = parting_side(roots.points, parting_points, gravity)
-    guide_side = guides.get("region") if parting_points is not None else np.zeros(len(guides), dtype=np.int64)
-    idx, w = guide_weights(roots.points, side, guides.roots, guide_side, params.neighbours)
-    follow, drift, lift = _setup(guides, roots, idx, w, sdf, params)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        # the sculpt's samples on a second core while the roots are placed (each about half a second)
+        pending = None if isinstance(surface, SculptSurface) else pool.submit(surface)
+        roots = scalp_roots(sdf, scalp, params.count, params.seed)
+        side = parting_side(roots.points, parting_points, gravity)
+        guide_side = guides.get("region") if parting_points is not None else np.zeros(len(guides), dtype=np.int64)
+        idx, w = guide_weights(roots.points, side, guides.roots, guide_side, params.neighbours)
+        follow, drift, lift = _setup(guides, roots, idx, w, sdf, params)
+        surface = surface if pending is None else pending.result()
     barrier = None
     if parting_points is not None and len(parting_points) >= 2:
         barrier = PartBarrier(parting_plane(parting_points, gravity), parting_points, side)
-    track, used, stats = _grow(roots.points, follow, drift, lift, surface=surface, sdf=sdf, flow=flow,
-                               barrier=barrier, max_divergence=params.max_divergence,
-                               offset=max(push_offset, CLEARANCE))
-    keep, moved = _finish(track, used, follow, params.clump, surface, sdf, barrier, stats)
+    track, used, keep, moved, stats = _grow_on_cores(roots.points, follow, drift, lift, surface=surface, sdf=sdf,
+                                                     flow=flow, barrier=barrier, clump=params.clump,
+                                                     max_divergence=params.max_divergence,
+                                                     offset=max(push_offset, CLEARANCE))
     track = track[keep]
     points = track.reshape(-1, 3)
     points.setflags(write=False)  # the record keeps it as it is, no copy
