@@ -11,6 +11,16 @@ from __future__ import annotations
 import numpy as np
 
 
+#: points from which a k-d tree query is worth every core (below some thousands the threads
+#: cost more than they save: 10 points take 0.04 ms on one, 0.3 ms on two)
+PARALLEL_QUERY = 8192
+
+
+def query_workers(n: int) -> int:
+    """``workers`` for a ``cKDTree.query`` of ``n`` points (the answers do not depend on it)."""
+    return -1 if n >= PARALLEL_QUERY else 1
+
+
 class MeshProximity:
     """Exact closest-point queries on a triangle mesh (solver object: build once, query often).
 

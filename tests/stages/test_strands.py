@@ -294,3 +294,43 @@ def test_the_record_and_the_parameters_refuse_what_is_wrong():
                        ({"tip_width": 0.2}, "tip_width"), ({"neighbours": 0}, "neighbours")):
         with pytest.raises(ParamError, match=f"strands.{match}"):
             StrandsParams(**bad)
+
+
+def test_strands_that_run_into_an_opening_of_the_head_end_before_it(ball):
+    """The head open at the bottom (a neck cut: its faces below y = -55 removed), guides
+    down the meridians and in through the opening to 30 mm above the cut (a tail run into the
+    neck, as a sculpt's may): no strand point but the root is in the opening (the open mesh's
+    winding number under a half) or in the closed head (the clearance is kept by the level set,
+    whose zero may stray a tenth of a millimetre from the mesh, and the exact mesh moves only
+    what the level set puts within half of it), and the strands end at the opening, after
+    running down the side."""
+    from usdhair.geometry import MeshProximity
+
+    pts, tris, _ = ball
+    keep = pts[tris].mean(axis=1)[:, 1] > -55.0
+    sdf = head_sdf(pts, tris[keep])
+    assert sdf.own_triangles == int(keep.sum()) < len(sdf.triangles)  # the opening was patched
+    scalp = Scalp.build(sdf, sdf.points[sdf.triangles[:sdf.own_triangles]].mean(axis=1)[:, 1] > CAP_Y, 4.0)
+    ico = trimesh.creation.icosphere(subdivisions=4, radius=HAIR_R)
+    surface = SculptSurface(np.asarray(ico.vertices), np.asarray(ico.faces), sdf=sdf)
+    curves = []
+    for phi in np.linspace(0, 2 * np.pi, 12, endpoint=False):
+        down = meridian(phi, 0.2, 2.6)
+        # then straight in, under the rim and up into the head through the opening
+        end = np.array([0.0, -25.0, 0.0])
+        curves.append(np.concatenate([down, down[-1] + np.linspace(0.0, 1.0, 40)[1:, None] * (end - down[-1])]))
+    guides = Guides.make(curves, "groove")
+    ijk = np.stack(np.meshgrid(*[np.arange(-34, 35)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    d = np.tile([0.0, -1.0, 0.0], (len(ijk), 1))
+    flow = FlowField(3.0, ijk, d, np.zeros(len(ijk), dtype=bool))
+    strands, summary = grow_strands(guides, sdf=sdf, scalp=scalp, flow=flow, surface=surface,
+                                    params=StrandsParams(count=800, jitter=1.0), gravity=-np.array([0.0, 1.0, 0.0]))
+    assert len(strands) > 700
+    body = strands.points.reshape(len(strands), -1, 3)[:, 1:].reshape(-1, 3)
+    own = MeshProximity(sdf.points, sdf.triangles[:sdf.own_triangles]).winding(body)
+    assert own.max() < 0.5
+    d, _ = sdf.exact_distance(body)
+    assert d.min() > 0.5 * CLEARANCE - 0.1
+    # they ran down the side to about the cut (the opening's rim is at y = -55)
+    tips = strands.points.reshape(len(strands), -1, 3)[:, -1]
+    assert np.median(tips[:, 1]) < -30.0

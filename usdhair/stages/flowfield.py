@@ -26,12 +26,9 @@ from scipy import fft
 from scipy.spatial import cKDTree
 
 from .. import vdb
+from ..geometry import query_workers
 from ..limits import MemoryBudget
 from ..params import FlowfieldParams
-
-
-#: points from which a nearest-voxel query is worth both cores
-PARALLEL_QUERY = 8192
 
 
 @dataclass(eq=False)
@@ -63,8 +60,7 @@ class FlowField:
     def sample(self, points: np.ndarray) -> np.ndarray:
         """(P, 3) direction of the field voxel nearest each point (the paper's H(p))."""
         p = np.atleast_2d(points)
-        # both cores only for many points: threads cost more than they save below some thousands
-        _, i = self._tree.query(p, workers=-1 if len(p) >= PARALLEL_QUERY else 1)
+        _, i = self._tree.query(p, workers=query_workers(len(p)))
         return self.directions[i]
 
     def to_grid(self, name: str = "flow"):

@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..geometry import blue_noise
+from ..geometry import blue_noise, query_workers
 from ..guides import Guides
 from ..params import GuidesParams
 from .curvature import Curvature
@@ -77,14 +77,14 @@ class SurfaceQuery:
         self._sub_n = self.n[sub]
 
     def base_normal(self, x: np.ndarray) -> np.ndarray:
-        _, j = self._sub_tree.query(x, k=min(BASE_NEIGHBOURS, len(self._sub_n)))
+        _, j = self._sub_tree.query(x, k=min(BASE_NEIGHBOURS, len(self._sub_n)), workers=query_workers(len(x)))
         n = self._sub_n[np.atleast_2d(j)].sum(axis=1)
         return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
 
     def project(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Points on the surface near ``x`` (projected on the tangent plane of the nearest
         vertex), that vertex, and the distance moved."""
-        d, j = self.tree.query(x)
+        d, j = self.tree.query(x, workers=query_workers(len(x)))
         n = self.n[j]
         y = x - np.einsum("ij,ij->i", x - self.p[j], n)[:, None] * n
         return y, j, d
@@ -92,13 +92,13 @@ class SurfaceQuery:
     def height(self, x: np.ndarray, origin: np.ndarray, normal: np.ndarray, k: int = 8) -> np.ndarray:
         """Height of the surface over the plane (``origin``, ``normal``) at points ``x``: the
         inverse-distance average of the nearest vertices' heights."""
-        d, j = self.tree.query(x, k=k)
+        d, j = self.tree.query(x, k=k, workers=query_workers(len(x)))
         w = 1.0 / np.maximum(d, 1e-3)
         z = np.einsum("pkj,pj->pk", self.p[j] - origin[:, None, :], normal)
         return (w * z).sum(axis=1) / w.sum(axis=1)
 
     def concavity(self, x: np.ndarray, k: int = 4) -> np.ndarray:
-        d, j = self.tree.query(x, k=k)
+        d, j = self.tree.query(x, k=k, workers=query_workers(len(x)))
         w = 1.0 / np.maximum(d, 1e-3)
         return (w * self.k[j]).sum(axis=1) / w.sum(axis=1)
 

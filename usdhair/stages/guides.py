@@ -319,7 +319,8 @@ def extend_along_grooves(guides: Guides, points: np.ndarray, triangles: np.ndarr
         if outer is not None:
             ok &= np.all(outer[f], axis=1)
         if ptree is not None:
-            ok &= ptree.query(c)[0] > PARTING_CLEAR
+            # bounded, as the grooves' parting test (a strip's tree answers far points slowly)
+            ok &= ptree.query(c, distance_upper_bound=2.0 * PARTING_CLEAR)[0] > PARTING_CLEAR
         for j in np.flatnonzero(ok):
             added[idx[j]].append(c[j])
         new_t = 0.7 * t[idx] + 0.3 * a_n
@@ -385,7 +386,7 @@ def extend_roots_to_parting(guides: Guides, points: np.ndarray, triangles: np.nd
         if len(idx) == 0:
             break
         c, _, tri = prox.query(p[idx] + step * t[idx])
-        d, _ = ptree.query(c)
+        d, _ = ptree.query(c, distance_upper_bound=2.0 * stop + 1.0)  # bounded, as in extend_along_grooves
         ok = (d > stop) & (np.einsum("ij,ij->i", prox.face_normals[tri], n0[idx]) >= cos_turn)
         for k in np.flatnonzero(ok):
             added[idx[k]].append(c[k])

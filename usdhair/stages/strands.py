@@ -805,7 +805,8 @@ def _finish(track: np.ndarray, used: np.ndarray, follow: Follow, clump: float, s
     if len(short):
         track[short] = resample_rows(track[short], used[short], m)
         moved[short] = True
-    moved |= _end_at_openings(track, sdf)
+    opened = _end_at_openings(track, sdf)
+    moved |= opened
     keep = np.linalg.norm(np.diff(track, axis=1), axis=2).sum(axis=1) >= MIN_LENGTH
     check = np.zeros((n, m), dtype=bool)
     if barrier is not None:
@@ -820,6 +821,15 @@ def _finish(track: np.ndarray, used: np.ndarray, follow: Follow, clump: float, s
         # where the part's crease comes near the scalp the way off the head may cross it:
         # back to their side, then off the head along the part
         exact += clear_head(track, barrier.keep_sides(track), sdf, CLEARANCE, plane=barrier.n)
+    # off the closed head is, by an opening's patch, into the opening: a strand that ended
+    # there and was cleared may reach in again, and ends before it again (no other strand
+    # came near one: inside the head by it counts as in it)
+    rows = np.flatnonzero(opened)
+    if len(rows):
+        again = track[rows]
+        if _end_at_openings(again, sdf).any():
+            track[rows] = again
+            keep[rows] &= np.linalg.norm(np.diff(again, axis=1), axis=2).sum(axis=1) >= MIN_LENGTH
     return keep, exact
 
 
