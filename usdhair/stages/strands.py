@@ -91,10 +91,12 @@ PART_ZONE = 20.0
 #: mm: strands are lifted towards the outer surface where they run at most LIFT_DEPTH[0] under
 #: it, less and less down to LIFT_DEPTH[1], not deeper
 LIFT_DEPTH = (4.0, 8.0)
-#: mm: at the end no strand point but the root is closer to the head's exact mesh (nearer, the
-#: winding number of a head with holes is not a clear inside or outside)
+#: mm: at the end every strand point but the root is this far off the head by its level set,
+#: which strays from the exact mesh by about a tenth of a millimetre (the exact mesh moves the
+#: points the level set puts within half of it; nearer, the winding number of a head with
+#: holes is not a clear inside or outside)
 CLEARANCE = 0.5
-#: mm: a point in one of the head's openings is at most this far from the patch closing it
+#: mm: only points the level set puts this near the closed head are tested for openings
 OPENING_NEAR = 2.5
 #: points looked at a chunk at a time in the passes over every point of every strand
 CHUNK = 500_000
@@ -698,7 +700,10 @@ def in_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
     authored, open: its winding number there is at least a half, though the patch that
     closes the opening for the distance field (:func:`usdhair.geometry.close_holes`) leaves
     them outside. Only points the level set puts within :data:`OPENING_NEAR` of the closed
-    head and within an opening's reach (its loop's radius round its centre) are looked at."""
+    head and within an opening's reach (its loop's radius round its centre) are looked at.
+    A point inside the closed head within that reach has a winding number near 1 too, and
+    counts as in the opening (a head's large openings reach most of it: such points, left by
+    strands that never grew, are then ended)."""
     out = np.zeros(len(points), dtype=bool)
     patch = sdf.triangles[sdf.own_triangles:]
     if not len(patch) or not len(points):
