@@ -198,8 +198,11 @@ def blue_noise(points: np.ndarray, spacing: float, *, seed: int = 0, priority: n
     for lo in range(0, n, block):
         idx = order[lo:lo + block]
         if kept:
-            near = cKDTree(pts[np.concatenate(kept)]).query_ball_point(pts[idx], spacing, return_length=True)
-            idx = idx[near == 0]
+            # a kept point within spacing (inclusive, as a ball query counts): the nearest one
+            # by a bounded query, four times faster than counting the ball's points
+            d, _ = cKDTree(pts[np.concatenate(kept)]).query(pts[idx], distance_upper_bound=np.nextafter(spacing, np.inf),
+                                                            workers=query_workers(len(idx)))
+            idx = idx[~(d <= spacing)]
         if len(idx):
             kept.append(idx[_luby(pts[idx], prio[idx], spacing)])
     return np.sort(np.concatenate(kept)) if kept else np.zeros(0, dtype=np.int64)
