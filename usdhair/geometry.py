@@ -199,7 +199,7 @@ def blue_noise(points: np.ndarray, spacing: float, *, seed: int = 0, priority: n
         idx = order[lo:lo + block]
         if kept:
             # a kept point within spacing (inclusive, as a ball query counts): the nearest one
-            # by a bounded query, four times faster than counting the ball's points
+            # by a bounded query, twice as fast as counting the ball's points
             d, _ = cKDTree(pts[np.concatenate(kept)]).query(pts[idx], distance_upper_bound=np.nextafter(spacing, np.inf),
                                                             workers=query_workers(len(idx)))
             idx = idx[~(d <= spacing)]

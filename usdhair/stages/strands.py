@@ -156,6 +156,9 @@ class SculptSurface:
         self.normals = mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-30)
         self.outer = ~_faces_head(self.samples, self.normals, sdf)
         self.sdf = sdf
+        self._empty_memo()
+
+    def _empty_memo(self) -> None:
         self._keys = np.zeros(0, dtype=np.int64)
         self._sample = np.zeros(0, dtype=np.int64)
         self._head = np.zeros(0)
@@ -164,7 +167,7 @@ class SculptSurface:
         """The same surface with an empty memo of its own (for a thread: the memo is a pure
         cache, a voxel's entry depends on the voxel alone, so answers are the same)."""
         other = copy.copy(self)
-        other._keys, other._sample, other._head = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
+        other._empty_memo()
         return other
 
     def _voxels(self, q: np.ndarray) -> np.ndarray:
@@ -540,10 +543,11 @@ def _grow_on_cores(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: n
     (n,) how many points each grew, (n,) which are kept, how many points the exact mesh moved
     off the head and the counts of what the steps did."""
     def slab(r: np.ndarray | None, memo: SculptSurface) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, dict]:
-        # r None: every strand, in place (no copies of what the strands follow)
-        f, b = (follow, barrier) if r is None else (follow.rows(r), None if barrier is None else barrier.rows(r))
-        track, used, stats = _grow(roots if r is None else roots[r], f, drift if r is None else drift[r],
-                                   lift if r is None else lift[r], surface=memo, barrier=b, **options)
+        if r is None:  # every strand, as they are (no copies of what they follow)
+            f, b, ro, dr, li = follow, barrier, roots, drift, lift
+        else:
+            f, b, ro, dr, li = follow.rows(r), barrier and barrier.rows(r), roots[r], drift[r], lift[r]
+        track, used, stats = _grow(ro, f, dr, li, surface=memo, barrier=b, **options)
         keep, moved = _finish(track, used, f, clump, memo, options["sdf"], b, stats)
         return track, used, keep, moved, stats
 
@@ -812,7 +816,7 @@ def _finish(track: np.ndarray, used: np.ndarray, follow: Follow, clump: float, s
         moved[short] = True
     opened = _end_at_openings(track, sdf)
     moved |= opened
-    keep = np.linalg.norm(np.diff(track, axis=1), axis=2).sum(axis=1) >= MIN_LENGTH
+    keep = _long_enough(track)
     check = np.zeros((n, m), dtype=bool)
     if barrier is not None:
         # lifting, clumping and resampling may each have stepped across the part
@@ -834,8 +838,13 @@ def _finish(track: np.ndarray, used: np.ndarray, follow: Follow, clump: float, s
         again = track[rows]
         if _end_at_openings(again, sdf).any():
             track[rows] = again
-            keep[rows] &= np.linalg.norm(np.diff(again, axis=1), axis=2).sum(axis=1) >= MIN_LENGTH
+            keep[rows] &= _long_enough(again)
     return keep, exact
+
+
+def _long_enough(track: np.ndarray) -> np.ndarray:
+    """(n,) bool: the strands (n, m, 3) at least :data:`MIN_LENGTH` mm long."""
+    return np.linalg.norm(np.diff(track, axis=1), axis=2).sum(axis=1) >= MIN_LENGTH
 
 
 def _end_at_openings(track: np.ndarray, sdf: HeadSDF) -> np.ndarray:
