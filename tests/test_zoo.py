@@ -152,12 +152,12 @@ def test_is_a_truth_record():
 #: fall below (coverage, precision, roots) or rise above (errors, counts)
 FLOORS = [
     (911, "open curly bob, centre part, ICT head, n-gons", {
-        "truth_coverage_2mm_aligned": 0.88, "curv_precision_2mm": 0.65, "flow_dir_err_deg_median": 22.0,
-        "vdb_flow_dir_err_deg_median": 8.0, "dir_reversed_frac": 0.01, "stray_points_5mm": 6,
+        "truth_coverage_2mm_aligned": 0.90, "curv_precision_2mm": 0.76, "flow_dir_err_deg_median": 20.0,
+        "vdb_flow_dir_err_deg_median": 7.0, "dir_reversed_frac": 0.01, "stray_points_5mm": 0,
         "roots_on_scalp": 1.0, "points_inside_head": 0}),
     (990, "closed wavy short, crown whorl, procedural head, quads, Z-up cm", {
-        "truth_coverage_2mm_aligned": 0.77, "curv_precision_2mm": 0.65, "flow_dir_err_deg_median": 23.0,
-        "vdb_flow_dir_err_deg_median": 8.0, "dir_reversed_frac": 0.01, "stray_points_5mm": 0,
+        "truth_coverage_2mm_aligned": 0.80, "curv_precision_2mm": 0.68, "flow_dir_err_deg_median": 19.0,
+        "vdb_flow_dir_err_deg_median": 7.5, "dir_reversed_frac": 0.01, "stray_points_5mm": 0,
         "roots_on_scalp": 1.0, "points_inside_head": 0}),
 ]
 HIGHER_IS_BETTER = {"truth_coverage_2mm_aligned", "curv_precision_2mm", "roots_on_scalp"}

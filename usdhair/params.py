@@ -137,7 +137,7 @@ class GuidesParams:
 
     strategy: str = "groove"
     spline_order: int = 6
-    smoothing: float = 0.5
+    smoothing: float = 0.2
     centring: float = 1.0
     branches: bool = True
     min_branch_length: float = 15.0
@@ -273,6 +273,16 @@ class CompletionParams:
     enabled : off, a sculpt where curvature analysis finds nothing fails instead.
     spacing : blue-noise spacing of the scalp seeds (mm).
     max_length, min_length : traced guides stop at the first, are dropped under the second (mm).
+    exit_angle : at the hair's boundary a trace ends where the flow leaves the hair at more
+        than this angle (degrees) to its surface, instead of sliding along it.
+    max_outward_angle : a trace in the hair ends where its step turns away from the head by
+        more than this (degrees): hair lies along the head, and a trace that leaves it is
+        rising out of a hem or into a curl, where the interpolated flow is not the hair's (raise
+        it for spiky styles).
+    overhang : a trace ends where the nearest sculpt surface faces the head from more than
+        this (mm) farther off it than the sculpt lies over the scalp at the roots (the
+        median): under a curl or a hem's fold, where the interpolated flow runs against the
+        sculpted strands.
     """
 
     enabled: bool = True
@@ -280,9 +290,15 @@ class CompletionParams:
     spacing: float = 6.0
     max_length: float = 400.0
     min_length: float = 20.0
+    exit_angle: float = 45.0
+    max_outward_angle: float = 30.0
+    overhang: float = 4.0
 
     def __post_init__(self) -> None:
-        _positive("completion", self, "radius", "spacing", "max_length", "min_length")
+        _positive("completion", self, "radius", "spacing", "max_length", "min_length", "overhang")
+        for key in ("exit_angle", "max_outward_angle"):
+            value = getattr(self, key)
+            _require(0.0 < value <= 90.0, "completion", key, "must be in ]0, 90] (degrees)", value)
 
 
 @dataclass(frozen=True)

@@ -160,3 +160,27 @@ def test_points_on_the_head_under_the_hair_are_inside_whichever_way_the_head_fac
     assert vol.contains(on_mesh, margin=4.5, beside_edge=True).all()
     # and beyond the margin above the hair, outside
     assert not vol.contains((HAIR + 6.0) * dirs, margin=4.5, beside_edge=True).any()
+
+
+def test_points_on_the_head_round_a_lump_are_judged_as_the_stray_metric_judges_them(ball):
+    # points 0.2 mm off the sphere head all round a closed lump of hair on top of it (radius
+    # 30): inside the volume exactly where the stray metric puts them inside, outside where
+    # it puts them past the margin. Each point is judged 1 mm off the head but by the nearest
+    # head and hair points of the point itself (judged from the point re-placed 1 mm off the
+    # head, a hem's nearest sculpt point can move round its edge: a tip on the skin 10 mm
+    # beside a validation shot's hem counted as inside)
+    from usdhair.evaluate import stray_distances
+
+    from ..stagekit import sphere
+    _, _, sdf = ball
+    hp, ht = sphere(30.0, 4, centre=(0.0, 95.0, 0.0))
+    vol = HairVolume(hp, ht, closed=True, head=sdf)
+    t, phi = np.meshgrid(np.linspace(0.05, 1.2, 47), np.linspace(0.0, 2 * np.pi, 24, endpoint=False))
+    dirs = np.stack([np.sin(t) * np.cos(phi), np.cos(t), np.sin(t) * np.sin(phi)], -1).reshape(-1, 3)
+    q = sdf.proximity.query(R * dirs)[0] + 0.2 * dirs
+    stray = stray_distances(q, hp, ht, sdf.points, sdf.triangles)
+    margin = 4.5
+    inside = vol.contains(q, margin=margin, beside_edge=True)
+    assert (stray == 0.0).sum() > 100 and (stray > margin).sum() > 100   # both kinds
+    clear = (stray == 0.0) | (stray > margin)
+    np.testing.assert_array_equal(inside[clear], stray[clear] == 0.0)

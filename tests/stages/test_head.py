@@ -10,7 +10,7 @@ from usdhair.curves import resample
 from usdhair.geometry import close_holes, sample_triangles
 from usdhair.guides import Guides
 from usdhair.params import RepulsionParams
-from usdhair.stages.flowfield import median_filter, shepard
+from usdhair.stages.flowfield import known_directions, median_filter, shepard
 from usdhair.stages.repulsion import repulse_guides
 
 from ..stagekit import sphere
@@ -118,6 +118,25 @@ def test_shepard_with_two_known_voxels():
 def _grid(n=9):
     g = np.argwhere(np.ones((n, n, n), dtype=bool))
     return g
+
+
+def test_known_directions_follow_a_guide_not_its_wiggles():
+    """A guide along x that wiggles 0.3 mm sideways with a 4 mm period (a groove's noise kept
+    within the spline's smoothing): each point's neighbours turn by up to 17°, the chord over
+    two points each side by none (it spans a whole period), so every voxel a guide point
+    sets points along x, root to tip, but at an end, where the chord is shorter."""
+    x = np.arange(0.0, 60.0, 1.0)
+    wiggle = np.stack([x, 0.3 * np.sin(2 * np.pi * x / 4.0), np.zeros_like(x)], axis=1)
+    naive = np.gradient(wiggle, axis=0)
+    naive /= np.linalg.norm(naive, axis=1, keepdims=True)
+    assert np.degrees(np.arccos(naive[:, 0].min())) > 15.0
+    ijk, dirs = known_directions(np.zeros((0, 3), dtype=np.int64), 3.0, [wiggle])
+    assert len(ijk) == len(np.unique(np.round(wiggle / 3.0), axis=0))
+    exact = np.abs(dirs[:, 0] - 1.0) < 1e-12
+    assert exact.sum() >= len(dirs) - 1 and (dirs[:, 0] > np.cos(np.radians(20.0))).all()
+    # and a guide running the other way gives the opposite directions
+    _, back = known_directions(np.zeros((0, 3), dtype=np.int64), 3.0, [wiggle[::-1]])
+    np.testing.assert_allclose(back, -dirs, atol=1e-12)
 
 
 @pytest.mark.parametrize("tilt,replaced", [(10.0, False), (40.0, True)])

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from trimesh.creation import revolve
 
 from usdhair.curves import length, resample
 from usdhair.guides import Guides
@@ -24,6 +25,8 @@ from .conftest import R, inside_convex
 G = np.array([0.0, -1.0, 0.0])
 CAP_Y = 50.0  # scalp: the sphere's triangles whose centroid is above this height
 HAIR_R, HAIR_RIM = 95.0, 1.2  # the hair: stagekit's cap of this radius, to this polar angle (rad)
+#: the default ends of a trace
+TRACE_ENDS = {k: getattr(CompletionParams(), k) for k in ("exit_angle", "max_outward_angle", "overhang")}
 
 
 @pytest.fixture(scope="module")
@@ -186,7 +189,7 @@ def test_traces_rise_into_the_hair_and_follow_it_to_its_edge(head, hair):
     _, _, flow, volume = hair
     seeds = bare_seeds(scalp.points, np.zeros((0, 3)), spacing=10.0, radius=10.0)
     tr = trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=400.0, min_length=20.0,
-                          push_offset=0.2, segment_length=2.0)
+                          push_offset=0.2, segment_length=2.0, **TRACE_ENDS)
     assert len(tr.guides) > 40 and len(tr.guides) + tr.dropped_short == len(seeds)
     rim = np.degrees(HAIR_RIM)
     for g, s in zip(tr.guides, tr.seeds):
@@ -201,12 +204,107 @@ def test_traces_rise_into_the_hair_and_follow_it_to_its_edge(head, hair):
     assert np.linalg.norm(body, axis=1).max() <= HAIR_R + 1.0
     # a trace rises about 30 mm before it is in the hair: a shorter one is dropped
     short = trace_from_scalp(seeds[tr.seeds[:5]], flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=50.0,
-                             min_length=5.0, push_offset=0.2, segment_length=2.0)
+                             min_length=5.0, push_offset=0.2, segment_length=2.0, **TRACE_ENDS)
     # 25 steps of 2 mm (each step's depth correction adds a few hundredths of a mm)
     lengths = [length(g) for g in short.guides]
     assert len(short.guides) == 5 and max(lengths) <= 50.0 * 1.01 and min(lengths) > 40.0
     for g, full in zip(short.guides, tr.guides[:5]):
         assert np.linalg.norm(full - g[-1], axis=1).min() < 1.0  # the same path, cut short
+
+
+def tilted_flow(angle: float) -> FlowField:
+    """Hair falling along the meridians but turned ``angle`` degrees away from the head, on
+    3 mm voxels between the head and the hair shell."""
+    ax = np.arange(-34, 35)
+    ijk = np.stack(np.meshgrid(ax, np.arange(0, 35), ax, indexing="ij"), -1).reshape(-1, 3)
+    r = np.linalg.norm(ijk * 3.0, axis=1)
+    ijk = ijk[(r > R - 3.0) & (r < HAIR_R + 6.0)]
+    c = ijk * 3.0
+    out = c / np.linalg.norm(c, axis=1, keepdims=True)
+    down = G - (out @ G)[:, None] * out
+    down /= np.maximum(np.linalg.norm(down, axis=1, keepdims=True), 1e-12)
+    a = np.radians(angle)
+    return FlowField(3.0, ijk, np.cos(a) * down + np.sin(a) * out, np.zeros(len(ijk), dtype=bool))
+
+
+def _polar_angles(head, hair, flow, **angles):
+    sdf, _, scalp = head
+    _, _, _, volume = hair
+    seeds = bare_seeds(scalp.points, np.zeros((0, 3)), spacing=10.0, radius=10.0)
+    # away from the pole, where "down the meridian" is defined
+    seeds = seeds[np.degrees(np.arccos(seeds[:, 1] / np.linalg.norm(seeds, axis=1))) > 15.0]
+    tr = trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=400.0, min_length=5.0,
+                          push_offset=0.2, segment_length=2.0, **{**TRACE_ENDS, **angles})
+    assert len(tr.guides) == len(seeds)
+    polar = [np.degrees(np.arccos(g[[0, -1], 1] / np.linalg.norm(g[[0, -1]], axis=1))) for g in tr.guides]
+    return np.array(polar).T  # (2, n): the roots' and the tips' polar angles
+
+
+def test_a_trace_ends_where_the_flow_leaves_the_hair_steeply(head, hair):
+    """The flow turned 60° out of the shell: at exit_angle 45° a trace ends on reaching the
+    shell; at 75° it slides along the shell down to its rim."""
+    flow = tilted_flow(60.0)
+    rim = np.degrees(HAIR_RIM)
+    root, steep = _polar_angles(head, hair, flow, exit_angle=45.0, max_outward_angle=90.0)
+    _, slide = _polar_angles(head, hair, flow, exit_angle=75.0, max_outward_angle=90.0)
+    assert (np.abs(slide - rim) < 5.0).all()
+    assert (steep - root < 8.0).all()       # the rise to the shell, about 5°
+
+
+def test_a_trace_ends_where_its_step_turns_away_from_the_head(head, hair):
+    """The flow turned 40° away from the head, no exit test: at max_outward_angle 30° a trace
+    ends at its first step in the hair; at 50° it goes on to the shell and along it to its
+    rim (there the shell takes the step's outward part)."""
+    flow = tilted_flow(40.0)
+    rim = np.degrees(HAIR_RIM)
+    root, stopped = _polar_angles(head, hair, flow, exit_angle=90.0, max_outward_angle=30.0)
+    _, along = _polar_angles(head, hair, flow, exit_angle=90.0, max_outward_angle=50.0)
+    assert (np.abs(along - rim) < 5.0).all()
+    assert (stopped - root < 8.0).all()
+
+
+def flared_hair(offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """A closed hair volume over the sphere head, 13 mm thick, its inner surface ``offset``
+    + 2 mm off the head down to 40° from the crown, from there flaring away from it (0.6 mm
+    a degree) down to its rim at 70°. Y up, faces outwards."""
+    th = np.radians(np.linspace(0.0, 70.0, 71))
+    flare = 0.6 * np.clip(np.degrees(th) - 40.0, 0.0, None)
+    ro, ri = R + 15.0 + offset + flare, R + 2.0 + offset + flare
+    profile = np.concatenate([np.stack([ro * np.sin(th), ro * np.cos(th)], 1),
+                              np.stack([ri * np.sin(th), ri * np.cos(th)], 1)[::-1]])
+    mesh = revolve(profile, sections=64)
+    tris = mesh.faces if mesh.volume > 0 else mesh.faces[:, ::-1]
+    x, y, z = mesh.vertices.T
+    return np.stack([x, z, -y], axis=1), np.asarray(tris)
+
+
+@pytest.mark.parametrize("offset", [0.0, 10.0])
+def test_a_trace_ends_under_an_overhang_of_the_hair(head, offset):
+    """Traces along the underside of a flared hair volume end where it overhangs the head by
+    more than ``overhang`` mm beyond its gap over the roots, also when the whole sculpt floats
+    10 mm higher over the scalp; with a large ``overhang`` they go on to the rim."""
+    sdf, _, scalp = head
+    hp, ht = flared_hair(offset)
+    volume = HairVolume(hp, ht, closed=True, head=sdf)
+    flow = combing_field(hp, ht, G, closed=True, voxel_size=3.0, flow="falling")
+    seeds = bare_seeds(scalp.points, np.zeros((0, 3)), spacing=8.0, radius=8.0)
+    polar = np.degrees(np.arccos(seeds[:, 1] / np.linalg.norm(seeds, axis=1)))
+    # a trace rises about 20° of latitude through a 12 mm gap before it is in the hair
+    seeds = seeds[(polar > 15.0) & (polar < (35.0 if offset == 0 else 20.0))]
+
+    def tips(overhang):
+        tr = trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=400.0, min_length=5.0,
+                              push_offset=0.2, segment_length=2.0,
+                              **{**TRACE_ENDS, "overhang": overhang})
+        assert len(tr.guides) == len(seeds)
+        return np.array([np.degrees(np.arccos(g[-1, 1] / np.linalg.norm(g[-1]))) for g in tr.guides])
+    overhang = TRACE_ENDS["overhang"]
+    stopped, through = tips(overhang), tips(60.0)
+    assert (through > 66.0).all()
+    # the underside lies `overhang` mm farther off the head than over the roots from
+    # 40° + overhang / 0.6 from the crown on (a step is about 1.3°)
+    at = 40.0 + overhang / 0.6
+    assert (stopped > at - 2.0).all() and (stopped < at + 5.0).all()
 
 
 def test_seeds_are_blue_noise_on_the_bare_scalp(head):

@@ -61,16 +61,21 @@ class Traces:
 
 
 def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume: HairVolume, step: float,
-                     max_length: float, min_length: float, push_offset: float, segment_length: float) -> Traces:
+                     max_length: float, min_length: float, push_offset: float, segment_length: float,
+                     exit_angle: float, max_outward_angle: float, overhang: float) -> Traces:
     """Trace every root through ``flow`` inside the hair volume (all at once, ``step`` mm a
     step).
 
     A trace first rises from the scalp (along the flow, at about 20°) until it is in
     the hair, then follows the flow :data:`DEPTH` mm inside the nearest sculpt surface (each
     step half-corrects its depth). Near the volume's boundary the flow's outward part is
-    removed, so the trace slides along the sculpt's surface instead of leaving it; where the
-    flow points out of the hair (it ends there) or a step would leave the volume, the trace
-    ends. It never jumps:
+    removed, so the trace slides along the sculpt's surface instead of leaving it. The trace
+    ends where the flow leaves the hair at more than ``exit_angle`` degrees to its surface
+    (the strands end there), where a step in the hair turns away from the head by more than
+    ``max_outward_angle`` degrees, where the nearest sculpt surface faces the head from more
+    than ``overhang`` mm farther off it than the sculpt lies over the scalp at the roots (the
+    median: under a curl or a hem's fold, where the sculpted strands run back), or where a
+    step would leave the volume. It never jumps:
     every point is one step from the last. Traces shorter than ``min_length`` are dropped.
     """
     roots = np.atleast_2d(np.asarray(roots, dtype=np.float64))
@@ -82,11 +87,15 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
     p = roots.copy()
     active = np.ones(n, dtype=bool)
     entered = np.zeros(n, dtype=bool)
-    # the sculpt's signed distance and normal at each trace's point: the end-of-step test
-    # computes them for the next step
-    here_d, here_n = np.zeros(n), np.zeros((n, 3))
+    # the sculpt's signed distance, closest point and normal at each trace's point: the
+    # end-of-step test computes them for the next step
+    here_d, here_c, here_n = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
     if n:
-        here_d, _, here_n = volume.signed_distance(roots)
+        here_d, here_c, here_n = volume.signed_distance(roots)
+    # A sculpt may float over the scalp: an overhang is measured from how far it lies off the
+    # head over the roots (the median, not each root's own: a root under a curl sees the
+    # curl's underside nearest, and its trace enters the hair there).
+    off_head = overhang + (float(np.median(sdf.proximity.query(here_c)[1])) if n else 0.0)
     for s_i in range(steps):
         idx = np.flatnonzero(active)
         if len(idx) == 0:
@@ -95,7 +104,8 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
         ds, nu = here_d[idx], here_n[idx]
         entered[idx] |= ds < -0.5 * DEPTH if volume.closed else ds > -1.5 * DEPTH
         rise = ~entered[idx]
-        d, ends = _trace_direction(pa, flow.sample(pa), rise, ds, nu, sdf)
+        d, ends = _trace_direction(pa, flow.sample(pa), rise, ds, nu, sdf, exit_cos=np.cos(np.radians(exit_angle)),
+                                   outward_sin=np.sin(np.radians(max_outward_angle)))
         q = pa + step * d
         # keep the depth: a trace runs DEPTH mm inside the nearest sculpt surface, so traces
         # neither pile up against the surface nor sag to the scalp
@@ -105,8 +115,10 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
         q, _ = push_out(q, sdf, offset=push_offset)
         at_q = volume.signed_distance(q)
         stop = ends | ~volume.contains(q, margin=1.0, sculpt=at_q)
+        if inside_now.any():
+            stop[inside_now] |= _under_overhang(at_q[1][inside_now], at_q[2][inside_now], sdf, off_head)
         keep = idx[~stop]
-        here_d[keep], here_n[keep] = at_q[0][~stop], at_q[2][~stop]
+        here_d[keep], here_c[keep], here_n[keep] = at_q[0][~stop], at_q[1][~stop], at_q[2][~stop]
         track[keep, s_i + 1] = q[~stop]
         used[keep] += 1
         active[idx[stop]] = False
@@ -123,12 +135,13 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
 
 
 def _trace_direction(pa: np.ndarray, h: np.ndarray, rise: np.ndarray, ds: np.ndarray, nu: np.ndarray,
-                     sdf: HeadSDF) -> tuple[np.ndarray, np.ndarray]:
+                     sdf: HeadSDF, *, exit_cos: float, outward_sin: float) -> tuple[np.ndarray, np.ndarray]:
     """(P, 3) unit step directions of the traces at ``pa`` (flow ``h``; ``ds``, ``nu``: signed
     distance to and normal of the nearest sculpt surface) and (P,) whether each trace ends:
     rising traces leave the scalp at a shallow angle along the flow; traces in the hair lose
-    the outward part of the flow near the boundary, and end where little is left (the flow
-    points out of the hair: the strands end there)."""
+    the outward part of the flow near the boundary, and end where less than ``exit_cos`` of it
+    is left (the flow points out of the hair: the strands end there) or where the step's
+    part away from the head exceeds ``outward_sin``."""
     d = h.copy()
     if rise.any():
         d[rise] = RISE * sdf.outward(pa[rise]) + h[rise]
@@ -136,10 +149,28 @@ def _trace_direction(pa: np.ndarray, h: np.ndarray, rise: np.ndarray, ds: np.nda
     out_part = np.maximum(np.einsum("ij,ij->i", d, nu), 0.0)
     d[near] -= out_part[near, None] * nu[near]
     size = np.linalg.norm(d, axis=1)
-    ends = ~rise & (size < 0.3)
-    return d / np.maximum(size, 1e-12)[:, None], ends
+    ends = ~rise & (size < exit_cos)
+    unit = d / np.maximum(size, 1e-12)[:, None]
+    # Hair lies along the head. Where the flow turns away from it (out of a hem, at a flicked
+    # tip, into a curl's roll) it is interpolated from guides that stop short of there, and the
+    # sculpted strands turn back or end: on the zoo, such steps were where traced guides ran
+    # against the sculpt.
+    going = np.flatnonzero(~rise & ~ends)
+    if len(going):
+        ends[going] = np.einsum("ij,ij->i", unit[going], sdf.outward(pa[going])) > outward_sin
+    return unit, ends
 
 
+def _under_overhang(closest: np.ndarray, normals: np.ndarray, sdf: HeadSDF, off_head: float) -> np.ndarray:
+    """(P,) whether the sculpt surface nearest each trace point (its ``closest`` point and
+    outward ``normals``) faces the head from more than ``off_head`` mm off it."""
+    c, d, _ = sdf.proximity.query(closest)
+    away = (closest - c) / np.maximum(d, 1e-9)[:, None]
+    return (np.einsum("ij,ij->i", normals, away) < -FACING_HEAD) & (d > off_head)
+
+
+#: a sculpt surface whose normal points at the head by more than this cosine faces it
+FACING_HEAD = 0.3
 #: traced guides run this deep (mm) inside the nearest sculpt surface
 DEPTH = 2.5
 #: a trace leaves the scalp along the flow, rising by this much of a step per step
@@ -169,7 +200,9 @@ def complete_coverage(guides: Guides, *, flow: FlowField, sdf: HeadSDF, volume: 
         return guides, {"bare_seeds": 0, "traced": 0, "dropped_short": 0, "dropped_inside": 0}
     seeds = bare_seeds(scalp.points, guides.roots, spacing=params.spacing, radius=params.radius)
     traced = trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=step, max_length=params.max_length,
-                              min_length=params.min_length, push_offset=push_offset, segment_length=segment_length)
+                              min_length=params.min_length, push_offset=push_offset, segment_length=segment_length,
+                              exit_angle=params.exit_angle, max_outward_angle=params.max_outward_angle,
+                              overhang=params.overhang)
     new = Guides.make(traced.guides, "field")
     dropped_inside = 0
     if len(new):

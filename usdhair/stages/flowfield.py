@@ -3,7 +3,8 @@
 1. The hair mesh is voxelised with OpenVDB at ``voxel_size`` (3 mm): voxels inside a closed
    sculpt or crossing its surface (an open shell gives only the latter).
 2. Voxels that contain guide points take the direction of the guide point nearest their
-   centre (Eq. 1).
+   centre (Eq. 1; the guide's chord over two points each side, so that a groove's small
+   wiggles, which the guides keep, do not turn the voxels).
 3. Every other voxel is filled by Shepard's interpolation with power p (Eq. 2–3) from all
    the known voxels (exact; ``shepard_neighbours`` = k > 0 sums only the k nearest, see
    :func:`shepard` for its error).
@@ -87,7 +88,8 @@ def hair_voxels(points: np.ndarray, triangles: np.ndarray, *, voxel_size: float,
 
 def known_directions(index: np.ndarray, voxel_size: float, guides: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 1: (K, 3) voxel indices containing guide points and the direction of the guide
-    point nearest each centre."""
+    point nearest each centre (along the chord from two points before it to two after, see
+    :func:`_tangents`)."""
     pts = np.concatenate(guides)
     tan = np.concatenate([_tangents(g) for g in guides])
     ijk = np.round(pts / voxel_size).astype(np.int64)
@@ -98,8 +100,14 @@ def known_directions(index: np.ndarray, voxel_size: float, guides: list[np.ndarr
     return ijk[first], tan[first]
 
 
-def _tangents(g: np.ndarray) -> np.ndarray:
-    t = np.gradient(np.asarray(g, dtype=np.float64), axis=0)
+def _tangents(g: np.ndarray, reach: int = 2) -> np.ndarray:
+    """(K, 3) unit directions of a polyline along the chord from ``reach`` points before each
+    point to ``reach`` after (fewer at its ends). Guides keep their groove's small wiggles
+    (within ``guides.smoothing``); a tangent from the two nearest points only would turn a
+    voxel with each of them."""
+    g = np.asarray(g, dtype=np.float64)
+    k = np.arange(len(g))
+    t = g[np.minimum(k + reach, len(g) - 1)] - g[np.maximum(k - reach, 0)]
     return t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
 
 

@@ -72,12 +72,19 @@ class HairVolume:
         a point between the head and the sculpt counts as inside even where it is not under
         the sculpt (past an open shell's hem, in the gap round a closed one's edge): the hair
         volume as the zoo's stray metric defines it, the head taken as authored (its holes
-        open), points within :data:`NEAR_HEAD` of it judged that far off it. ``sculpt``: what
-        :meth:`signed_distance` gave for these points, when the caller has it already (not
-        with ``beside_edge``, which may judge a point elsewhere)."""
+        open), points within :data:`NEAR_HEAD` of it judged that far off it (by their own
+        nearest head and sculpt points). ``sculpt``: what :meth:`signed_distance` gave for
+        these points, when the caller has it already."""
         p = np.atleast_2d(np.asarray(p, dtype=np.float64))
         head = self._own_head() if beside_edge else self.head.proximity
         c_h, d_h, _ = head.query(p)
+        d, c_s, n_s = self.signed_distance(p) if sculpt is None else sculpt
+        # where the nearest head and sculpt points are seen from: the point, or for a point on
+        # the head, NEAR_HEAD off it (the nearest points stay those of the point itself, as
+        # the zoo's stray metric has them: seen from a point re-placed off the head, the hem's
+        # nearest sculpt point can move round its edge and let a tip on the skin beside the
+        # hem count as under the hair)
+        eye = p
         if beside_edge:
             on = np.flatnonzero(d_h < NEAR_HEAD)
             if len(on):
@@ -89,12 +96,10 @@ class HairVolume:
                 v = v / np.maximum(size, 1e-12)
                 if flat.any():
                     v[flat] = self.head.gradient(p[on][flat])
-                p = p.copy()
-                p[on] = c_h[on] + NEAR_HEAD * v
-                c_h[on] = head.query(p[on])[0]
-        d, c_s, n_s = self.signed_distance(p) if sculpt is None or beside_edge else sculpt
-        to_s = c_s - p
-        to_h = c_h - p
+                eye = p.copy()
+                eye[on] = c_h[on] + NEAR_HEAD * v
+        to_s = c_s - eye
+        to_h = c_h - eye
         between = np.einsum("ij,ij->i", to_h, to_s) < 0
         # and under the sculpt, not beside its edge: seen from the nearest sculpt point, the
         # point lies on the head's side of it, along its normal (a point past an open shell's
