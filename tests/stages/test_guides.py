@@ -25,7 +25,10 @@ def test_guide_joins_the_ends_of_a_strip():
     p, t = plane(6.0, 120.0, step=1.0)
     groups = groups_of(p, t)
     # The paper's plain shortest path: corner to corner, within the strip, its full length.
-    (plain,) = shortest_path_guides(p, t, groups, GuidesParams(strategy="shortest", branches=False, centring=0.0))
+    # The path runs along the grid's edges; 0.5 mm of smoothing irons out their staircase (the
+    # default 0.2 follows it: 124.8 mm on this strip, 3.9 % over the diagonal).
+    (plain,) = shortest_path_guides(p, t, groups, GuidesParams(strategy="shortest", branches=False, centring=0.0,
+                                                               smoothing=0.5))
     ends = plain.spline.evaluate(np.array([0.0, 1.0]))
     assert sorted(ends[:, 1]) == pytest.approx([0.0, 120.0], abs=0.5)
     dense = plain.spline.evaluate(np.linspace(0, 1, 400))
