@@ -96,6 +96,7 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
     # head over the roots (the median, not each root's own: a root under a curl sees the
     # curl's underside nearest, and its trace enters the hair there).
     off_head = overhang + (float(np.median(sdf.proximity.query(here_c)[1])) if n else 0.0)
+    exit_cos, outward_sin = np.cos(np.radians(exit_angle)), np.sin(np.radians(max_outward_angle))
     for s_i in range(steps):
         idx = np.flatnonzero(active)
         if len(idx) == 0:
@@ -104,8 +105,7 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
         ds, nu = here_d[idx], here_n[idx]
         entered[idx] |= ds < -0.5 * DEPTH if volume.closed else ds > -1.5 * DEPTH
         rise = ~entered[idx]
-        d, ends = _trace_direction(pa, flow.sample(pa), rise, ds, nu, sdf, exit_cos=np.cos(np.radians(exit_angle)),
-                                   outward_sin=np.sin(np.radians(max_outward_angle)))
+        d, ends = _trace_direction(pa, flow.sample(pa), rise, ds, nu, sdf, exit_cos=exit_cos, outward_sin=outward_sin)
         q = pa + step * d
         # keep the depth: a trace runs DEPTH mm inside the nearest sculpt surface, so traces
         # neither pile up against the surface nor sag to the scalp
