@@ -273,6 +273,10 @@ class CompletionParams:
     enabled : off, a sculpt where curvature analysis finds nothing fails instead.
     spacing : blue-noise spacing of the scalp seeds (mm).
     max_length, min_length : traced guides stop at the first, are dropped under the second (mm).
+    min_cut_length : a traced guide that an overhang ended (see below) is dropped under this
+        (mm): it rose some 10 mm from the scalp under a curl or a hem's fold, and the stub runs
+        against the strands there (one that a turn away from the head ended is not: on a
+        short real shell, makehuman_short02, that dropped roots its scalp needs).
     exit_angle : at the hair's boundary a trace ends where the flow leaves the hair at more
         than this angle (degrees) to its surface, instead of sliding along it.
     max_outward_angle : a trace in the hair ends where its step turns away from the head by
@@ -290,12 +294,13 @@ class CompletionParams:
     spacing: float = 6.0
     max_length: float = 400.0
     min_length: float = 20.0
+    min_cut_length: float = 40.0
     exit_angle: float = 45.0
     max_outward_angle: float = 30.0
     overhang: float = 4.0
 
     def __post_init__(self) -> None:
-        _positive("completion", self, "radius", "spacing", "max_length", "min_length", "overhang")
+        _positive("completion", self, "radius", "spacing", "max_length", "min_length", "min_cut_length", "overhang")
         for key in ("exit_angle", "max_outward_angle"):
             value = getattr(self, key)
             _require(0.0 < value <= 90.0, "completion", key, "must be in ]0, 90] (degrees)", value)
@@ -370,6 +375,9 @@ class StrandsParams:
     fill : 0–1, strands spread from their guides' depth towards the sculpt's outer surface:
         each is lifted a random share, up to this, of the way up to it (0: at the guides').
     length_jitter : 0–1, each strand is shortened by up to this share of its length.
+    extend : mm, past its guides' tips a strand goes on along the flow field by up to this,
+        ending at the sculpt's surface or tips (a guide may end inside the hair: a traced
+        guide at a hem's fold or under a curl); 0: strands end where their guides end.
     jitter : mm, each strand drifts up to this far (at its tip) in a direction of its own.
     root_width, tip_width : curve width at the root and at the tip (mm).
     """
@@ -382,6 +390,7 @@ class StrandsParams:
     clump: float = 0.0
     fill: float = 1.0
     length_jitter: float = 0.1
+    extend: float = 40.0
     jitter: float = 0.5
     root_width: float = 0.1
     tip_width: float = 0.02
@@ -397,8 +406,9 @@ class StrandsParams:
         for key in ("clump", "fill", "length_jitter"):
             v = getattr(self, key)
             _require(math.isfinite(v) and 0 <= v <= 1, "strands", key, "must be in [0, 1]", v)
-        _require(math.isfinite(self.jitter) and self.jitter >= 0, "strands", "jitter", "must be >= 0 (mm)",
-                 self.jitter)
+        for key in ("jitter", "extend"):
+            v = getattr(self, key)
+            _require(math.isfinite(v) and v >= 0, "strands", key, "must be >= 0 (mm)", v)
         _positive("strands", self, "root_width", "tip_width")
         _require(self.tip_width <= self.root_width, "strands", "tip_width",
                  f"must be at most strands.root_width ({self.root_width:g} mm)", self.tip_width)

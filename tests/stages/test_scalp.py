@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from trimesh.creation import revolve
 
 from usdhair.curves import length, resample
 from usdhair.guides import Guides
@@ -20,7 +19,7 @@ from usdhair.stages.volume import HairVolume
 
 from ..stagekit import hair_cap
 from ..test_geometry import brute_force
-from .conftest import R, inside_convex
+from .conftest import R, flared_hair, inside_convex
 
 G = np.array([0.0, -1.0, 0.0])
 CAP_Y = 50.0  # scalp: the sphere's triangles whose centroid is above this height
@@ -189,7 +188,7 @@ def test_traces_rise_into_the_hair_and_follow_it_to_its_edge(head, hair):
     _, _, flow, volume = hair
     seeds = bare_seeds(scalp.points, np.zeros((0, 3)), spacing=10.0, radius=10.0)
     tr = trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=400.0, min_length=20.0,
-                          push_offset=0.2, segment_length=2.0, **TRACE_ENDS)
+                          min_cut_length=20.0, push_offset=0.2, segment_length=2.0, **TRACE_ENDS)
     assert len(tr.guides) > 40 and len(tr.guides) + tr.dropped_short == len(seeds)
     rim = np.degrees(HAIR_RIM)
     for g, s in zip(tr.guides, tr.seeds):
@@ -204,7 +203,7 @@ def test_traces_rise_into_the_hair_and_follow_it_to_its_edge(head, hair):
     assert np.linalg.norm(body, axis=1).max() <= HAIR_R + 1.0
     # a trace rises about 30 mm before it is in the hair: a shorter one is dropped
     short = trace_from_scalp(seeds[tr.seeds[:5]], flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=50.0,
-                             min_length=5.0, push_offset=0.2, segment_length=2.0, **TRACE_ENDS)
+                             min_length=5.0, min_cut_length=5.0, push_offset=0.2, segment_length=2.0, **TRACE_ENDS)
     # 25 steps of 2 mm (each step's depth correction adds a few hundredths of a mm)
     lengths = [length(g) for g in short.guides]
     assert len(short.guides) == 5 and max(lengths) <= 50.0 * 1.01 and min(lengths) > 40.0
@@ -234,7 +233,7 @@ def _polar_angles(head, hair, flow, **angles):
     # away from the pole, where "down the meridian" is defined
     seeds = seeds[np.degrees(np.arccos(seeds[:, 1] / np.linalg.norm(seeds, axis=1))) > 15.0]
     tr = trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=400.0, min_length=5.0,
-                          push_offset=0.2, segment_length=2.0, **{**TRACE_ENDS, **angles})
+                          min_cut_length=5.0, push_offset=0.2, segment_length=2.0, **{**TRACE_ENDS, **angles})
     assert len(tr.guides) == len(seeds)
     polar = [np.degrees(np.arccos(g[[0, -1], 1] / np.linalg.norm(g[[0, -1]], axis=1))) for g in tr.guides]
     return np.array(polar).T  # (2, n): the roots' and the tips' polar angles
@@ -263,19 +262,29 @@ def test_a_trace_ends_where_its_step_turns_away_from_the_head(head, hair):
     assert (stopped - root < 8.0).all()
 
 
-def flared_hair(offset: float) -> tuple[np.ndarray, np.ndarray]:
-    """A closed hair volume over the sphere head, 13 mm thick, its inner surface ``offset``
-    + 2 mm off the head down to 40° from the crown, from there flaring away from it (0.6 mm
-    a degree) down to its rim at 70°. Y up, faces outwards."""
-    th = np.radians(np.linspace(0.0, 70.0, 71))
-    flare = 0.6 * np.clip(np.degrees(th) - 40.0, 0.0, None)
-    ro, ri = R + 15.0 + offset + flare, R + 2.0 + offset + flare
-    profile = np.concatenate([np.stack([ro * np.sin(th), ro * np.cos(th)], 1),
-                              np.stack([ri * np.sin(th), ri * np.cos(th)], 1)[::-1]])
-    mesh = revolve(profile, sections=64)
-    tris = mesh.faces if mesh.volume > 0 else mesh.faces[:, ::-1]
-    x, y, z = mesh.vertices.T
-    return np.stack([x, z, -y], axis=1), np.asarray(tris)
+def test_a_trace_an_overhang_cut_is_held_to_min_cut_length_not_one_that_left_the_hair(head):
+    """Traces along the underside of the flared hair volume: where the overhang ends them
+    (40° + overhang / 0.6 from the crown), under ``min_cut_length`` they are dropped, every
+    one; where no overhang ends them, they run on to the rim and leave the hair there, and are
+    kept (``min_length`` only), though also under ``min_cut_length``."""
+    sdf, _, scalp = head
+    hp, ht = flared_hair(0.0)
+    volume = HairVolume(hp, ht, closed=True, head=sdf)
+    flow = combing_field(hp, ht, G, closed=True, voxel_size=3.0, flow="falling")
+    seeds = bare_seeds(scalp.points, np.zeros((0, 3)), spacing=8.0, radius=8.0)
+    polar = np.degrees(np.arccos(seeds[:, 1] / np.linalg.norm(seeds, axis=1)))
+    seeds = seeds[(polar > 15.0) & (polar < 35.0)]
+
+    def traced(overhang, min_cut_length):
+        return trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=400.0, min_length=5.0,
+                                min_cut_length=min_cut_length, push_offset=0.2, segment_length=2.0,
+                                **{**TRACE_ENDS, "overhang": overhang})
+    cut, through = traced(4.0, 5.0), traced(60.0, 5.0)
+    assert len(cut.guides) == len(through.guides) == len(seeds)
+    # a bound above every one of both sets: only those the overhang ended are dropped
+    bound = max(length(g) for g in cut.guides + through.guides) + 1.0
+    assert len(traced(4.0, bound).guides) == 0
+    assert len(traced(60.0, bound).guides) == len(seeds)
 
 
 @pytest.mark.parametrize("offset", [0.0, 10.0])
@@ -294,7 +303,7 @@ def test_a_trace_ends_under_an_overhang_of_the_hair(head, offset):
 
     def tips(overhang):
         tr = trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=400.0, min_length=5.0,
-                              push_offset=0.2, segment_length=2.0,
+                              min_cut_length=5.0, push_offset=0.2, segment_length=2.0,
                               **{**TRACE_ENDS, "overhang": overhang})
         assert len(tr.guides) == len(seeds)
         return np.array([np.degrees(np.arccos(g[-1, 1] / np.linalg.norm(g[-1]))) for g in tr.guides])

@@ -25,15 +25,15 @@ from usdhair.guides import Guides
 from usdhair.params import ParamError, StrandsParams
 from usdhair.stages.flowfield import FlowField
 from usdhair.stages.scalp import Scalp
-from usdhair.stages.strands import (CLEARANCE, INSET, SculptSurface, grow_strands, guide_weights, resample_rows,
-                                    rotations)
+from usdhair.stages.strands import (CLEARANCE, EXTEND_STEP, INSET, UNDER, SculptSurface, grow_strands, guide_weights,
+                                    resample_rows, rotations)
 from usdhair.strands import Strands
 
-from .conftest import R, head_sdf, inside_convex
+from .conftest import R, flared_hair, head_sdf, inside_convex
 
 UP = np.array([0.0, 0.0, 1.0])
 SHEET_Z = 10.0  # the flat sculpt's height over the flat head's top (z = 0)
-STILL = dict(jitter=0.0, length_jitter=0.0, fill=0.0)  # strands exactly as their guides say
+STILL = dict(jitter=0.0, length_jitter=0.0, fill=0.0, extend=0.0)  # strands exactly as their guides say
 
 
 def grid_sheet(x: tuple[float, float], y: tuple[float, float], z: float, step: float = 2.0):
@@ -187,17 +187,60 @@ def test_the_same_seed_gives_the_same_strands(flat):
                         params=p, **kw)
     for name in ("points", "counts", "guide_indices", "guide_weights", "side", "root_triangle"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    c, _ = grow_strands(guides, surface=surface, params=StrandsParams(count=300, seed=1, jitter=2.0), **kw)
+    c, _ = grow_strands(guides, surface=surface, params=StrandsParams(count=300, seed=1, jitter=2.0, extend=20.0), **kw)
     assert len(c) == 300 and not np.isin(c.roots[:, 0], a.roots[:, 0]).any()
     # lengths vary by up to length_jitter, give or take the drift (up to 2 mm along the head,
     # forwards or back) and the lift to the sculpt (a few tenths); clumping, which pulls
-    # strands towards their guide's points, is off
-    lengths, full = c.lengths(), np.linalg.norm([100, 0, 6])
+    # strands towards their guide's points, is off. Every strand went on past its guides'
+    # tips by the whole of strands.extend, 20 mm (the sheet runs on to x = 150, the flow
+    # along +x), and is then shortened
+    lengths, full = c.lengths(), np.linalg.norm([100, 0, 6]) + 20.0
     assert lengths.max() <= 1.03 * full and lengths.min() >= 0.9 * full - 2.0
     assert np.ptp(lengths) > 0.05 * full
     tips = c.points.reshape(len(c), -1, 3)[:, -1]
     drift = np.abs(tips[:, 1] - c.roots[:, 1])
     assert 0.5 < drift.max() <= 2.0 + 1e-9
+
+
+def test_strands_go_on_along_the_flow_past_their_guides_tips_to_the_sculpts_edge(flat):
+    """Guides that end inside the hair (at x = 100 under a sheet that runs on): the strands go
+    on along the flow by ``extend``, end at the sheet's edge where it comes first (at most
+    FAR past it, where the sculpt's query says past it), and not at all where the flow turns
+    back."""
+    sdf, _, flow = flat
+    scalp = strip_scalp(sdf, (0.0, 20.0), (-10.0, 10.0))
+    guides = Guides.make([straight((0, y, 0), (100, y, 6)) for y in (-10.0, 10.0)], "groove")
+    kw = dict(sdf=sdf, scalp=scalp, gravity=-UP)
+
+    def grown(surface, flow, extend):
+        s, summary = grow_strands(guides, surface=surface, flow=flow,
+                                  params=StrandsParams(count=200, **{**STILL, "extend": extend}), **kw)
+        return s.points.reshape(len(s), -1, 3), s.roots, summary
+
+    long_sheet = SculptSurface(*grid_sheet((-20.0, 150.0), (-40.0, 40.0), SHEET_Z), sdf=sdf)
+    still, roots, _ = grown(long_sheet, flow, 0.0)
+    np.testing.assert_allclose(still[:, -1, 0] - roots[:, 0], 100.0, atol=1e-6)
+    on, roots, summary = grown(long_sheet, flow, 30.0)
+    assert summary["extended"] == len(on)
+    # 30 mm further along +x at the height of the guides' tips, always forwards
+    np.testing.assert_allclose(on[:, -1, 0] - roots[:, 0], 130.0, atol=1e-6)
+    np.testing.assert_allclose(on[:, -1, 2], still[:, -1, 2], atol=1e-9)
+    assert np.all(np.diff(on[..., 0], axis=1) > 0)
+    # the sheet ends at x = 110: so do the strands, the tips within 45° past its edge (the
+    # sculpt query's cone of "under it", acos(UNDER)) and within one step of it
+    sheet = grid_sheet((-20.0, 110.0), (-40.0, 40.0), SHEET_Z)
+    edge, roots, _ = grown(SculptSurface(*sheet, sdf=sdf), flow, 30.0)
+    tips = edge[:, -1]
+    depth = SHEET_Z - tips[:, 2]
+    assert np.all(tips[:, 0] <= 110.0 + depth * np.tan(np.arccos(UNDER)) + 1e-6)
+    assert np.all(tips[:, 0] >= np.minimum(110.0, roots[:, 0] + 130.0) - EXTEND_STEP)
+    assert np.all(stray_distances(edge[:, 1:].reshape(-1, 3), *sheet, sdf.points, sdf.triangles) == 0.0)
+    # where the flow turns back past x = 100 (a curl's underside), the strands end with their guides
+    back = uniform_flow((1, 0, 0), (-20, -40, -5), (120, 40, 15))
+    back.directions[back.index[:, 0] * back.voxel_size > 101.0] *= -1.0
+    turned, roots, summary = grown(long_sheet, back, 30.0)
+    assert summary["extended"] < len(turned)
+    assert np.all(turned[:, -1, 0] - roots[:, 0] <= 100.0 + 2 * EXTEND_STEP)
 
 
 # ---------------------------------------------------------------------------- a sphere head
@@ -207,11 +250,11 @@ HAIR_Y = 30.0    # ... above this height
 GUIDE_R = 81.5   # guides hug the head, 1.5 mm over it
 
 
-def meridian(phi: float, theta0: float, theta1: float, n: int = 80) -> np.ndarray:
-    """A guide from the scalp (radius R) rising to GUIDE_R, along the meridian at azimuth phi
-    from polar angle theta0 down to theta1 (y up)."""
+def meridian(phi: float, theta0: float, theta1: float, n: int = 80, radius: float = GUIDE_R) -> np.ndarray:
+    """A guide from the scalp (radius R) rising to ``radius``, along the meridian at azimuth
+    phi from polar angle theta0 down to theta1 (y up)."""
     th = np.linspace(theta0, theta1, n)
-    r = R + (GUIDE_R - R) * np.minimum(1.0, (th - theta0) / 0.1)
+    r = R + (radius - R) * np.minimum(1.0, (th - theta0) / 0.1)
     return np.stack([r * np.sin(th) * np.cos(phi), r * np.cos(th), r * np.sin(th) * np.sin(phi)], axis=1)
 
 
@@ -259,6 +302,37 @@ def test_strands_stay_out_of_the_head_in_the_hair_and_end_at_the_sculpts_edge(sp
     assert summary["ended_early"] > 0.5 * len(strands)
     assert np.all(stray_distances(body, *cap, *head) == 0.0)
     assert strands.lengths().max() <= max(length(c) for c in guides.curves) + 1e-6
+
+
+def test_strands_going_on_past_their_guides_stay_in_a_closed_hair_not_in_the_gap_under_it(sphere):
+    """A closed hair volume whose inner surface flares away from the head below 40° from the
+    crown (``flared_hair``); guides 8 mm over the head end by 33°. Strands going on down the
+    meridians at that height would pass through the inner surface into the gap between it
+    and the head (at about 50°, where it is 8 mm off the head): they end at it instead, every
+    point they grew past their guides inside the hair, and they do go on first. (Each strand
+    follows its nearest guide alone: guides that diverge near the crown would send strands
+    along the flow there, under the hair.)"""
+    from usdhair.evaluate import winding
+
+    sdf, _, _, flow, _, _ = sphere
+    hp, ht = flared_hair(0.0)
+    scalp = Scalp.build(sdf, sdf.points[sdf.triangles[:sdf.own_triangles]].mean(axis=1)[:, 1] > R * np.cos(0.25),
+                        4.0)
+    guides = Guides.make([meridian(phi, 0.02 + 0.1 * (k % 3), 0.37 + 0.1 * (k % 3), radius=R + 8.0)
+                          for k, phi in enumerate(np.linspace(0, 2 * np.pi, 24, endpoint=False))], "groove")
+
+    def past_tips(extend):
+        s, summary = grow_strands(guides, sdf=sdf, scalp=scalp, flow=flow, surface=SculptSurface(hp, ht, sdf=sdf),
+                                  params=StrandsParams(count=400, neighbours=1, **{**STILL, "extend": extend}),
+                                  gravity=np.array([0.0, -1.0, 0.0]))
+        pts = s.points.reshape(len(s), -1, 3)
+        polar = np.degrees(np.arccos(pts[..., 1] / np.linalg.norm(pts, axis=2)))
+        return pts[polar > 40.0], polar.max(axis=1), summary
+    _, still, _ = past_tips(0.0)
+    beyond, reach, summary = past_tips(40.0)
+    assert still.max() < 40.0 and summary["extended"] > 0.9 * len(reach)
+    assert np.median(reach) > 44.0 and reach.max() < 52.0
+    assert np.all(winding(hp, ht, beyond) >= 0.5)
 
 
 def test_weights_rotations_and_resampling():

@@ -61,8 +61,8 @@ class Traces:
 
 
 def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume: HairVolume, step: float,
-                     max_length: float, min_length: float, push_offset: float, segment_length: float,
-                     exit_angle: float, max_outward_angle: float, overhang: float) -> Traces:
+                     max_length: float, min_length: float, min_cut_length: float, push_offset: float,
+                     segment_length: float, exit_angle: float, max_outward_angle: float, overhang: float) -> Traces:
     """Trace every root through ``flow`` inside the hair volume (all at once, ``step`` mm a
     step).
 
@@ -76,7 +76,10 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
     than ``overhang`` mm farther off it than the sculpt lies over the scalp at the roots (the
     median: under a curl or a hem's fold, where the sculpted strands run back), or where a
     step would leave the volume. It never jumps:
-    every point is one step from the last. Traces shorter than ``min_length`` are dropped.
+    every point is one step from the last. Traces shorter than ``min_length`` are dropped, and
+    those that an overhang ended (*cut*: the flow runs against the sculpt beyond) shorter than
+    ``min_cut_length``: such a stub rose from the scalp under a curl or a hem's fold and runs
+    against the strands there.
     """
     roots = np.atleast_2d(np.asarray(roots, dtype=np.float64))
     n = len(roots)
@@ -87,6 +90,7 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
     p = roots.copy()
     active = np.ones(n, dtype=bool)
     entered = np.zeros(n, dtype=bool)
+    cut = np.zeros(n, dtype=bool)
     # the sculpt's signed distance, closest point and normal at each trace's point: the
     # end-of-step test computes them for the next step
     here_d, here_c, here_n = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
@@ -116,7 +120,9 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
         at_q = volume.signed_distance(q)
         stop = ends | ~volume.contains(q, margin=1.0, sculpt=at_q)
         if inside_now.any():
-            stop[inside_now] |= _under_overhang(at_q[1][inside_now], at_q[2][inside_now], sdf, off_head)
+            under = _under_overhang(at_q[1][inside_now], at_q[2][inside_now], sdf, off_head)
+            stop[inside_now] |= under
+            cut[idx[inside_now][under]] = True
         keep = idx[~stop]
         here_d[keep], here_c[keep], here_n[keep] = at_q[0][~stop], at_q[1][~stop], at_q[2][~stop]
         track[keep, s_i + 1] = q[~stop]
@@ -126,7 +132,7 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
     guides, seeds, short = [], [], 0
     for i in range(n):
         g = track[i, :used[i]]
-        if len(g) < 2 or length(g) < min_length or not entered[i]:
+        if len(g) < 2 or length(g) < (min_cut_length if cut[i] else min_length) or not entered[i]:
             short += 1
             continue
         guides.append(resample(g, segment_length))
@@ -200,7 +206,8 @@ def complete_coverage(guides: Guides, *, flow: FlowField, sdf: HeadSDF, volume: 
         return guides, {"bare_seeds": 0, "traced": 0, "dropped_short": 0, "dropped_inside": 0}
     seeds = bare_seeds(scalp.points, guides.roots, spacing=params.spacing, radius=params.radius)
     traced = trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=step, max_length=params.max_length,
-                              min_length=params.min_length, push_offset=push_offset, segment_length=segment_length,
+                              min_length=params.min_length, min_cut_length=params.min_cut_length,
+                              push_offset=push_offset, segment_length=segment_length,
                               exit_angle=params.exit_angle, max_outward_angle=params.max_outward_angle,
                               overhang=params.overhang)
     new = Guides.make(traced.guides, "field")

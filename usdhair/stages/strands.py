@@ -17,8 +17,16 @@ strand's root (on a curved head a strand 10 mm beside a guide keeps the guide's 
 the head instead of its direction in space). Where the guides that matter (weight ≥
 :data:`SIGNIFICANT`) point more than ``max_divergence`` degrees apart (a whorl, guides that
 split, the end of a part), the step follows the flow field instead, at the guides' weighted
-step length. Optional: clumping towards the nearest guide (growing along the strand), a
-seeded drift of up to ``jitter`` mm at the tip, a seeded shortening (``length_jitter``).
+step length. Past its guides' tips a strand goes on along the flow field by up to
+``extend`` mm, in steps of at most :data:`EXTEND_STEP`, until the constraints below end it at
+the sculpt's surface or tips (:func:`_extend`: more strictly than along its guides), or the
+flow turns more than 45° in a step (:data:`EXTEND_TURN`: flows that meet, a curl's
+underside): guides end where their grooves fade or where a traced guide stopped (a hem's
+fold, a curl), often well inside the hair, and strands that ended with them left the hair
+beyond bare. Optional: clumping towards the nearest guide (growing along
+the strand), a seeded drift of up to ``jitter`` mm at the tip, a seeded shortening
+(``length_jitter``, a share of the strand's grown length, taken last so that tips spread
+wherever the strands end).
 
 **Filling.** Guides run in the sculpt's grooves, and strands that only followed them would
 leave its crests bare. Each strand is written *lifted*: every point that runs less than
@@ -41,7 +49,8 @@ up to :data:`INSET` under it, so strands spread from their guides' depth to the 
   side of the parting plane; where the head and the part disagree (a crease near the scalp)
   the head wins, the point moving off it along the part.
 
-Strands that ended early are resampled to ``point_count`` points along what they have; those
+Strands are resampled to ``point_count`` points along what they keep of their length (one
+that grew exactly ``point_count`` points and keeps all of it is left as it grew); those
 shorter than :data:`MIN_LENGTH` mm are dropped. The passes over every point of every strand
 work in place and a chunk at a time (200,000 strands of 32 points are 6.4 million points).
 Every strand grows alone, so the strands grow on every core, a slab of the scalp a thread,
@@ -96,16 +105,24 @@ LIFT_DEPTH = (4.0, 8.0)
 #: points the level set puts within half of it; nearer, the winding number of a head with
 #: holes is not a clear inside or outside)
 CLEARANCE = 0.5
-#: mm: only points the level set puts this near the closed head are tested for openings
-OPENING_NEAR = 2.5
+#: mm: only points the level set puts this near the closed head are tested for openings (a
+#: neck loop that is not flat leaves points up to 3 mm outside its fan patch inside the open
+#: head by its winding number: zoo140's nape at 2.5 mm)
+OPENING_NEAR = 4.0
 #: points looked at a chunk at a time in the passes over every point of every strand
 CHUNK = 500_000
 #: mm: shorter strands are dropped
 MIN_LENGTH = 1.0
 #: guides are tabulated at this many points per strand point
 TABLE_FACTOR = 2
-#: strands are shortened (``length_jitter``) by one of this many shares of their length
-LENGTH_LEVELS = 16
+#: strands resampled at a time (the resampling's temporaries are several times the rows)
+RESAMPLE_ROWS = 20_000
+#: mm: past its guides' tips a strand goes on along the flow by steps of at most this
+EXTEND_STEP = 3.0
+#: a strand going on along the flow ends where it turns more than acos(EXTEND_TURN) (45°) in a step
+EXTEND_TURN = 0.7
+#: mm: ... or where it is this far from the sculpt and not under it (as FAR for the growth)
+EXTEND_FAR = 1.0
 #: mm: the sculpt is sampled this densely (at least one sample per square of this side)
 SAMPLE_SPACING = 2.0
 #: a sample's normal is the mean of this many nearest samples' face normals
@@ -349,31 +366,27 @@ def surface_normals(sdf: HeadSDF, points: np.ndarray, triangle: np.ndarray | Non
 # ------------------------------------------------------------------------------ following
 class Follow:
     """What every strand follows, tabulated once: its guides' steps (the guides resampled to
-    equal shares of their length, for each of :data:`LENGTH_LEVELS` strand lengths), and per
-    strand its k guides' weights times the rotation from each guide root's normal to its own.
+    ``steps`` equal shares of their length), and per strand its k guides' weights times the
+    rotation from each guide root's normal to its own.
 
     Parameters
     ----------
     table : (G, T, 3) the guides at T equal shares of their length, mm.
     idx, w : (n, k) the guides each strand follows and their weights (:func:`guide_weights`).
     guide_normals : (G, 3) and normals : (n, 3) the head's unit normals at the roots.
-    level : (n,) int, each strand's length level: it takes ``shares[level]`` of its guides'.
-    shares : (L,) in ]0, 1].
     steps : steps per strand.
     """
 
     def __init__(self, table: np.ndarray, idx: np.ndarray, w: np.ndarray, guide_normals: np.ndarray,
-                 normals: np.ndarray, level: np.ndarray, shares: np.ndarray, steps: int) -> None:
-        G, T = table.shape[:2]
-        x = shares[:, None] * np.linspace(0.0, 1.0, steps + 1)[None, :] * (T - 1)          # (L, steps + 1)
+                 normals: np.ndarray, steps: int) -> None:
+        T = table.shape[1]
+        x = np.linspace(0.0, 1.0, steps + 1) * (T - 1)
         i0 = np.clip(np.floor(x).astype(np.int64), 0, T - 2)
-        a = (x - i0)[None, :, :, None]
-        pts = (1 - a) * table[:, i0] + a * table[:, i0 + 1]                                   # (G, L, steps + 1, 3)
-        self.points = pts.reshape(G * len(shares), steps + 1, 3)
+        a = (x - i0)[None, :, None]
+        self.points = (1 - a) * table[:, i0] + a * table[:, i0 + 1]                          # (G, steps + 1, 3)
         # float32 for the per-step work (its reads dominate); the strands add up in float64
         self.steps = np.ascontiguousarray(np.diff(self.points, axis=1).transpose(1, 0, 2), dtype=np.float32)
-        g = np.where(idx >= 0, idx, 0)  # unused slots have weight 0
-        self.slot = g * len(shares) + np.asarray(level)[:, None]
+        g = self.slot = np.where(idx >= 0, idx, 0)  # unused slots have weight 0
         self.w = w
         wr = w[..., None, None] * rotations(guide_normals[g], normals[:, None, :])          # (n, k, 3, 3)
         # as (n, 3, 3k): one small matrix product per strand sums its k turned, weighted steps
@@ -499,25 +512,27 @@ def _constrain(u: np.ndarray, step: np.ndarray, at_u: tuple, surface: SculptSurf
     # before they moved)
     rows = np.flatnonzero(close | shallow | crossed)
     q[rows] = keep_off(q[rows], sdf, offset, prev=u[rows])
-    return q, ends | beyond, (sd, n, outer), int(crossed.sum())
+    return q, ends | beyond, (sd, n, outer, dist), int(crossed.sum())
 
 
 def _grow(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: np.ndarray, *, surface: SculptSurface,
           sdf: HeadSDF, flow: FlowField, barrier: PartBarrier | None, max_divergence: float,
-          offset: float) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Every strand, all at once, a step at a time: (n, steps + 1, 3) points (a strand's
-    last point repeats after its end), (n,) how many each has and counts of what the steps
-    did. Strands grow unlifted; each point is
-    written lifted by the strand's share ``lift`` (n,) (:func:`_lifted`)."""
+          offset: float, extend: float) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Every strand, all at once, a step at a time: (n, steps + extra + 1, 3) points (a
+    strand's last point repeats after its end), (n,) how many each has and counts of what
+    the steps did. Strands grow unlifted; each point is written lifted by the strand's share
+    ``lift`` (n,) (:func:`_lifted`). Past its guides' tips a strand goes on along the flow
+    (:func:`_extend`) by up to ``extend`` mm."""
     n, steps = len(roots), follow.steps.shape[0]
-    track = np.empty((n, steps + 1, 3))
+    extra = int(np.ceil(extend / EXTEND_STEP))
+    track = np.empty((n, steps + extra + 1, 3))
     track[:, 0] = roots
     used = np.ones(n, dtype=np.int64)
     active = np.ones(n, dtype=bool)
     u = roots.copy()
     sd, _, nrm, outer, _ = surface.query(u)
     cos_max = np.cos(np.radians(max_divergence))
-    stats = {"steps": 0, "flow_steps": 0, "part_blocked": 0}
+    stats = {"steps": 0, "flow_steps": 0, "part_blocked": 0, "extended": 0, "extension_steps": 0, "guides_ended": 0}
     for j in range(steps):
         step, div = follow.step(j, u, flow, cos_max)
         step += drift
@@ -530,26 +545,72 @@ def _grow(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: np.ndarray
         used += active
         u[active], sd[active], nrm[active], outer[active] = q[active], at_q[0][active], at_q[1][active], at_q[2][active]
         track[:, j + 1] = _lifted(u, sd, nrm, outer, lift, surface, sdf)
+    stats["guides_ended"] = int(active.sum())
+    if extra:
+        _extend(track, used, active, (u, sd, nrm, outer), step, lift, steps, extend / extra, surface=surface, sdf=sdf,
+                flow=flow, barrier=barrier, offset=offset, stats=stats)
     return track, used, stats
 
 
-def _grow_on_cores(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: np.ndarray, *,
-                   surface: SculptSurface, barrier: PartBarrier | None, clump: float,
-                   **options) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, dict]:
+def _extend(track: np.ndarray, used: np.ndarray, active: np.ndarray, state: tuple, last: np.ndarray, lift: np.ndarray,
+            start: int, step: float, *,
+            surface: SculptSurface, sdf: HeadSDF, flow: FlowField, barrier: PartBarrier | None, offset: float,
+            stats: dict) -> None:
+    """The strands still ``active`` (n,) at their guides' tips go on along the flow field,
+    ``step`` mm a step, in place on ``track`` (n, K, 3) past its column ``start`` and on
+    ``used``, under the same constraints as along their guides, which end them at the
+    sculpt's surface or tips. ``state`` is where they are (points, signed distance, normal,
+    outer: each (n, ...), updated), ``last`` (n, 3) their last steps. A guide may end well
+    inside the hair (a traced guide stopped at a hem's fold or under a curl, a guide cut
+    where it left the hair), and a strand that ended with it would leave the hair beyond
+    bare. A strand ends where the flow turns more than acos(:data:`EXTEND_TURN`) from its
+    last step (a flow that meets another, or reverses under a curl)."""
+    u, sd, nrm, outer = state
+    rows = np.flatnonzero(active)
+    heading = last[rows] / np.maximum(np.linalg.norm(last[rows], axis=1), 1e-12)[:, None]
+    for j in range(start, track.shape[1] - 1):
+        track[:, j + 1] = track[:, j]
+        if not len(rows):
+            continue
+        d = flow.sample(u[rows])
+        turned = np.einsum("ij,ij->i", d, heading) < EXTEND_TURN
+        b = barrier and barrier.rows(rows)
+        q, ends, at_q, blocked = _constrain(u[rows], step * d, (sd[rows], nrm[rows], outer[rows]), surface, sdf, b,
+                                            offset)
+        stats["extension_steps"] += len(rows)
+        stats["part_blocked"] += blocked
+        # stricter than the growth along the guides, which may cut a corner past the sculpt:
+        # it stays on the hair's side of the sculpt's nearest face (not into the gap under a
+        # fringe or a closed sculpt's inner shell) and ends EXTEND_FAR (not FAR) past an open
+        # shell's edge
+        sd_q, dist_q = at_q[0], at_q[3]
+        past = (dist_q > EXTEND_FAR) & (sd_q > -UNDER * dist_q)
+        go = ~(ends | turned | (sd_q > 0.0) | past)
+        if j == start:
+            stats["extended"] += int(go.sum())
+        moved, rows, heading = rows[go], rows[go], d[go]
+        used[moved] += 1
+        u[moved], sd[moved], nrm[moved], outer[moved] = q[go], at_q[0][go], at_q[1][go], at_q[2][go]
+        track[moved, j + 1] = _lifted(u[moved], sd[moved], nrm[moved], outer[moved], lift[moved], surface, sdf)
+
+
+def _grow_on_cores(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: np.ndarray, share: np.ndarray, *,
+                   surface: SculptSurface, barrier: PartBarrier | None, clump: float, point_count: int,
+                   **options) -> tuple[np.ndarray, np.ndarray, int, dict]:
     """:func:`_grow` and :func:`_finish` on every core: each thread grows and finishes the
     strands of one slab of the scalp (along the roots' widest axis, so that neighbours, which
     meet the same voxels, share a memo) with a memo of its own. Every strand grows and is
-    finished alone, so the strands are the ones one core gives. Returns the strands (n, m, 3),
-    (n,) how many points each grew, (n,) which are kept, how many points the exact mesh moved
+    finished alone, so the strands are the ones one core gives. Returns the strands (n, m, 3)
+    (``point_count`` points each), (n,) which are kept, how many points the exact mesh moved
     off the head and the counts of what the steps did."""
-    def slab(r: np.ndarray | None, memo: SculptSurface) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, dict]:
+    def slab(r: np.ndarray | None, memo: SculptSurface) -> tuple[np.ndarray, np.ndarray, int, dict]:
         if r is None:  # every strand, as they are (no copies of what they follow)
-            f, b, ro, dr, li = follow, barrier, roots, drift, lift
+            f, b, ro, dr, li, sh = follow, barrier, roots, drift, lift, share
         else:
-            f, b, ro, dr, li = follow.rows(r), barrier and barrier.rows(r), roots[r], drift[r], lift[r]
-        track, used, stats = _grow(ro, f, dr, li, surface=memo, barrier=b, **options)
-        keep, moved = _finish(track, used, f, clump, memo, options["sdf"], b, stats)
-        return track, used, keep, moved, stats
+            f, b, ro, dr, li, sh = follow.rows(r), barrier and barrier.rows(r), roots[r], drift[r], lift[r], share[r]
+        grown, used, stats = _grow(ro, f, dr, li, surface=memo, barrier=b, **options)
+        track, keep, moved = _finish(grown, used, sh, point_count, f, clump, memo, options["sdf"], b, stats)
+        return track, keep, moved, stats
 
     slices = core_slices(len(roots), least=GROW_LEAST)
     if len(slices) == 1:
@@ -559,14 +620,13 @@ def _grow_on_cores(roots: np.ndarray, follow: Follow, drift: np.ndarray, lift: n
     with ThreadPoolExecutor(max_workers=len(parts)) as pool:
         results = list(pool.map(slab, parts, [surface.with_own_memo() for _ in parts]))
     track = np.empty((len(roots),) + results[0][0].shape[1:])
-    used = np.empty(len(roots), dtype=np.int64)
     keep = np.empty(len(roots), dtype=bool)
-    stats = dict.fromkeys(results[0][4], 0)
-    for r, (t, u, k, _, st) in zip(parts, results):
-        track[r], used[r], keep[r] = t, u, k
+    stats = dict.fromkeys(results[0][3], 0)
+    for r, (t, k, _, st) in zip(parts, results):
+        track[r], keep[r] = t, k
         for key in stats:
             stats[key] += st[key]
-    return track, used, keep, sum(res[3] for res in results), stats
+    return track, keep, sum(res[2] for res in results), stats
 
 
 def _lifted(q: np.ndarray, sd: np.ndarray, n: np.ndarray, outer: np.ndarray, lift: np.ndarray,
@@ -590,21 +650,27 @@ def _lifted(q: np.ndarray, sd: np.ndarray, n: np.ndarray, outer: np.ndarray, lif
 
 # ------------------------------------------------------------------------------ finishing
 def _clump(track: np.ndarray, follow: Follow, clump: float) -> None:
-    """Each strand drawn towards its nearest guide, by ``clump`` times the share of its length
-    (0 at the root), in place."""
-    steps = track.shape[1] - 1
+    """Each strand (n, K, 3) drawn towards its nearest guide, by ``clump`` times the share of
+    its guides' length (0 at the root), in place; what it grew past its guides' tips moves
+    with its point at their tips."""
+    steps = follow.steps.shape[0]
+    tip = clump * (follow.nearest(steps) - track[:, steps])
     for j in range(1, steps + 1):
         track[:, j] += clump * (j / steps) * (follow.nearest(j) - track[:, j])
+    track[:, steps + 1:] += tip[:, None]
 
 
-def resample_rows(track: np.ndarray, used: np.ndarray, m: int) -> np.ndarray:
+def resample_rows(track: np.ndarray, used: np.ndarray, m: int, share: np.ndarray | None = None) -> np.ndarray:
     """(r, m, 3): the first ``used[i]`` points of each row of ``track`` (r, K, 3) resampled to
-    ``m`` points equally spaced along them, all rows at once."""
+    ``m`` points equally spaced along them (along the first ``share[i]`` of their length, if
+    given), all rows at once."""
     r, K, _ = track.shape
     seg = np.linalg.norm(np.diff(track, axis=1), axis=2)
     seg[np.arange(K - 1)[None, :] >= (used - 1)[:, None]] = 0.0
     cum = np.concatenate([np.zeros((r, 1)), np.cumsum(seg, axis=1)], axis=1)
     target = np.linspace(0.0, 1.0, m)[None, :] * cum[:, -1:]
+    if share is not None:
+        target *= np.asarray(share)[:, None]
     # one searchsorted for every row: rows shifted apart so that they never overlap
     shift = (np.arange(r) * (float(cum[:, -1].max(initial=0.0)) + 1.0))[:, None]
     pos = np.searchsorted((cum + shift).ravel(), (target + shift).ravel(), side="right").reshape(r, m) - 1
@@ -699,29 +765,41 @@ def chunked(fn, points: np.ndarray, size: int = CHUNK) -> np.ndarray:
         fn(points)
 
 
-def in_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
-    """(P,) bool: points in one of the head's openings (a neck, a mouth) as the head is
-    authored, open: its winding number there is at least a half, though the patch that
-    closes the opening for the distance field (:func:`usdhair.geometry.close_holes`) leaves
-    them outside. Only points the level set puts within :data:`OPENING_NEAR` of the closed
-    head and within an opening's reach (its loop's radius round its centre) are looked at.
-    A point inside the closed head within that reach has a winding number near 1 too, and
-    counts as in the opening (a head's large openings reach most of it: such points, left by
-    strands that never grew, are then ended)."""
+def near_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
+    """(P,) bool: points within :data:`OPENING_NEAR` of the patch that closes one of the
+    head's openings for its distance field (by the level set and each patch's bounding box
+    first, then exactly): the only points that may be in an opening. (A point anywhere else in the
+    opening's reach is either outside the head or in the closed head, where no strand point
+    is: the level set keeps them out.)"""
     out = np.zeros(len(points), dtype=bool)
     patch = sdf.triangles[sdf.own_triangles:]
     if not len(patch) or not len(points):
         return out
-    centre = patch[:, 2]  # close_holes fans each loop round its centroid, the third corner
-    ids, inv = np.unique(centre, return_inverse=True)
-    reach = np.zeros(len(ids))
-    np.maximum.at(reach, inv.ravel(), np.linalg.norm(sdf.points[patch[:, 0]] - sdf.points[centre], axis=1))
-    # near the patch, as the level set sees it (NaN: outside its crop, looked at too)
+    # near the closed head, as the level set sees it (NaN: outside its crop, looked at too),
+    # and within OPENING_NEAR of an opening's patch's bounding box
     cand = np.flatnonzero(~(chunked(sdf.near_distance, points) >= OPENING_NEAR))
+    centre = patch[:, 2]  # close_holes fans each loop round its centroid, the third corner
     within = np.zeros(len(cand), dtype=bool)
-    for c, r in zip(sdf.points[ids], reach):
-        within |= np.einsum("ij,ij->i", points[cand] - c, points[cand] - c) <= (r + CLEARANCE) ** 2
+    for c in np.unique(centre):
+        corners = sdf.points[patch[centre == c].ravel()]
+        lo, hi = corners.min(axis=0) - OPENING_NEAR, corners.max(axis=0) + OPENING_NEAR
+        within |= np.all((points[cand] >= lo) & (points[cand] <= hi), axis=1)
     cand = cand[within]
+    if len(cand):
+        from ..geometry import MeshProximity
+
+        _, d, _ = MeshProximity(sdf.points, patch).query(points[cand])
+        out[cand[d < OPENING_NEAR]] = True
+    return out
+
+
+def in_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
+    """(P,) bool: points in one of the head's openings (a neck, a mouth) as the head is
+    authored, open: its winding number there is at least a half, though the patch that
+    closes the opening for the distance field (:func:`usdhair.geometry.close_holes`) leaves
+    them outside. Only points near an opening's patch (:func:`near_openings`) are looked at."""
+    out = np.zeros(len(points), dtype=bool)
+    cand = np.flatnonzero(near_openings(points, sdf))
     if len(cand):
         from ..geometry import MeshProximity
 
@@ -759,15 +837,16 @@ def grow_strands(guides: Guides, *, sdf: HeadSDF, scalp: Scalp, flow: FlowField,
         side = parting_side(roots.points, parting_points, gravity)
         guide_side = guides.get("region") if parting_points is not None else np.zeros(len(guides), dtype=np.int64)
         idx, w = guide_weights(roots.points, side, guides.roots, guide_side, params.neighbours)
-        follow, drift, lift = _setup(guides, roots, idx, w, sdf, params)
+        follow, drift, lift, share = _setup(guides, roots, idx, w, sdf, params)
         surface = surface if pending is None else pending.result()
     barrier = None
     if parting_points is not None and len(parting_points) >= 2:
         barrier = PartBarrier(parting_plane(parting_points, gravity), parting_points, side)
-    track, used, keep, moved, stats = _grow_on_cores(roots.points, follow, drift, lift, surface=surface, sdf=sdf,
-                                                     flow=flow, barrier=barrier, clump=params.clump,
-                                                     max_divergence=params.max_divergence,
-                                                     offset=max(push_offset, CLEARANCE))
+    track, keep, moved, stats = _grow_on_cores(roots.points, follow, drift, lift, share, surface=surface, sdf=sdf,
+                                               flow=flow, barrier=barrier, clump=params.clump,
+                                               point_count=params.point_count, extend=params.extend,
+                                               max_divergence=params.max_divergence,
+                                               offset=max(push_offset, CLEARANCE))
     track = track[keep]
     points = track.reshape(-1, 3)
     points.setflags(write=False)  # the record keeps it as it is, no copy
@@ -775,7 +854,8 @@ def grow_strands(guides: Guides, *, sdf: HeadSDF, scalp: Scalp, flow: FlowField,
                       roots.triangle[keep])
     lengths = strands.lengths()
     summary = {"requested": params.count, "count": len(strands), "spacing_mm": round(roots.spacing, 4),
-               "dropped_short": int((~keep).sum()), "ended_early": int(np.sum(used < track.shape[1])),
+               "dropped_short": int((~keep).sum()), "ended_early": len(keep) - stats["guides_ended"],
+               "extended": stats["extended"],
                "flow_steps_share": round(stats["flow_steps"] / max(stats["steps"], 1), 6),
                "part_blocked_steps": stats["part_blocked"], "points_moved_off_head": moved,
                "length_mm_p50": round(float(np.median(lengths)) if len(lengths) else 0.0, 3)}
@@ -783,37 +863,42 @@ def grow_strands(guides: Guides, *, sdf: HeadSDF, scalp: Scalp, flow: FlowField,
 
 
 def _setup(guides: Guides, roots: Roots, idx: np.ndarray, w: np.ndarray, sdf: HeadSDF,
-           params: StrandsParams) -> tuple[Follow, np.ndarray, np.ndarray]:
-    """What the strands follow (:class:`Follow`), their seeded drift per step (n, 3) and
-    their lift shares (n,)."""
+           params: StrandsParams) -> tuple[Follow, np.ndarray, np.ndarray, np.ndarray]:
+    """What the strands follow (:class:`Follow`), their seeded drift per step (n, 3), their
+    lift shares (n,) and the shares of their grown length they keep (n,)."""
     steps = params.point_count - 1
     normals = surface_normals(sdf, roots.points, roots.triangle)
     table = np.stack(with_point_count(list(guides.curves), TABLE_FACTOR * steps + 1))
     rng = np.random.default_rng([params.seed, 2])
-    levels = LENGTH_LEVELS if params.length_jitter > 0 else 1
-    shares = 1.0 - params.length_jitter * np.linspace(0.0, 1.0, levels)
-    level = rng.integers(0, levels, size=len(roots.points))
-    follow = Follow(table, idx, w, surface_normals(sdf, guides.roots), normals, level, shares, steps)
+    share = 1.0 - params.length_jitter * rng.random(len(roots.points))
+    follow = Follow(table, idx, w, surface_normals(sdf, guides.roots), normals, steps)
     drift = _drift(rng, normals, params.jitter) / steps
-    return follow, drift, params.fill * rng.random(len(roots.points))
+    return follow, drift, params.fill * rng.random(len(roots.points)), share
 
 
-def _finish(track: np.ndarray, used: np.ndarray, follow: Follow, clump: float, surface: SculptSurface,
-            sdf: HeadSDF, barrier: PartBarrier | None, stats: dict) -> tuple[np.ndarray, np.ndarray, int]:
-    """Clumping, strands that ended early resampled to the full count, those that run into
-    an opening of the head ended before it, too short ones dropped, the head cleared and the
-    part kept, in place on ``track`` (n, m, 3) (millions of points: no copies): which strands
-    were kept, and how many points the exact mesh moved off the head."""
-    n, m = track.shape[:2]
-    # the points that grew were kept off the head as they grew; these moved since
-    moved = np.zeros(n, dtype=bool)
+def _finish(grown: np.ndarray, used: np.ndarray, share: np.ndarray, m: int, follow: Follow, clump: float,
+            surface: SculptSurface, sdf: HeadSDF, barrier: PartBarrier | None,
+            stats: dict) -> tuple[np.ndarray, np.ndarray, int]:
+    """Clumping (in place on ``grown`` (n, K, 3), of which each strand has ``used`` points),
+    then the strands resampled to ``m`` points along the share ``share`` (n,) of their length
+    (the length jitter), those that run into an opening of the head ended before it, too short
+    ones dropped, the head cleared and the part kept, in place on the resampled strands
+    (millions of points: no more copies): the strands (n, m, 3), which were kept, and how many
+    points the exact mesh moved off the head."""
+    n, K = grown.shape[:2]
+    # the points that grew were kept off the head as they grew; these moved since (a
+    # resampled chord may cut a corner of it)
+    redo = (used < K) | (share < 1.0) | (K != m)
+    moved = redo | (clump > 0)
     if clump > 0:
-        _clump(track, follow, clump)
-        moved[:] = True
-    short = np.flatnonzero(used < m)
-    if len(short):
-        track[short] = resample_rows(track[short], used[short], m)
-        moved[short] = True
+        _clump(grown, follow, clump)
+    track = np.empty((n, m, 3))
+    if K == m:
+        track[~redo] = grown[~redo]
+    rows = np.flatnonzero(redo)
+    for s in range(0, len(rows), RESAMPLE_ROWS):
+        r = rows[s:s + RESAMPLE_ROWS]
+        track[r] = resample_rows(grown[r], used[r], m, share[r])
     opened = _end_at_openings(track, sdf)
     moved |= opened
     keep = _long_enough(track)
@@ -839,7 +924,7 @@ def _finish(track: np.ndarray, used: np.ndarray, follow: Follow, clump: float, s
         if _end_at_openings(again, sdf).any():
             track[rows] = again
             keep[rows] &= _long_enough(again)
-    return keep, exact
+    return track, keep, exact
 
 
 def _long_enough(track: np.ndarray) -> np.ndarray:
