@@ -70,6 +70,26 @@ class HeadSDF:
         self._crop(np.asarray(region, dtype=np.float64), budget, name)
         self.proximity = MeshProximity(self.points, self.triangles)
         self.vertex_normals = vertex_normals(self.points, self.triangles)
+        self._authored: MeshProximity | None = None
+        self._patches: MeshProximity | None = None
+
+    @property
+    def authored(self) -> MeshProximity:
+        """The head as authored, without the patches that close its holes (built once, when
+        first asked: its winding number tells a point in an opening; threads that ask at once
+        may each build it, to the same effect)."""
+        if self._authored is None:
+            self._authored = (MeshProximity(self.points, self.triangles[:self.own_triangles]) if self.holes_closed
+                              else self.proximity)
+        return self._authored
+
+    @property
+    def patches(self) -> MeshProximity:
+        """The patches alone that close the head's holes for its distance field (built once,
+        when first asked)."""
+        if self._patches is None:
+            self._patches = MeshProximity(self.points, self.triangles[self.own_triangles:])
+        return self._patches
 
     def _crop(self, region: np.ndarray, budget: MemoryBudget, name: str) -> None:
         i2w = vdb.grid_index_to_world(self.grid)

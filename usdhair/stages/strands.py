@@ -786,9 +786,7 @@ def near_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
         within |= np.all((points[cand] >= lo) & (points[cand] <= hi), axis=1)
     cand = cand[within]
     if len(cand):
-        from ..geometry import MeshProximity
-
-        _, d, _ = MeshProximity(sdf.points, patch).query(points[cand])
+        _, d, _ = sdf.patches.query(points[cand])
         out[cand[d < OPENING_NEAR]] = True
     return out
 
@@ -801,9 +799,7 @@ def in_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
     out = np.zeros(len(points), dtype=bool)
     cand = np.flatnonzero(near_openings(points, sdf))
     if len(cand):
-        from ..geometry import MeshProximity
-
-        out[cand] = MeshProximity(sdf.points, sdf.triangles[:sdf.own_triangles]).winding(points[cand]) >= 0.5
+        out[cand] = sdf.authored.winding(points[cand]) >= 0.5
     return out
 
 

@@ -42,7 +42,6 @@ class HairVolume:
         self.closed = closed
         self.head = head
         self.sculpt = proximity if proximity is not None else MeshProximity(points, triangles)
-        self._own: MeshProximity | None = None
 
     def signed_distance(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(P,) distance to the sculpt, negative on its inner side; the closest points; and
@@ -57,15 +56,6 @@ class HairVolume:
             inside = side < 0
         return np.where(inside, -d, d), c, n
 
-    def _own_head(self) -> MeshProximity:
-        """The head as authored, without the patches that close its holes for the distance
-        field: past a hem, next to the neck, the nearest head point must be on the neck."""
-        if self._own is None:
-            h = self.head
-            self._own = (MeshProximity(h.points, h.triangles[:h.own_triangles]) if h.holes_closed
-                         else h.proximity)
-        return self._own
-
     def contains(self, p: np.ndarray, margin: float = 0.0, *, beside_edge: bool = False,
                  sculpt: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """(P,) bool: in the volume, or within ``margin`` mm outside it. With ``beside_edge``
@@ -76,7 +66,9 @@ class HairVolume:
         nearest head and sculpt points). ``sculpt``: what :meth:`signed_distance` gave for
         these points, when the caller has it already."""
         p = np.atleast_2d(np.asarray(p, dtype=np.float64))
-        head = self._own_head() if beside_edge else self.head.proximity
+        # beside an edge, the head as authored: past a hem, next to the neck, the nearest head
+        # point must be on the neck, not on the patch that closes it
+        head = self.head.authored if beside_edge else self.head.proximity
         c_h, d_h, _ = head.query(p)
         d, c_s, n_s = self.signed_distance(p) if sculpt is None else sculpt
         # where the nearest head and sculpt points are seen from: the point, or for a point on
