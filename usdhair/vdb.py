@@ -241,8 +241,7 @@ def write_grids(path: str | Path, grids: Iterable[Any], *, world_to_file: np.nda
             c.transform = _transform(grid_index_to_world(g) @ world_to_file)
         scale = (value_scale or {}).get(g.name)
         if scale is not None and scale != 1.0 and not is_vector_grid(c):
-            c.mapAll(lambda v, s=float(scale): v * s)
-            c.background = c.background * scale
+            _scale_values(c, float(scale))
         lin = (vector_linear or {}).get(g.name)
         if lin is not None and is_vector_grid(c) and not np.allclose(lin / np.cbrt(np.linalg.det(lin)), np.eye(3)):
             c = _map_directions(c, np.asarray(lin, dtype=np.float64))
@@ -250,6 +249,34 @@ def write_grids(path: str | Path, grids: Iterable[Any], *, world_to_file: np.nda
     path = Path(path)
     vdb.write(str(path), grids=out, metadata=dict(metadata or {}))
     _stamp_uuid(path)
+
+
+def _scale_values(grid: Any, scale: float) -> None:
+    """Multiply every value of a scalar grid, and its background, by ``scale`` (in place).
+
+    A level set's inactive values are ± its background, so its active voxels are those that
+    hold anything else: it is rebuilt from a dense copy of its active box (the products in
+    float64, as ``mapAll`` would make them) and its inactive values signed again by
+    ``signedFloodFill``. The same voxels, values and tree as ``mapAll`` with a Python callback
+    per voxel, which took 0.3–0.8 s for a head's level set (0.2 s this way). Any other grid
+    takes ``mapAll``.
+    """
+    bg = float(grid.background)
+    if is_level_set(grid) and bg > 0 and scale > 0:
+        arr, lo = grid_to_dense(grid)
+        active = np.abs(arr) != np.float32(bg)
+        values = (arr[active].astype(np.float64) * scale).astype(np.float32)
+        # (and no scaled value rounds onto the new background, which would leave it inactive)
+        if int(active.sum()) == grid.activeVoxelCount() and not np.any(np.abs(values) == np.float32(bg * scale)):
+            dense = np.full(arr.shape, bg * scale, dtype=np.float32)
+            dense[active] = values
+            grid.clear()
+            grid.background = bg * scale
+            grid.copyFromArray(dense, ijk=tuple(int(v) for v in lo), tolerance=0.0)
+            grid.signedFloodFill()
+            return
+    grid.mapAll(lambda v, s=scale: v * s)
+    grid.background = bg * scale
 
 
 def _map_directions(grid: Any, lin: np.ndarray) -> Any:

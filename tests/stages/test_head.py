@@ -115,6 +115,21 @@ def test_shepard_with_two_known_voxels():
     np.testing.assert_allclose(shepard(tgt, src, val, neighbours=2), out, atol=1e-12)
 
 
+@pytest.mark.parametrize("power", [4.0, 3.0])
+def test_shepard_is_the_exact_sum_over_every_source(power):
+    # the compiled sum against the formula term by term, a target on a source included (its
+    # distance clamped: that source alone decides)
+    rng = np.random.default_rng(3)
+    src, val = rng.normal(size=(700, 3)) * 30, rng.normal(size=(700, 3))
+    tgt = np.vstack([rng.normal(size=(1500, 3)) * 30, src[:1]])
+    out = shepard(tgt, src, val, power=power)
+    d2 = np.maximum(((tgt[:, None, :] - src[None, :, :]) ** 2).sum(axis=2), 1e-18)
+    want = (d2 ** (-0.5 * power)) @ val
+    want /= np.linalg.norm(want, axis=1, keepdims=True)
+    np.testing.assert_allclose(out, want, atol=1e-12)
+    np.testing.assert_allclose(out[-1], val[0] / np.linalg.norm(val[0]), atol=1e-12)
+
+
 def _grid(n=9):
     g = np.argwhere(np.ones((n, n, n), dtype=bool))
     return g
@@ -188,7 +203,7 @@ def test_close_holes_keeps_orientation():
 
 
 def test_median_filter_and_shepard_do_not_depend_on_how_rows_are_shared(monkeypatch):
-    # the cores share the candidates (and Shepard's chunks): any split gives the same field,
+    # the cores share the candidates (and Shepard's targets): any split gives the same field,
     # bit for bit, as one pass
     from usdhair.stages import flowfield
 
@@ -204,7 +219,7 @@ def test_median_filter_and_shepard_do_not_depend_on_how_rows_are_shared(monkeypa
             slice(int(a), int(b)) for a, b in zip(np.linspace(0, n, k + 1)[:-1].astype(int),
                                                   np.linspace(0, n, k + 1)[1:].astype(int))])
         return (median_filter(idx, dirs, voxel_size=1.0, radius=2.5, angle=18.0),
-                shepard(tgt, src, val, chunk=512))
+                shepard(tgt, src, val))
     (one, n1), s1 = run(1)
     (three, n3), s3 = run(3)
     assert n1 == n3 and n1 > 100

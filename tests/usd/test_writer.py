@@ -287,6 +287,32 @@ def test_same_input_gives_identical_files(shot, tmp_path):
     assert a.layer.read_text().replace("./a.vdb", "X") == b.layer.read_text().replace("./b.vdb", "X")
 
 
+@pytest.mark.parametrize("scale", [0.1, 2.54])
+def test_a_level_sets_values_scaled_for_the_file_are_those_of_a_callback_per_voxel(tmp_path, scale):
+    # the dense rebuild (vdb._scale_values) against OpenVDB's mapAll: the same active voxels,
+    # values, background and inside/outside signs, and the same bytes on disk
+    pts, tris = sphere(90.0, 3)
+    sdf = vdb.level_set_from_mesh(pts, tris, voxel_size=2.0, half_width=3.0, name="headSdf")
+    before = vdb.grid_to_dense(sdf)[0]
+    ref = sdf.deepCopy()
+    ref.mapAll(lambda v: v * scale)
+    ref.background = sdf.background * scale
+    vdb.write_grids(tmp_path / "a.vdb", [ref])
+    vdb.write_grids(tmp_path / "b.vdb", [sdf], value_scale={"headSdf": scale})
+    back = vdb.read_grids(tmp_path / "b.vdb")[0]["headSdf"]
+    assert back.activeVoxelCount() == sdf.activeVoxelCount() == ref.activeVoxelCount()
+    assert back.background == pytest.approx(3.0 * 2.0 * scale) and vdb.is_level_set(back)
+    a, lo_a = vdb.grid_to_dense(ref)
+    b, lo_b = vdb.grid_to_dense(back)
+    np.testing.assert_array_equal(lo_a, lo_b)
+    np.testing.assert_array_equal(a, b)
+    acc = back.getConstAccessor()
+    assert acc.getValue((0, 0, 0)) == -back.background and acc.getValue((200, 0, 0)) == back.background
+    assert (tmp_path / "a.vdb").read_bytes() == (tmp_path / "b.vdb").read_bytes()
+    # and the grid handed in is not changed
+    np.testing.assert_array_equal(vdb.grid_to_dense(sdf)[0], before)
+
+
 # ---------------------------------------------------------------------------- strands
 def _strands(k=3):
     """Strands over the cap (mm, world): 8 points each, every one following guides 0..k-1."""

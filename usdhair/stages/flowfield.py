@@ -26,10 +26,14 @@ import numpy as np
 from scipy import fft
 from scipy.spatial import cKDTree
 
-from .. import vdb
+from .. import kernels, vdb
 from ..geometry import query_workers
 from ..limits import MemoryBudget
 from ..params import FlowfieldParams
+
+
+# Below this many targets per core, Shepard's sum runs in one thread (a thread costs more).
+SHEPARD_LEAST = 512
 
 
 @dataclass(eq=False)
@@ -112,7 +116,7 @@ def _tangents(g: np.ndarray, reach: int = 2) -> np.ndarray:
 
 
 def shepard(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, *, power: float = 4.0,
-            neighbours: int = 0, chunk: int = 2048) -> np.ndarray:
+            neighbours: int = 0) -> np.ndarray:
     """Shepard interpolation (Eq. 2–3) of ``values`` (S, 3) at ``sources`` onto ``targets``.
 
     ``neighbours = 0`` (the default) is the exact sum over all sources. With ``neighbours`` =
@@ -133,23 +137,12 @@ def shepard(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, *, pow
         w = 1.0 / np.maximum(d, 1e-9) ** power
         out = np.einsum("tk,tkj->tj", w, v[idx])
     else:
-        # Squared distances by the expansion |t|² + |s|² − 2 t·s (a BLAS product), and
-        # w = (d²)^(−p/2): no square roots, a few seconds for a million voxel-source pairs.
-        s2 = (s * s).sum(axis=1)
-
-        def rows(lo: int) -> None:
-            tc = t[lo:lo + chunk]
-            d2 = (tc * tc).sum(axis=1)[:, None] + s2[None, :] - 2.0 * (tc @ s.T)
-            np.maximum(d2, 1e-18, out=d2)
-            if power == 4.0:
-                np.multiply(d2, d2, out=d2)
-                np.reciprocal(d2, out=d2)
-                w = d2
-            else:
-                w = d2 ** (-0.5 * power)
-            out[lo:lo + chunk] = w @ v
-        # chunks are independent, and NumPy releases the GIL in them: one thread per core
-        _on_cores(rows, range(0, len(t), chunk), len(core_slices(len(t), least=chunk)))
+        # the fused sum (kernels.shepard_rows) forms no (T, S) matrix: memory-bound NumPy
+        # products over such a matrix took 5x longer; rows are independent, one slice per core
+        def rows(part: slice) -> None:
+            kernels.shepard_rows(t[part], s, v, float(power), out[part])
+        parts = core_slices(len(t), least=SHEPARD_LEAST)
+        _on_cores(rows, parts, len(parts))
     n = np.linalg.norm(out, axis=1, keepdims=True)
     return np.divide(out, n, out=np.zeros_like(out), where=n > 0)
 
@@ -215,8 +208,8 @@ def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: floa
     out = directions.copy()
     if len(cand) == 0:
         return out, 0
-    # Argmax over the ball for the candidates only, one ball offset at a time on a padded dense
-    # copy of the field (vectorised over candidates; no per-voxel neighbour lists).
+    # Argmax over the ball for the candidates only, on a padded dense copy of the field (no
+    # per-voxel neighbour lists).
     pad = np.array(shape) + 2 * r
     dense = np.zeros(tuple(pad) + (3,), dtype=np.float32)  # float32 halves the memory traffic
     present = np.zeros(tuple(pad), dtype=bool)
@@ -225,29 +218,18 @@ def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: floa
     c = rel[cand] + r
     sc = s[cand].astype(np.float32)
     best_dir = directions[cand].astype(np.float32)
-    # Flat indices: one gather per block of offsets instead of three-array fancy indexing.
     strides = np.array([pad[1] * pad[2], pad[2], 1])
     base = c @ strides
+    # ascending flat offsets: the ball is read in memory order
     offsets = (np.argwhere(ball > 0) - r) @ strides
+
     flat_dirs = dense.reshape(-1, 3)
     flat_present = present.ravel()
 
+    # a compiled loop over the ball (kernels.ball_argmax): NumPy's gathers of (C, 256, 3)
+    # blocks took 8x longer; candidates are independent, one slice per core
     def argmax_over_ball(part: slice) -> None:
-        rows = np.arange(part.stop - part.start)
-        best_score = np.full(len(rows), -np.inf, dtype=np.float32)
-        bd = best_dir[part]
-        for lo_o in range(0, len(offsets), 256):
-            q = base[part, None] + offsets[None, lo_o:lo_o + 256]      # (C, B)
-            vals = flat_dirs[q]                                        # (C, B, 3)
-            score = np.einsum("cbj,cj->cb", vals, sc[part])
-            score[~flat_present[q]] = -np.inf
-            j = np.argmax(score, axis=1)
-            top = score[rows, j]
-            better = top > best_score
-            best_score[better] = top[better]
-            bd[better] = vals[rows[better], j[better]]
-    # the candidates are independent and NumPy's gathers and products release the GIL: the
-    # cores share them (the same result as one pass)
+        kernels.ball_argmax(flat_dirs, flat_present, base[part], offsets, sc[part], best_dir[part])
     parts = core_slices(len(cand))
     _on_cores(argmax_over_ball, parts, len(parts))
     cos_full = np.cos(np.radians(angle))

@@ -127,7 +127,7 @@ def _snap(q: SurfaceQuery, x: np.ndarray, n: np.ndarray, b: np.ndarray) -> np.nd
 
 
 class _Taken:
-    """Points of traced valleys (a tree rebuilt per round) plus this round's live points."""
+    """Points of traced valleys of the rounds before (a tree rebuilt per round)."""
 
     def __init__(self) -> None:
         self.chunks: list[np.ndarray] = []
@@ -154,6 +154,48 @@ class _Taken:
         return hit
 
 
+class _RoundPoints:
+    """The points of one round's traces so far, each with its trace, for nearest queries.
+
+    A k-d tree of all of them rebuilt at every step cost a third of the tracing (its size
+    grows with the round); here the points up to the last rebuild sit in one tree and the
+    newer ones in a small tree beside it, rebuilt each step, and a query takes the nearest
+    of both (the same neighbours as one tree of all the points).
+    """
+
+    def __init__(self, pts: np.ndarray, owner: np.ndarray) -> None:
+        self._old_p, self._old_o = pts, owner
+        self._old = cKDTree(pts)
+        self._new_p: list[np.ndarray] = []
+        self._new_o: list[np.ndarray] = []
+        self._new: tuple[cKDTree, np.ndarray] | None = None
+
+    def add(self, pts: np.ndarray, owner: np.ndarray) -> None:
+        self._new_p.append(pts)
+        self._new_o.append(owner)
+        p, o = np.concatenate(self._new_p), np.concatenate(self._new_o)
+        if len(p) > max(1024, len(self._old_p) // 8):  # amortised: O(P log P) in all
+            self._old_p, self._old_o = np.concatenate([self._old_p, p]), np.concatenate([self._old_o, o])
+            self._old = cKDTree(self._old_p)
+            self._new_p, self._new_o, self._new = [], [], None
+        elif len(p):
+            self._new = (cKDTree(p), o)
+
+    def nearest(self, x: np.ndarray, k: int, bound: float) -> tuple[np.ndarray, np.ndarray]:
+        """(len(x), k) distances (inf where fewer than k lie within ``bound``) and traces
+        (-1 there) of the k nearest points closer than ``bound``."""
+        d, i = self._old.query(x, k=k, distance_upper_bound=bound)
+        o = np.where(np.isfinite(d), self._old_o[np.minimum(i, len(self._old_o) - 1)], -1)
+        if self._new is not None:
+            tree, own = self._new
+            d2, i2 = tree.query(x, k=k, distance_upper_bound=bound)
+            o2 = np.where(np.isfinite(d2), own[np.minimum(i2, len(own) - 1)], -1)
+            d, o = np.hstack([d, d2]), np.hstack([o, o2])
+            first = np.argsort(d, axis=1, kind="stable")[:, :k]
+            d, o = np.take_along_axis(d, first, axis=1), np.take_along_axis(o, first, axis=1)
+        return d, o
+
+
 def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, threshold: float, step: float,
                   max_gap: float, max_length: float, taken: _Taken, ids: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     """Trace from each seed along ±``t0`` (all at once); returns each trace's points, seed
@@ -161,8 +203,7 @@ def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, thresho
     n = len(seeds)
     x = seeds.copy()
     t = t0 / np.maximum(np.linalg.norm(t0, axis=1, keepdims=True), 1e-12)
-    # every trace's points, row k trace k, its first L[k] columns used (grown by doubling):
-    # one array, so that the round's points are gathered without a Python loop per trace
+    # every trace's points, row k trace k, its first L[k] columns used (grown by doubling)
     paths = np.zeros((n, 64, 3))
     paths[:, 0] = seeds
     L = np.ones(n, dtype=np.int64)
@@ -170,7 +211,8 @@ def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, thresho
     valley_steps = np.zeros(n, dtype=np.int64)
     gap = np.zeros(n)
     active = np.ones(n, dtype=bool)
-    live = cKDTree(seeds)
+    # the other traces of this round, where they have been
+    round_pts = _RoundPoints(seeds, np.arange(n))
     for it in range(int(max_length / step)):
         idx = np.flatnonzero(active)
         if len(idx) == 0:
@@ -198,12 +240,8 @@ def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, thresho
         stop |= np.einsum("ij,ij->i", new_t, t[idx]) < MAX_TURN_COS
         merged = taken.near(y, MERGE) & ~stop
         if it > 3:
-            # the other traces of this round, where they have been (trace by trace, in order)
-            own = np.repeat(np.arange(n), L)
-            pts = paths[np.arange(paths.shape[1])[None, :] < L[:, None]]
-            d, i = cKDTree(pts).query(y, k=4, distance_upper_bound=MERGE)
-            other = np.isfinite(d) & (own[np.minimum(i, len(own) - 1)] != idx[:, None]) \
-                & (ids[own[np.minimum(i, len(own) - 1)]] != ids[idx][:, None])
+            d, own = round_pts.nearest(y, 4, MERGE)
+            other = np.isfinite(d) & (own != idx[:, None]) & (ids[own] != ids[idx][:, None])
             merged |= other.any(axis=1) & ~stop
         stop |= merged
         # the traces going on, and those that reach another valley (grooves meet in a Y),
@@ -214,6 +252,7 @@ def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, thresho
         g = idx[grow]
         paths[g, L[g]] = y[grow]
         L[g] += 1
+        round_pts.add(y[grow], g)
         good = idx[(~stop & in_valley) | merged]
         last_good[good] = L[good]
         valley_steps[idx[~stop & in_valley]] += 1
