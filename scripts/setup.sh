@@ -41,4 +41,5 @@ import numpy, usdhair
 from usdhair import vdb
 assert numpy.__version__.startswith("1.26"), numpy.__version__
 vdb.module()
+from usdhair import kernels  # compiles the kernels once per machine (cached)
 PY

@@ -337,3 +337,58 @@ def test_blue_noise_in_blocks_is_the_greedy_subset(block, monkeypatch):
         priority = rng.permutation(len(pts)).astype(float)
         np.testing.assert_array_equal(blue_noise(pts, spacing, priority=priority),
                                       greedy(pts, spacing, np.argsort(priority)))
+
+
+# ---------------------------------------------------------------------------- grid neighbours
+def _brute_knn(points, x, k):
+    """Every point against every query: distances ascending, ties by index."""
+    d = np.sqrt(((x[:, None, :] - points[None, :, :]) ** 2).sum(axis=2))
+    j = np.lexsort((np.broadcast_to(np.arange(len(points)), d.shape), d), axis=1)[:, :k]
+    return np.take_along_axis(d, j, axis=1), j
+
+
+@pytest.mark.parametrize("per_cell", [0.5, 3.0, 40.0])
+@pytest.mark.parametrize("k", [1, 4, 8, 64])
+def test_grid_neighbours_are_the_exact_k_nearest(k, per_cell):
+    # a surface (a noisy sphere's shell, as groove tracing queries it) and a cloud, queried
+    # near them, far off them and outside the grid's box; the kd-tree agrees bit for bit
+    from scipy.spatial import cKDTree
+
+    from usdhair.geometry import GridNeighbours
+
+    rng = np.random.default_rng(k)
+    u = rng.normal(size=(3000, 3))
+    shell = 80.0 * u / np.linalg.norm(u, axis=1, keepdims=True) + rng.normal(size=(3000, 3)) * 0.3
+    for pts in (shell, rng.uniform(-50, 50, size=(2000, 3))):
+        x = np.vstack([pts[rng.integers(0, len(pts), 600)] + rng.normal(size=(600, 3)),
+                       rng.uniform(-300, 300, size=(60, 3))])
+        grid = GridNeighbours(pts, per_cell=per_cell)
+        d, j = grid.query(x, k)
+        bd, bj = _brute_knn(pts, x, k)
+        if k == 1:
+            bd, bj = bd[:, 0], bj[:, 0]
+        np.testing.assert_allclose(d, bd, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(j, bj)
+        kd, kj = cKDTree(pts).query(x, k)
+        np.testing.assert_array_equal(d, kd)
+        np.testing.assert_array_equal(j, kj)
+
+
+def test_grid_neighbours_ties_short_sets_and_threads():
+    from usdhair.geometry import GridNeighbours
+
+    pts = np.array([[0.0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [1, 0, 0]])  # a duplicate
+    grid = GridNeighbours(pts)
+    d, j = grid.query([[0.0, 0, 0]], 4)
+    np.testing.assert_array_equal(j[0], [0, 1, 2, 3])  # three at distance 1: by index
+    np.testing.assert_array_equal(d[0], [0, 1, 1, 1])
+    d, j = grid.query([[5.0, 0, 0]], 7)  # fewer points than asked: padded as cKDTree pads
+    assert np.isinf(d[0, 5:]).all() and (j[0, 5:] == len(pts)).all()
+    np.testing.assert_array_equal(j[0, :2], [1, 4])
+    rng = np.random.default_rng(2)
+    cloud = rng.uniform(0, 100, size=(5000, 3))
+    g = GridNeighbours(cloud)
+    q = rng.uniform(0, 100, size=(20000, 3))
+    one, many = g.query(q, 8), g.query(q, 8, workers=-1)
+    np.testing.assert_array_equal(one[0], many[0])
+    np.testing.assert_array_equal(one[1], many[1])

@@ -8,6 +8,8 @@ are exact for closed meshes and degrade gracefully on open ones.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 
@@ -19,6 +21,78 @@ PARALLEL_QUERY = 8192
 def query_workers(n: int) -> int:
     """``workers`` for a ``cKDTree.query`` of ``n`` points (the answers do not depend on it)."""
     return -1 if n >= PARALLEL_QUERY else 1
+
+
+class GridNeighbours:
+    """Exact k-nearest-neighbour queries on a fixed point set, by a uniform grid of cells
+    searched in rings (:func:`usdhair.kernels.grid_knn`): the neighbours and distances of
+    scipy's ``cKDTree.query``, in the same order (ties by index). Groove tracing asks a few
+    neighbours of thousands of points at every step, near the surface the points lie on;
+    there the k-d tree's traversal cost 2 µs a point (k = 8) and the grid's rings a fifth.
+
+    Parameters
+    ----------
+    points : (N, 3) mm.
+    per_cell : about how many points an occupied cell holds (the cell's edge is chosen for
+        it): about k / 4 suits queries of k neighbours near the points.
+    """
+
+    #: the grid is dense: at most this many cells (its edge grows when the box is large)
+    MAX_CELLS = 4_000_000
+
+    def __init__(self, points: np.ndarray, per_cell: float = 3.0) -> None:
+        self.points = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+        n = len(self.points)
+        self.lo = self.points.min(axis=0) if n else np.zeros(3)
+        span = (self.points.max(axis=0) - self.lo) if n else np.zeros(3)
+        # a first edge from the box, then scaled by the occupancy it gives: points on a
+        # surface fill cells in proportion to the edge squared
+        cell = max(float(np.cbrt(np.prod(np.maximum(span, 1e-6)) / max(n, 1))), 1e-6)
+        for _ in range(2):
+            cell = self._capped(cell, span)
+            occupied = len(np.unique(self._cells(cell, span)[0])) if n else 1
+            cell *= float(np.sqrt(per_cell / max(n / occupied, 1e-9)))
+        self.cell = float(self._capped(cell, span))
+        cid, self.dims = self._cells(self.cell, span)
+        self.lo = np.ascontiguousarray(self.lo, dtype=np.float64)
+        self.order = np.argsort(cid, kind="stable").astype(np.int64)
+        # the points in cell order: a cell's points are read from one run of memory
+        self._sorted = np.ascontiguousarray(self.points[self.order])
+        counts = np.bincount(cid, minlength=int(np.prod(self.dims)))
+        self.cell_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+
+    def _capped(self, cell: float, span: np.ndarray) -> float:
+        cells = np.prod(np.floor(span / cell) + 1)
+        return cell if cells <= self.MAX_CELLS else cell * float(np.cbrt(cells / self.MAX_CELLS)) * 1.01
+
+    def _cells(self, cell: float, span: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        dims = (np.floor(span / cell) + 1).astype(np.int64)
+        c = np.minimum(np.floor((self.points - self.lo) / cell).astype(np.int64), dims - 1)
+        return (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2], dims
+
+    def query(self, x: np.ndarray, k: int = 1, workers: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """Distances and indices of the ``k`` nearest points to each row of ``x`` (P, 3):
+        (P,) arrays for k = 1, (P, k) otherwise; inf and N where fewer than k points exist.
+        ``workers`` > 1 (or -1, every core) shares the rows between threads."""
+        from . import kernels
+
+        q = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
+        d = np.empty((len(q), k))
+        j = np.empty((len(q), k), dtype=np.int64)
+
+        def rows(part: slice) -> None:
+            kernels.grid_knn(self._sorted, self.order, self.cell_start, self.lo, self.cell, self.dims,
+                             q[part], int(k), d[part], j[part])
+        if workers != 1 and len(q) >= PARALLEL_QUERY:
+            from concurrent.futures import ThreadPoolExecutor
+
+            cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+            edges = np.linspace(0, len(q), cores + 1).astype(int)
+            with ThreadPoolExecutor(max_workers=cores) as pool:
+                list(pool.map(rows, [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]))
+        else:
+            rows(slice(0, len(q)))
+        return (d[:, 0], j[:, 0]) if k == 1 else (d, j)
 
 
 class MeshProximity:

@@ -1,10 +1,11 @@
 """Compiled loops (Numba) for the hot paths that NumPy cannot vectorise without large
 temporaries.
 
-Each kernel is a plain loop compiled once per machine (``cache=True``: the compiled code is
-kept beside this module, or in the user's cache when that is read-only) and run without the
-GIL (``nogil=True``), so that the callers share rows between the cores with their own
-threads. Numba's own ``prange`` is not used: its default threading layer aborts on calls
+Each kernel is a plain loop with one explicit signature, compiled when this module is first
+imported on a machine (a few seconds; ``scripts/setup.sh`` imports it) and kept (``cache=True``:
+beside this module, or in the user's cache when that is read-only); it runs without the GIL
+(``nogil=True``), so that the callers share rows between the cores with their own threads. A
+call with other array types is a TypeError, not a silent second compilation. Numba's own ``prange`` is not used: its default threading layer aborts on calls
 from two Python threads at once, which a Dask worker with several threads would make.
 
 No kernel reorders a floating-point sum (no ``fastmath``): each row's result is the same on
@@ -17,7 +18,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, nogil=True)
+@njit("void(f8[:, ::1], f8[:, ::1], f8[:, ::1], f8, f8[:, ::1])", cache=True, nogil=True)
 def shepard_rows(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, power: float,
                  out: np.ndarray) -> None:  # pragma: no cover - compiled
     """out[i] = Σ_j w_ij values[j], w_ij = 1 / max(‖targets[i] − sources[j]‖², 1e-18)^(p/2).
@@ -52,7 +53,7 @@ def shepard_rows(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, p
         out[i, 2] = az
 
 
-@njit(cache=True, nogil=True)
+@njit("void(f4[:, ::1], b1[::1], i8[::1], i8[::1], f4[:, ::1], f4[:, ::1])", cache=True, nogil=True)
 def ball_argmax(flat_dirs: np.ndarray, present: np.ndarray, base: np.ndarray, offsets: np.ndarray,
                 sums: np.ndarray, best: np.ndarray) -> None:  # pragma: no cover - compiled
     """For each row c, the direction among ``flat_dirs[base[c] + offsets]`` (where
@@ -81,3 +82,78 @@ def ball_argmax(flat_dirs: np.ndarray, present: np.ndarray, base: np.ndarray, of
             best[c, 0] = flat_dirs[at, 0]
             best[c, 1] = flat_dirs[at, 1]
             best[c, 2] = flat_dirs[at, 2]
+
+
+@njit("void(f8[:, ::1], i8[::1], i8[::1], f8[::1], f8, i8[::1], f8[:, ::1], i8, f8[:, ::1], i8[:, ::1])",
+      cache=True, nogil=True)
+def grid_knn(sorted_points: np.ndarray, order: np.ndarray, cell_start: np.ndarray, lo: np.ndarray, cell: float,
+             dims: np.ndarray, queries: np.ndarray, k: int, dist: np.ndarray,
+             index: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The k nearest points to each query, by rings of cells of a uniform grid.
+
+    sorted_points : (N, 3) float64, the points sorted by cell (row-major over ``dims``), cell
+    ``c``'s rows ``cell_start[c]:cell_start[c + 1]``; order : (N,) each row's index among the
+    points as given; lo : (3,) the grid's corner; cell : edge (mm); queries : (Q, 3).
+    dist, index : (Q, k), written: distances ascending (ties by index; the square root of the
+    squared sum over x, y, z in that order, as scipy's k-d tree computes them: candidates are
+    compared squared) and indices; inf and N where fewer than k points exist.
+
+    Rings of cells are searched outwards until the k-th distance found is nearer than any
+    point an unsearched cell could hold: the result is exact.
+    """
+    n = sorted_points.shape[0]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    bd = np.empty(k)
+    bi = np.empty(k, dtype=np.int64)
+    for q in range(queries.shape[0]):
+        x = queries[q, 0]
+        y = queries[q, 1]
+        z = queries[q, 2]
+        for m in range(k):
+            bd[m] = np.inf
+            bi[m] = n
+        fx = (x - lo[0]) / cell
+        fy = (y - lo[1]) / cell
+        fz = (z - lo[2]) / cell
+        cx = int(np.floor(fx))
+        cy = int(np.floor(fy))
+        cz = int(np.floor(fz))
+        # the farthest ring that can hold a point: the whole grid seen from this cell
+        far = max(0, max(max(cx, nx - 1 - cx), max(max(cy, ny - 1 - cy), max(cz, nz - 1 - cz))))
+        # distance from the query to the nearest face of its cell
+        wall = min(min(min(fx - cx, cx + 1 - fx), min(fy - cy, cy + 1 - fy)), min(fz - cz, cz + 1 - fz)) * cell
+        r = 0
+        while True:
+            for i in range(max(cx - r, 0), min(cx + r, nx - 1) + 1):
+                for j in range(max(cy - r, 0), min(cy + r, ny - 1) + 1):
+                    shell_ij = i == cx - r or i == cx + r or j == cy - r or j == cy + r
+                    # only the ring's shell: the cells inside it were searched before
+                    step = 1 if shell_ij else 2 * r
+                    l = cz - r
+                    while l <= cz + r:
+                        if 0 <= l < nz:
+                            c = (i * ny + j) * nz + l
+                            for s in range(cell_start[c], cell_start[c + 1]):
+                                dx = x - sorted_points[s, 0]
+                                dy = y - sorted_points[s, 1]
+                                dz = z - sorted_points[s, 2]
+                                d = dx * dx + dy * dy + dz * dz
+                                last = bd[k - 1]
+                                if d < last or (d == last and order[s] < bi[k - 1]):
+                                    p = order[s]
+                                    m = k - 1
+                                    while m > 0 and (bd[m - 1] > d or (bd[m - 1] == d and bi[m - 1] > p)):
+                                        bd[m] = bd[m - 1]
+                                        bi[m] = bi[m - 1]
+                                        m -= 1
+                                    bd[m] = d
+                                    bi[m] = p
+                        l += step if step > 0 else 1
+            # any point in ring r + 1 or beyond is at least this far
+            reach = r * cell + wall
+            if (reach > 0 and bd[k - 1] < reach * reach) or r >= far:
+                break
+            r += 1
+        for m in range(k):
+            dist[q, m] = np.sqrt(bd[m])
+            index[q, m] = bi[m]

@@ -128,9 +128,9 @@ def shepard(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, *, pow
 
     Returns unit (T, 3) directions.
     """
-    t = np.atleast_2d(targets).astype(np.float64)
-    s = np.asarray(sources, dtype=np.float64)
-    v = np.asarray(values, dtype=np.float64)
+    t = np.ascontiguousarray(np.atleast_2d(targets), dtype=np.float64)
+    s = np.ascontiguousarray(sources, dtype=np.float64)
+    v = np.ascontiguousarray(values, dtype=np.float64)
     out = np.zeros((len(t), 3))
     if neighbours and neighbours < len(s):
         d, idx = cKDTree(s).query(t, k=neighbours)
@@ -218,11 +218,10 @@ def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: floa
     c = rel[cand] + r
     sc = s[cand].astype(np.float32)
     best_dir = directions[cand].astype(np.float32)
-    strides = np.array([pad[1] * pad[2], pad[2], 1])
-    base = c @ strides
+    strides = np.array([pad[1] * pad[2], pad[2], 1], dtype=np.int64)
+    base = np.ascontiguousarray(c @ strides, dtype=np.int64)
     # ascending flat offsets: the ball is read in memory order
-    offsets = (np.argwhere(ball > 0) - r) @ strides
-
+    offsets = np.ascontiguousarray((np.argwhere(ball > 0) - r) @ strides, dtype=np.int64)
     flat_dirs = dense.reshape(-1, 3)
     flat_present = present.ravel()
 

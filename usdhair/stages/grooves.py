@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..geometry import blue_noise, query_workers
+from ..geometry import GridNeighbours, blue_noise, query_workers
 from ..guides import Guides
 from ..params import GuidesParams
 from .curvature import Curvature
@@ -70,6 +70,10 @@ class SurfaceQuery:
             d, _ = cKDTree(parting_points).query(self.p, distance_upper_bound=2.0 * PARTING_CLEAR)
             self.usable &= d > PARTING_CLEAR
         self.tree = cKDTree(self.p)
+        # the 4 or 8 nearest vertices of thousands of points per step, near the surface: a
+        # grid's rings find them twice as fast as the k-d tree (the same neighbours), which
+        # stays faster for the one nearest
+        self.grid = GridNeighbours(self.p, per_cell=3.0)
         # the base's normals: the surface's normals averaged over a groove's width, so that the
         # plane a valley's bottom is looked for against is not tilted by the groove's walls
         sub = blue_noise(self.p, BASE_SPACING)
@@ -92,13 +96,13 @@ class SurfaceQuery:
     def height(self, x: np.ndarray, origin: np.ndarray, normal: np.ndarray, k: int = 8) -> np.ndarray:
         """Height of the surface over the plane (``origin``, ``normal``) at points ``x``: the
         inverse-distance average of the nearest vertices' heights."""
-        d, j = self.tree.query(x, k=k, workers=query_workers(len(x)))
+        d, j = self.grid.query(x, k=k, workers=query_workers(len(x)))
         w = 1.0 / np.maximum(d, 1e-3)
         z = np.einsum("pkj,pj->pk", self.p[j] - origin[:, None, :], normal)
         return (w * z).sum(axis=1) / w.sum(axis=1)
 
     def concavity(self, x: np.ndarray, k: int = 4) -> np.ndarray:
-        d, j = self.tree.query(x, k=k, workers=query_workers(len(x)))
+        d, j = self.grid.query(x, k=k, workers=query_workers(len(x)))
         w = 1.0 / np.maximum(d, 1e-3)
         return (w * self.k[j]).sum(axis=1) / w.sum(axis=1)
 
