@@ -26,9 +26,11 @@ def query_workers(n: int) -> int:
 class GridNeighbours:
     """Exact k-nearest-neighbour queries on a fixed point set, by a uniform grid of cells
     searched in rings (:func:`usdhair.kernels.grid_knn`): the neighbours and distances of
-    scipy's ``cKDTree.query``, in the same order (ties by index). Groove tracing asks a few
-    neighbours of thousands of points at every step, near the surface the points lie on;
-    there the k-d tree's traversal cost 2 µs a point (k = 8) and the grid's rings a fifth.
+    scipy's ``cKDTree.query``, bit for bit, but for the order of points at equal distances
+    (here by index; the tree has its own; a regular mesh has such ties). Groove tracing asks
+    a few neighbours of thousands of points at every step, near the surface the points lie
+    on: there the grid's rings take half the k-d tree's time (k = 4 or 8; for k = 1 the tree
+    is faster).
 
     Parameters
     ----------

@@ -157,3 +157,40 @@ def grid_knn(sorted_points: np.ndarray, order: np.ndarray, cell_start: np.ndarra
         for m in range(k):
             dist[q, m] = np.sqrt(bd[m])
             index[q, m] = bi[m]
+
+
+@njit("void(f4[::1], i8[::1], f8[:, ::1], f8, f8[::1])", cache=True, nogil=True)
+def trilinear_flat(flat: np.ndarray, shape: np.ndarray, ijk: np.ndarray, outside: float,
+                   out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Trilinear interpolation of a dense scalar block at continuous voxel coordinates.
+
+    flat : the (X, Y, Z) block flattened (row-major); shape : (3,) X, Y, Z; ijk : (P, 3)
+    coordinates in the block's index space; out : (P,), written (``outside`` where a point's
+    8 neighbours are not all in the block). The weights and the sum over the 8 corners are
+    formed in the order :func:`usdhair.vdb.sample_trilinear`'s NumPy code forms them.
+    """
+    sx = shape[1] * shape[2]
+    sy = shape[2]
+    for p in range(ijk.shape[0]):
+        fx = np.floor(ijk[p, 0])
+        fy = np.floor(ijk[p, 1])
+        fz = np.floor(ijk[p, 2])
+        bx = int(fx)
+        by = int(fy)
+        bz = int(fz)
+        if bx < 0 or by < 0 or bz < 0 or bx + 1 >= shape[0] or by + 1 >= shape[1] or bz + 1 >= shape[2]:
+            out[p] = outside
+            continue
+        tx = ijk[p, 0] - fx
+        ty = ijk[p, 1] - fy
+        tz = ijk[p, 2] - fz
+        lin = bx * sx + by * sy + bz
+        acc = 0.0
+        for dx in range(2):
+            wx = tx if dx else 1.0 - tx
+            for dy in range(2):
+                wxy = wx * (ty if dy else 1.0 - ty)
+                for dz in range(2):
+                    w = wxy * (tz if dz else 1.0 - tz)
+                    acc += w * flat[lin + dx * sx + dy * sy + dz]
+        out[p] = acc

@@ -171,6 +171,16 @@ def sample_trilinear(values: np.ndarray, index_origin: np.ndarray, world_to_inde
     """
     pts = np.asarray(points, dtype=np.float64)
     ijk = pts @ world_to_index[:3, :3] + world_to_index[3, :3] - np.asarray(index_origin)
+    if values.ndim == 3 and values.dtype == np.float32:
+        # a scalar block (the head's distance): one compiled pass over the points, the same
+        # sums term by term as below, without NumPy's dozen temporaries per call (the stages
+        # ask thousands of small batches: 70 µs a call went to the temporaries)
+        from . import kernels
+
+        out = np.empty(len(pts))
+        kernels.trilinear_flat(np.ascontiguousarray(values).reshape(-1), np.array(values.shape, dtype=np.int64),
+                               np.ascontiguousarray(ijk, dtype=np.float64), float(outside), out)
+        return out
     base = np.floor(ijk).astype(np.int64)
     frac = ijk - base
     shape = np.array(values.shape[:3])

@@ -225,3 +225,32 @@ def test_median_filter_and_shepard_do_not_depend_on_how_rows_are_shared(monkeypa
     assert n1 == n3 and n1 > 100
     np.testing.assert_array_equal(one, three)
     np.testing.assert_array_equal(s1, s3)
+
+
+def test_trilinear_sampling_is_exact_on_a_linear_field_and_the_same_sums_compiled():
+    # a linear function is reproduced exactly by trilinear interpolation; the compiled scalar
+    # path (kernels.trilinear_flat) gives the NumPy path's sums bit for bit, and NaN (or the
+    # value asked) where a point's 8 neighbours are not all in the block
+    from usdhair import vdb
+
+    rng = np.random.default_rng(4)
+    i, j, k = np.meshgrid(np.arange(30), np.arange(20), np.arange(25), indexing="ij")
+    origin = np.array([4, -7, 2])
+    w2i = np.diag([1 / 1.5, 1 / 1.5, 1 / 1.5, 1.0])
+    w2i[3, :3] = [0.4, -0.2, 0.9]
+
+    def f(ijk):  # in index space, of the block's element coordinates
+        return 0.5 * ijk[..., 0] - 2.0 * ijk[..., 1] + 0.25 * ijk[..., 2] + 3.0
+
+    vals = f(np.stack([i, j, k], axis=-1).astype(np.float64)).astype(np.float32)
+    pts = rng.uniform(-10, 60, size=(20000, 3))
+    got = vdb.sample_trilinear(vals, origin, w2i, pts)
+    rel = pts @ w2i[:3, :3] + w2i[3, :3] - origin
+    inside = np.all((np.floor(rel) >= 0) & (np.floor(rel) + 1 < vals.shape), axis=1)
+    assert 0.2 < inside.mean() < 0.8
+    np.testing.assert_allclose(got[inside], f(rel[inside]), atol=2e-5)
+    assert np.isnan(got[~inside]).all()
+    assert (vdb.sample_trilinear(vals, origin, w2i, pts, outside=7.0)[~inside] == 7.0).all()
+    noisy = rng.normal(size=vals.shape).astype(np.float32)
+    np.testing.assert_array_equal(vdb.sample_trilinear(noisy, origin, w2i, pts),
+                                  vdb.sample_trilinear(noisy[..., None], origin, w2i, pts)[:, 0])

@@ -113,9 +113,10 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
         q = pa + step * d
         # keep the depth: a trace runs DEPTH mm inside the nearest sculpt surface, so traces
         # neither pile up against the surface nor sag to the scalp
-        dq, _, nq = volume.signed_distance(q)
         inside_now = entered[idx] & ~rise
-        q[inside_now] += (0.5 * (-DEPTH - dq[inside_now]))[:, None] * nq[inside_now]
+        if inside_now.any():  # (a rising trace keeps no depth: its distance is not needed)
+            dq, _, nq = volume.signed_distance(q[inside_now])
+            q[inside_now] += (0.5 * (-DEPTH - dq))[:, None] * nq
         q, _ = push_out(q, sdf, offset=push_offset)
         at_q = volume.signed_distance(q)
         stop = ends | ~volume.contains(q, margin=1.0, sculpt=at_q)

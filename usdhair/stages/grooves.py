@@ -71,8 +71,8 @@ class SurfaceQuery:
             self.usable &= d > PARTING_CLEAR
         self.tree = cKDTree(self.p)
         # the 4 or 8 nearest vertices of thousands of points per step, near the surface: a
-        # grid's rings find them twice as fast as the k-d tree (the same neighbours), which
-        # stays faster for the one nearest
+        # grid's rings find them twice as fast as the k-d tree (the same neighbours but for the
+        # order of equal distances), which stays faster for the one nearest
         self.grid = GridNeighbours(self.p, per_cell=3.0)
         # the base's normals: the surface's normals averaged over a groove's width, so that the
         # plane a valley's bottom is looked for against is not tilted by the groove's walls
