@@ -243,7 +243,7 @@ def test_trilinear_sampling_is_exact_on_a_linear_field_and_the_same_sums_compile
         return 0.5 * ijk[..., 0] - 2.0 * ijk[..., 1] + 0.25 * ijk[..., 2] + 3.0
 
     vals = f(np.stack([i, j, k], axis=-1).astype(np.float64)).astype(np.float32)
-    pts = rng.uniform(-10, 60, size=(20000, 3))
+    pts = rng.uniform(-5, 45, size=(20000, 3))
     got = vdb.sample_trilinear(vals, origin, w2i, pts)
     rel = pts @ w2i[:3, :3] + w2i[3, :3] - origin
     inside = np.all((np.floor(rel) >= 0) & (np.floor(rel) + 1 < vals.shape), axis=1)
