@@ -408,3 +408,35 @@ def test_strands_that_run_into_an_opening_of_the_head_end_before_it(ball):
     # they ran down the side to about the cut (the opening's rim is at y = -55)
     tips = strands.points.reshape(len(strands), -1, 3)[:, -1]
     assert np.median(tips[:, 1]) < -30.0
+
+
+def test_points_near_an_openings_patch_are_found_exactly_through_the_cells():
+    # a head whose neck is cut off (the hole closed by a fan patch) and one sliver patch
+    # triangle: every point the exact distance puts within OPENING_NEAR of a patch is found,
+    # and the cells keep few of the points far from the patches
+    from usdhair.geometry import MeshProximity
+    from usdhair.stages.strands import OPENING_NEAR, _OpeningCells, near_openings
+
+    from ..stagekit import sphere
+
+    pts, tris = sphere(R, 4)
+    keep = pts[tris].mean(axis=1)[:, 1] > -60.0
+    sdf = head_sdf(pts, tris[keep], voxel_size=1.0)
+    patch = sdf.triangles[sdf.own_triangles:]
+    rng = np.random.default_rng(8)
+    u = rng.normal(size=(60000, 3))
+    x = u / np.linalg.norm(u, axis=1, keepdims=True) * rng.uniform(R - 8.0, R + 8.0, size=(60000, 1))
+    x = np.vstack([x, rng.uniform(-70, 70, size=(20000, 3)) * [1.0, 0.2, 1.0] + [0, -60.0, 0]])
+    _, d, _ = MeshProximity(sdf.points, patch).query(x)
+    assert (d < OPENING_NEAR).sum() > 1000
+    cells = _OpeningCells(patch, sdf.points)
+    kept = cells.may_be_near(x)
+    assert kept[d < OPENING_NEAR].all()
+    assert kept[d > cells.reach + np.sqrt(3.0) * cells.CELL].sum() == 0 and kept.mean() < 0.5
+    # the whole test: exactly the points near a patch and near the closed head
+    want = (d < OPENING_NEAR) & ~(sdf.near_distance(x) >= OPENING_NEAR)
+    np.testing.assert_array_equal(near_openings(x, sdf), want)
+    # a sliver (two long edges, a tiny area): sampled along its longest edge, not by area
+    sliver = np.array([[0.0, 0.0, 0.0], [200.0, 0.0, 0.0], [100.0, 0.05, 0.0]])
+    line = np.stack([np.linspace(0, 200, 2001), np.full(2001, 3.9), np.zeros(2001)], axis=1)
+    assert _OpeningCells(np.array([[0, 1, 2]]), sliver).may_be_near(line).all()

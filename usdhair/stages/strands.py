@@ -767,28 +767,75 @@ def chunked(fn, points: np.ndarray, size: int = CHUNK) -> np.ndarray:
 
 def near_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
     """(P,) bool: points within :data:`OPENING_NEAR` of the patch that closes one of the
-    head's openings for its distance field (by the level set and each patch's bounding box
-    first, then exactly): the only points that may be in an opening. (A point anywhere else in the
-    opening's reach is either outside the head or in the closed head, where no strand point
-    is: the level set keeps them out.)"""
+    head's openings for its distance field (by the level set and a grid of cells near the
+    patches first, see :class:`_OpeningCells`, then exactly): the only points that may be in
+    an opening. (A point anywhere else in the opening's reach is either outside the head or
+    in the closed head, where no strand point is: the level set keeps them out.)"""
     out = np.zeros(len(points), dtype=bool)
     patch = sdf.triangles[sdf.own_triangles:]
     if not len(patch) or not len(points):
         return out
-    # near the closed head, as the level set sees it (NaN: outside its crop, looked at too),
-    # and within OPENING_NEAR of an opening's patch's bounding box
+    # near the closed head, as the level set sees it (NaN: outside its crop, looked at too)
     cand = np.flatnonzero(~(chunked(sdf.near_distance, points) >= OPENING_NEAR))
-    centre = patch[:, 2]  # close_holes fans each loop round its centroid, the third corner
-    within = np.zeros(len(cand), dtype=bool)
-    for c in np.unique(centre):
-        corners = sdf.points[patch[centre == c].ravel()]
-        lo, hi = corners.min(axis=0) - OPENING_NEAR, corners.max(axis=0) + OPENING_NEAR
-        within |= np.all((points[cand] >= lo) & (points[cand] <= hi), axis=1)
-    cand = cand[within]
+    if len(cand):
+        # the exact query costs 2 µs a point (3.5 s for zoo124's 1.5 million strand points
+        # near its head, of which 25,000 are near a patch): cells that may be near go first
+        cand = cand[_OpeningCells(patch, sdf.points).may_be_near(points[cand])]
     if len(cand):
         _, d, _ = sdf.patches.query(points[cand])
         out[cand[d < OPENING_NEAR]] = True
     return out
+
+
+class _OpeningCells:
+    """Which cells of a grid (``CELL`` mm) may hold a point within :data:`OPENING_NEAR` of
+    the triangles ``patch``: a point in any other cell is farther (exactly, not about).
+
+    The triangles are sampled on a barycentric grid with pieces no longer than ``SAMPLE`` mm
+    (n pieces along each triangle's longest edge, so a sliver too): every point of them is
+    within ``slack`` (the longest piece edge, a piece's diameter) of a sample. A point x
+    within OPENING_NEAR of them is then within OPENING_NEAR + slack of a sample, and the
+    centres of their two cells within ``reach`` = OPENING_NEAR + slack + a cell's diagonal
+    of each other. A cell is kept when some sampled cell's centre is that near.
+    """
+
+    CELL, SAMPLE = 3.0, 3.0
+
+    def __init__(self, patch: np.ndarray, points: np.ndarray) -> None:
+        tri = points[patch]
+        edge = np.linalg.norm(tri - tri[:, [1, 2, 0]], axis=2).max(axis=1)
+        levels = np.maximum(1, np.ceil(edge / self.SAMPLE)).astype(np.int64)
+        samples = []
+        for n in np.unique(levels):
+            sel = tri[levels == n]
+            i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+            keep = (i + j) <= n
+            bi, bj = i[keep] / n, j[keep] / n
+            samples.append(((1.0 - bi - bj)[None, :, None] * sel[:, None, 0] + bi[None, :, None] * sel[:, None, 1]
+                            + bj[None, :, None] * sel[:, None, 2]).reshape(-1, 3))
+        self.reach = OPENING_NEAR + float((edge / levels).max()) + np.sqrt(3.0) * self.CELL
+        self._tree = cKDTree(_distinct_rows(np.floor(np.concatenate(samples) / self.CELL).astype(np.int64)))
+
+    def may_be_near(self, x: np.ndarray) -> np.ndarray:
+        """(P,) bool: ``x`` lies in a kept cell (one query per distinct cell)."""
+        c = np.floor(x / self.CELL).astype(np.int64)
+        lo = c.min(axis=0)
+        dims = c.max(axis=0) - lo + 1
+        key = ((c[:, 0] - lo[0]) * dims[1] + (c[:, 1] - lo[1])) * dims[2] + (c[:, 2] - lo[2])
+        cells, inverse = np.unique(key, return_inverse=True)
+        centres = np.stack(np.unravel_index(cells, tuple(int(v) for v in dims)), axis=1) + lo
+        # in cell units; "within reach" includes reach itself (the tree's bound is strict)
+        d, _ = self._tree.query(centres, distance_upper_bound=self.reach / self.CELL * (1.0 + 1e-12))
+        return np.isfinite(d)[inverse.ravel()]
+
+
+def _distinct_rows(a: np.ndarray) -> np.ndarray:
+    """The distinct rows of an (N, 3) int array (by a 1-D key: NumPy's unique over rows
+    sorts lexicographically and takes several times longer)."""
+    lo = a.min(axis=0)
+    dims = a.max(axis=0) - lo + 1
+    key = ((a[:, 0] - lo[0]) * dims[1] + (a[:, 1] - lo[1])) * dims[2] + (a[:, 2] - lo[2])
+    return np.stack(np.unravel_index(np.unique(key), tuple(int(v) for v in dims)), axis=1) + lo
 
 
 def in_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
