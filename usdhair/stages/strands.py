@@ -780,7 +780,9 @@ def near_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
     if len(cand):
         # the exact query costs 2 µs a point (3.5 s for zoo124's 1.5 million strand points
         # near its head, of which 25,000 are near a patch): cells that may be near go first
-        cand = cand[_OpeningCells(patch, sdf.points).may_be_near(points[cand])]
+        cells = _OpeningCells(patch, sdf.points)
+        cand = cand[np.concatenate([cells.may_be_near(points[cand[i:i + CHUNK]])
+                                    for i in range(0, len(cand), CHUNK)])]
     if len(cand):
         _, d, _ = sdf.patches.query(points[cand])
         out[cand[d < OPENING_NEAR]] = True
