@@ -23,6 +23,30 @@ def query_workers(n: int) -> int:
     return -1 if n >= PARALLEL_QUERY else 1
 
 
+def core_slices(n: int, least: int = 2048) -> list[slice]:
+    """``range(n)`` in contiguous slices, one per available core (each at least ``least``
+    long, so that a small job is not split)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    k = max(1, min(cores, n // least))
+    edges = np.linspace(0, n, k + 1).astype(int)
+    return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def on_cores(job, items, workers: int) -> None:
+    """``job(item)`` for every item, on ``workers`` threads (in this thread when one)."""
+    if workers > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            list(pool.map(job, items))
+    else:
+        for item in items:
+            job(item)
+
+
 class GridNeighbours:
     """Exact k-nearest-neighbour queries on a fixed point set, by a uniform grid of cells
     searched in rings (:func:`usdhair.kernels.grid_knn`): the neighbours and distances of
@@ -85,15 +109,8 @@ class GridNeighbours:
         def rows(part: slice) -> None:
             kernels.grid_knn(self._sorted, self.order, self.cell_start, self.lo, self.cell, self.dims,
                              q[part], int(k), d[part], j[part])
-        if workers != 1 and len(q) >= PARALLEL_QUERY:
-            from concurrent.futures import ThreadPoolExecutor
-
-            cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-            edges = np.linspace(0, len(q), cores + 1).astype(int)
-            with ThreadPoolExecutor(max_workers=cores) as pool:
-                list(pool.map(rows, [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]))
-        else:
-            rows(slice(0, len(q)))
+        parts = core_slices(len(q), least=PARALLEL_QUERY // 2) if workers != 1 else [slice(0, len(q))]
+        on_cores(rows, parts, len(parts))
         return (d[:, 0], j[:, 0]) if k == 1 else (d, j)
 
 

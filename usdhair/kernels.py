@@ -2,11 +2,13 @@
 temporaries.
 
 Each kernel is a plain loop with one explicit signature, compiled when this module is first
-imported on a machine (a few seconds; ``scripts/setup.sh`` imports it) and kept (``cache=True``:
-beside this module, or in the user's cache when that is read-only); it runs without the GIL
-(``nogil=True``), so that the callers share rows between the cores with their own threads. A
-call with other array types is a TypeError, not a silent second compilation. Numba's own ``prange`` is not used: its default threading layer aborts on calls
-from two Python threads at once, which a Dask worker with several threads would make.
+imported on a machine (a few seconds; ``scripts/setup.sh`` imports it) and kept
+(``cache=True``: beside this module, or in the user's cache when that is read-only). A call
+with other array types is a TypeError, not a silent second compilation. The kernels run
+without the GIL (``nogil=True``), so that the callers share rows between the cores with their
+own threads (:func:`usdhair.geometry.on_cores`). Numba's own ``prange`` is not used: its
+default threading layer aborts on calls from two Python threads at once, which a Dask worker
+with several threads would make.
 
 No kernel reorders a floating-point sum (no ``fastmath``): each row's result is the same on
 any machine and with any number of threads.

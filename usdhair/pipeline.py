@@ -368,9 +368,9 @@ class ProcessResult:
 
 def _preload_kernels() -> None:
     """Import :mod:`usdhair.kernels` in a thread while the shot is read: loading Numba and the
-    compiled loops takes 0.4 s, most of it in LLVM with the GIL released, and reading the
-    stage overlaps it (0.3 s of a run's start-up). A failure is left to the stage that
-    imports the module next, which reports it."""
+    compiled loops takes 0.4 s, and reading the stage overlaps 0.3 s of it (measured; much
+    of the loading is in LLVM, outside the GIL). A failure is left to the stage that imports
+    the module next, which reports it."""
     import sys
     import threading
 

@@ -18,8 +18,6 @@
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,7 +25,7 @@ from scipy import fft
 from scipy.spatial import cKDTree
 
 from .. import kernels, vdb
-from ..geometry import query_workers
+from ..geometry import core_slices, on_cores, query_workers
 from ..limits import MemoryBudget
 from ..params import FlowfieldParams
 
@@ -142,7 +140,7 @@ def shepard(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, *, pow
         def rows(part: slice) -> None:
             kernels.shepard_rows(t[part], s, v, float(power), out[part])
         parts = core_slices(len(t), least=SHEPARD_LEAST)
-        _on_cores(rows, parts, len(parts))
+        on_cores(rows, parts, len(parts))
     n = np.linalg.norm(out, axis=1, keepdims=True)
     return np.divide(out, n, out=np.zeros_like(out), where=n > 0)
 
@@ -162,28 +160,6 @@ def _ball_sums(rel: np.ndarray, values: np.ndarray, shape: tuple, ball: np.ndarr
         # the ball is centred at (r, r, r): output (x + 2r) holds the sum around input x + r
         s[:, c] = conv[rel[:, 0] + 2 * r, rel[:, 1] + 2 * r, rel[:, 2] + 2 * r]
     return s
-
-
-def core_slices(n: int, least: int = 2048) -> list[slice]:
-    """``range(n)`` in contiguous slices, one per available core (each at least ``least``
-    long, so that a small job is not split)."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    k = max(1, min(cores, n // least))
-    edges = np.linspace(0, n, k + 1).astype(int)
-    return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
-
-
-def _on_cores(job, items, workers: int) -> None:
-    """``job(item)`` for every item, on ``workers`` threads (in this thread when one)."""
-    if workers > 1:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            list(pool.map(job, items))
-    else:
-        for item in items:
-            job(item)
 
 
 def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: float, radius: float,
@@ -230,7 +206,7 @@ def median_filter(index: np.ndarray, directions: np.ndarray, *, voxel_size: floa
     def argmax_over_ball(part: slice) -> None:
         kernels.ball_argmax(flat_dirs, flat_present, base[part], offsets, sc[part], best_dir[part])
     parts = core_slices(len(cand))
-    _on_cores(argmax_over_ball, parts, len(parts))
+    on_cores(argmax_over_ball, parts, len(parts))
     cos_full = np.cos(np.radians(angle))
     replace = np.einsum("ij,ij->i", best_dir, directions[cand]) < cos_full
     out[cand[replace]] = best_dir[replace]

@@ -68,12 +68,12 @@ from typing import Callable
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..geometry import blue_noise
+from ..geometry import blue_noise, core_slices
 from ..guides import Guides
 from ..interop import barycentric, parting_plane, parting_side, with_point_count
 from ..params import StrandsParams
 from ..strands import Strands
-from .flowfield import FlowField, core_slices
+from .flowfield import FlowField
 from .headsdf import HeadSDF
 from .repulsion import push_out
 from .scalp import Scalp
