@@ -16,11 +16,34 @@ any machine and with any number of threads.
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 from numba import njit
 
+log = logging.getLogger(__name__)
+_uncached: list[str] = []
 
-@njit("void(f8[:, ::1], f8[:, ::1], f8[:, ::1], f8, f8[:, ::1])", cache=True, nogil=True)
+
+def _compiled(signature: str):
+    """``njit(signature, cache=True, nogil=True)``; where no cache can be written (this
+    module's folder read-only and no user cache directory, e.g. a service account without a
+    home), compiled in each process instead (a few seconds), with one warning."""
+    def wrap(fn):
+        try:
+            return njit(signature, cache=True, nogil=True)(fn)
+        except RuntimeError as exc:
+            if "cannot cache" not in str(exc):
+                raise
+            if not _uncached:
+                log.warning("no writable cache for the compiled loops (%s): they are compiled in every process; "
+                            "set NUMBA_CACHE_DIR to a writable folder to keep them", exc)
+            _uncached.append(fn.__name__)
+            return njit(signature, nogil=True)(fn)
+    return wrap
+
+
+@_compiled("void(f8[:, ::1], f8[:, ::1], f8[:, ::1], f8, f8[:, ::1])")
 def shepard_rows(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, power: float,
                  out: np.ndarray) -> None:  # pragma: no cover - compiled
     """out[i] = Σ_j w_ij values[j], w_ij = 1 / max(‖targets[i] − sources[j]‖², 1e-18)^(p/2).
@@ -55,7 +78,7 @@ def shepard_rows(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, p
         out[i, 2] = az
 
 
-@njit("void(f4[:, ::1], b1[::1], i8[::1], i8[::1], f4[:, ::1], f4[:, ::1])", cache=True, nogil=True)
+@_compiled("void(f4[:, ::1], b1[::1], i8[::1], i8[::1], f4[:, ::1], f4[:, ::1])")
 def ball_argmax(flat_dirs: np.ndarray, present: np.ndarray, base: np.ndarray, offsets: np.ndarray,
                 sums: np.ndarray, best: np.ndarray) -> None:  # pragma: no cover - compiled
     """For each row c, the direction among ``flat_dirs[base[c] + offsets]`` (where
@@ -86,8 +109,7 @@ def ball_argmax(flat_dirs: np.ndarray, present: np.ndarray, base: np.ndarray, of
             best[c, 2] = flat_dirs[at, 2]
 
 
-@njit("void(f8[:, ::1], i8[::1], i8[::1], f8[::1], f8, i8[::1], f8[:, ::1], i8, f8[:, ::1], i8[:, ::1])",
-      cache=True, nogil=True)
+@_compiled("void(f8[:, ::1], i8[::1], i8[::1], f8[::1], f8, i8[::1], f8[:, ::1], i8, f8[:, ::1], i8[:, ::1])")
 def grid_knn(sorted_points: np.ndarray, order: np.ndarray, cell_start: np.ndarray, lo: np.ndarray, cell: float,
              dims: np.ndarray, queries: np.ndarray, k: int, dist: np.ndarray,
              index: np.ndarray) -> None:  # pragma: no cover - compiled
@@ -161,7 +183,7 @@ def grid_knn(sorted_points: np.ndarray, order: np.ndarray, cell_start: np.ndarra
             index[q, m] = bi[m]
 
 
-@njit("void(f4[::1], i8[::1], f8[:, ::1], f8, f8[::1])", cache=True, nogil=True)
+@_compiled("void(f4[::1], i8[::1], f8[:, ::1], f8, f8[::1])")
 def trilinear_flat(flat: np.ndarray, shape: np.ndarray, ijk: np.ndarray, outside: float,
                    out: np.ndarray) -> None:  # pragma: no cover - compiled
     """Trilinear interpolation of a dense scalar block at continuous voxel coordinates.
