@@ -239,6 +239,22 @@ def close_holes(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, 
     return np.concatenate(new_pts), np.concatenate(new_tris), len(loops)
 
 
+def triangle_grid(tri: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    """(K, 3) the vertices of each triangle of ``tri`` (T, 3, 3) split into n² similar pieces,
+    n = ``levels`` (T,) per triangle: the points of its barycentric grid of step 1 / n (those
+    on shared edges once per triangle)."""
+    out = []
+    for n in np.unique(levels):
+        sel = tri[levels == n]
+        i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+        keep = (i + j) <= n
+        bi, bj = i[keep] / n, j[keep] / n
+        bk = 1.0 - bi - bj
+        out.append((bk[None, :, None] * sel[:, None, 0] + bi[None, :, None] * sel[:, None, 1]
+                    + bj[None, :, None] * sel[:, None, 2]).reshape(-1, 3))
+    return np.concatenate(out) if out else np.zeros((0, 3))
+
+
 def sample_triangles(points: np.ndarray, triangles: np.ndarray, *, max_area: float) -> np.ndarray:
     """Vertices of the triangles subdivided until every piece is smaller than ``max_area``.
 
@@ -250,16 +266,7 @@ def sample_triangles(points: np.ndarray, triangles: np.ndarray, *, max_area: flo
     tri = pts[np.asarray(triangles, dtype=np.int64)]
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     levels = np.maximum(1, np.ceil(np.sqrt(area / max_area) + 1e-9)).astype(np.int64)
-    out = []
-    for n in np.unique(levels):
-        sel = tri[levels == n]
-        i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
-        keep = (i + j) <= n
-        bi, bj = i[keep] / n, j[keep] / n
-        bk = 1.0 - bi - bj
-        out.append((bk[None, :, None] * sel[:, None, 0] + bi[None, :, None] * sel[:, None, 1]
-                    + bj[None, :, None] * sel[:, None, 2]).reshape(-1, 3))
-    allp = np.concatenate(out)
+    allp = triangle_grid(tri, levels)
     _, first = np.unique(np.round(allp, 6), axis=0, return_index=True)
     return allp[np.sort(first)]
 

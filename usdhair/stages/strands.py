@@ -68,7 +68,7 @@ from typing import Callable
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..geometry import blue_noise, core_slices
+from ..geometry import blue_noise, core_slices, triangle_grid
 from ..guides import Guides
 from ..interop import barycentric, parting_plane, parting_side, with_point_count
 from ..params import StrandsParams
@@ -807,37 +807,27 @@ class _OpeningCells:
         tri = points[patch]
         edge = np.linalg.norm(tri - tri[:, [1, 2, 0]], axis=2).max(axis=1)
         levels = np.maximum(1, np.ceil(edge / self.SAMPLE)).astype(np.int64)
-        samples = []
-        for n in np.unique(levels):
-            sel = tri[levels == n]
-            i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
-            keep = (i + j) <= n
-            bi, bj = i[keep] / n, j[keep] / n
-            samples.append(((1.0 - bi - bj)[None, :, None] * sel[:, None, 0] + bi[None, :, None] * sel[:, None, 1]
-                            + bj[None, :, None] * sel[:, None, 2]).reshape(-1, 3))
         self.reach = OPENING_NEAR + float((edge / levels).max()) + np.sqrt(3.0) * self.CELL
-        self._tree = cKDTree(_distinct_rows(np.floor(np.concatenate(samples) / self.CELL).astype(np.int64)))
+        self._tree = cKDTree(_distinct_cells(triangle_grid(tri, levels) / self.CELL)[0])
 
     def may_be_near(self, x: np.ndarray) -> np.ndarray:
         """(P,) bool: ``x`` lies in a kept cell (one query per distinct cell)."""
-        c = np.floor(x / self.CELL).astype(np.int64)
-        lo = c.min(axis=0)
-        dims = c.max(axis=0) - lo + 1
-        key = ((c[:, 0] - lo[0]) * dims[1] + (c[:, 1] - lo[1])) * dims[2] + (c[:, 2] - lo[2])
-        cells, inverse = np.unique(key, return_inverse=True)
-        centres = np.stack(np.unravel_index(cells, tuple(int(v) for v in dims)), axis=1) + lo
+        centres, inverse = _distinct_cells(x / self.CELL)
         # in cell units; "within reach" includes reach itself (the tree's bound is strict)
         d, _ = self._tree.query(centres, distance_upper_bound=self.reach / self.CELL * (1.0 + 1e-12))
-        return np.isfinite(d)[inverse.ravel()]
+        return np.isfinite(d)[inverse]
 
 
-def _distinct_rows(a: np.ndarray) -> np.ndarray:
-    """The distinct rows of an (N, 3) int array (by a 1-D key: NumPy's unique over rows
-    sorts lexicographically and takes several times longer)."""
-    lo = a.min(axis=0)
-    dims = a.max(axis=0) - lo + 1
-    key = ((a[:, 0] - lo[0]) * dims[1] + (a[:, 1] - lo[1])) * dims[2] + (a[:, 2] - lo[2])
-    return np.stack(np.unravel_index(np.unique(key), tuple(int(v) for v in dims)), axis=1) + lo
+def _distinct_cells(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct unit cells (integer corners, (C, 3)) of points ``x`` (P, 3), in cell
+    units, and each point's (P,) among them: by one 1-D key of the three coordinates
+    (NumPy's unique over rows sorts lexicographically and takes several times longer)."""
+    c = np.floor(x).astype(np.int64)
+    lo = c.min(axis=0)
+    dims = c.max(axis=0) - lo + 1
+    key = ((c[:, 0] - lo[0]) * dims[1] + (c[:, 1] - lo[1])) * dims[2] + (c[:, 2] - lo[2])
+    cells, inverse = np.unique(key, return_inverse=True)
+    return np.stack(np.unravel_index(cells, tuple(int(v) for v in dims)), axis=1) + lo, inverse.ravel()
 
 
 def in_openings(points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
