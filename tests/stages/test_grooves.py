@@ -194,3 +194,68 @@ def test_the_parting_keeps_exactly_the_vertices_within_its_clearance(grooved):
     expected = (curv.outer if curv.outer is not None else True) & (d > PARTING_CLEAR)
     np.testing.assert_array_equal(q.usable, expected)
     assert not q.usable[0] and (~q.usable).sum() > 100 and q.usable.sum() > 100
+
+
+class _Profile:
+    """A stand-in for :class:`~usdhair.stages.grooves.SurfaceQuery` whose surface height over
+    any plane is ``profile(s)``, s the signed distance along x from the plane's origin."""
+
+    def __init__(self, profile):
+        self.profile = profile
+
+    def height(self, x, origin, normal):
+        return self.profile(x[:, 0] - origin[:, 0])
+
+
+def test_the_snap_finds_a_valley_on_a_tilted_base():
+    from usdhair.stages.grooves import SNAP_HALF, SNAP_MOVE, TILT_DEPTH, _snap
+
+    x, n, b = np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0]])
+
+    def valley(s, s0=1.0, width=2.0, depth=0.8):
+        u = np.clip(np.abs(s - s0) / width, 0.0, 1.0)
+        return -depth * np.cos(0.5 * np.pi * u) ** 2
+
+    # the base plane tilted more than the walls rise: the lowest sample of the profile is its
+    # far left end (-1.2 mm against the bottom's -0.4), the valley's bottom is 1 mm to the right
+    tilted = _Profile(lambda s: valley(s) + 0.4 * s)
+    assert tilted.profile(np.array([-SNAP_HALF])) < tilted.profile(np.array([1.0]))
+    assert _snap(tilted, x, n, b)[0] == pytest.approx(SNAP_MOVE)     # towards the bottom, not downhill
+    # with the bottom within one move, the snap lands on the valley's own bottom: the tilt (a
+    # line) is all that was taken out
+    near = _Profile(lambda s: valley(s, s0=0.3) + 0.4 * s)
+    assert _snap(near, x, n, b)[0] == pytest.approx(0.3, abs=0.02)
+    # a tilt over a dip shallower than TILT_DEPTH (a noisy sculpt's flat part) is read as it
+    # is: the trace goes down the slope
+    noise = _Profile(lambda s: valley(s, depth=0.5 * TILT_DEPTH) + 0.4 * s)
+    assert _snap(noise, x, n, b)[0] == pytest.approx(-SNAP_MOVE)
+    # a profile whose lowest sample lies inside is read as it is: a wide valley's wall (its
+    # bottom 2 mm away, past a move) sends the trace down it; taking the line through the
+    # segment's ends out of this parabola would have put its vertex at the middle, no move
+    wall = _Profile(lambda s: 0.1 * (s - 2.0) ** 2)
+    assert _snap(wall, x, n, b)[0] == pytest.approx(SNAP_MOVE)
+    assert _snap(_Profile(lambda s: 0.1 * (s + 2.0) ** 2), x, n, b)[0] == pytest.approx(-SNAP_MOVE)
+
+
+def test_traces_stay_in_narrow_curly_grooves_of_uneven_depth():
+    """Valleys 6 mm apart, alternately 0.4 and 1.2 mm deep, curling 5 mm to either side every
+    25 mm (in the plane): the base normal's disc takes in more of the deeper neighbour than of
+    the shallower one, and tilts; before the snap took the tilt out, a third of the guide
+    points lay more than 1 mm off their valley (0.69 within 1 mm, 0.60 within 0.5 mm)."""
+    lam, amp, curl, period = 6.0, 0.8, 5.0, 25.0
+    half = (2.5 * lam, 50.0)
+    x, y = np.arange(-half[0], half[0] + 1e-9, 0.5), np.arange(-half[1], half[1] + 1e-9, 0.5)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    phase = (X - curl * np.sin(2 * np.pi * Y / period)).ravel()
+    depth = amp * (1.0 + 0.5 * np.cos(np.pi * phase / lam))
+    pts = np.stack([X.ravel(), Y.ravel(), -depth * np.cos(2 * np.pi * phase / lam)], 1)
+    g = np.arange(X.size).reshape(X.shape)
+    q = np.stack([g[:-1, :-1].ravel(), g[1:, :-1].ravel(), g[1:, 1:].ravel(), g[:-1, 1:].ravel()], 1)
+    tris = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+    curv = vertex_curvature(pts, tris, CURV, outward=UP)
+    guides = groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold, min_length=15.0)
+    p = np.concatenate(guides.curves)
+    p = p[np.abs(p[:, 1]) < half[1] - 2.0]
+    off = np.abs(valley_offset(p[:, 0] - curl * np.sin(2 * np.pi * p[:, 1] / period), lam))
+    assert len(guides) >= 10
+    assert np.mean(off < 1.0) >= 0.85 and np.mean(off < 0.5) >= 0.8

@@ -10,8 +10,9 @@ follows one valley on the surface itself, the way a groomer's pen follows a groo
   first, a round's seeds 30 mm apart, none within 3 mm of a traced valley;
 * a step: ``step`` mm along the current direction, projected onto the (denoised) surface,
   then moved across the groove to the bottom of the valley there (the lowest point of the
-  surface's height over the tangent plane, on a segment across, refined by a parabola), and
-  the direction renewed from the move and the sculpt's strand direction;
+  surface's height over the base plane, on a segment across, refined by a parabola; where the
+  plane is tilted more than the valley's walls rise, the lowest point once the tilt is taken
+  out), and the direction renewed from the move and the sculpt's strand direction;
 * a groove that fades (the curvature across no longer concave) is bridged along the current
   direction for up to ``max_gap`` mm and the valley caught again beyond; a valley that never
   comes back ends at its last concave point;
@@ -36,6 +37,9 @@ from .curvature import Curvature
 #: across-groove search: half-length (mm) and samples of the segment the valley bottom is
 #: looked for on, and the largest move towards it per step (mm)
 SNAP_HALF, SNAP_SAMPLES, SNAP_MOVE = 3.0, 25, 0.5
+#: a profile across that shows no valley is read again with its tilt taken out where that
+#: leaves a valley at least this deep (mm; see :func:`_snap`)
+TILT_DEPTH = 0.15
 #: seeds of one round are at least this far apart (mm); none within ``TAKEN`` mm of a traced
 #: valley, and a trace stops when it comes within ``MERGE`` mm of one
 SEED_SPACING, TAKEN, MERGE = 30.0, 3.0, 1.2
@@ -109,12 +113,32 @@ class SurfaceQuery:
 
 def _snap(q: SurfaceQuery, x: np.ndarray, n: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Offsets (mm along ``b``) to the bottom of the valley across each point: the lowest
-    sample of the height on a segment across, refined by a least-squares parabola through the
-    samples within ±0.75 mm of it (a noisy sculpt's bottom is rough)."""
+    sample of the height on a segment across (of its tilt-free part where the base plane is
+    tilted more than the valley's walls rise), refined by a least-squares parabola through
+    the samples within ±0.75 mm of it (a noisy sculpt's bottom is rough), at most
+    ``SNAP_MOVE`` mm."""
     s = np.linspace(-SNAP_HALF, SNAP_HALF, SNAP_SAMPLES)
     pts = x[:, None, :] + s[None, :, None] * b[:, None, :]
     z = q.height(pts.reshape(-1, 3), np.repeat(x, len(s), axis=0), np.repeat(n, len(s), axis=0)).reshape(len(x), -1)
+    # a profile whose lowest sample is an end of the segment shows no valley: the base plane
+    # is tilted more than the valley's walls rise (on a curly or narrow groove the base
+    # normal's disc takes in more of one wall and crest than of the other: at a quarter of the
+    # truth's groove points of two curly zoo sculpts the profile read so, and a trace slid
+    # down the tilt, across the crest into the next groove). There the tilt, the line through
+    # the two ends, is taken out and the valley looked for in what is left, where that leaves
+    # one TILT_DEPTH deep (on a noisy sculpt's flat parts what is left is the noise's). A
+    # profile whose lowest sample lies inside is read as it is: taking the line out of a
+    # parabola would move its vertex to the middle, and a trace on a wide valley's wall would
+    # no longer go down it.
     i = np.argmin(z, axis=1)
+    tilted = np.flatnonzero((i == 0) | (i == len(s) - 1))
+    if len(tilted):
+        u = (s - s[0]) / (s[-1] - s[0])
+        zt = z[tilted]
+        level = zt - (zt[:, :1] + (zt[:, -1:] - zt[:, :1]) * u[None, :])
+        valley = level.min(axis=1) < -TILT_DEPTH
+        z[tilted[valley]] = level[valley]
+        i = np.argmin(z, axis=1)
     ds = s[1] - s[0]
     w = int(round(0.75 / ds))
     k = np.clip(i[:, None] + np.arange(-w, w + 1)[None, :], 0, len(s) - 1)
