@@ -181,3 +181,14 @@ def test_default_run_keeps_its_figures_on_small_zoo_shots(seed, what, floors, bu
     worse = {k: (m[k], v) for k, v in floors.items()
              if (m[k] < v if k in HIGHER_IS_BETTER else m[k] > v) or m[k] != m[k]}
     assert not worse, f"zoo{seed} ({what}): metric (value, floor) {worse}"
+
+
+def test_the_tracer_follows_the_small_shots_grooves(small_shot):
+    """``bench/follow.py``: traces seeded on the visible truth follow their own groove (the
+    small shot's wavy grooves: half of them for 25 mm or more; 33 mm when written)."""
+    follow = _load("usdhair_bench_follow", ROOT / "bench" / "follow.py")
+    out, stage = small_shot
+    r = follow.follow(out, stage.stem, 30.0)
+    assert r["traces"] >= 10
+    assert r["followed_mm_median"] >= 25.0 and r["followed_mm_p25"] <= r["followed_mm_median"]
+    assert 0.0 <= r["followed_80pct_share"] <= 1.0 and 0.0 <= r["went_on_share"] <= 1.0
