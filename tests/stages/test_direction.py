@@ -128,6 +128,29 @@ def test_flow_parting_roots_at_the_end_nearest_the_part():
     assert summary["rooted_by_parting"] == 0
 
 
+def test_flow_parting_is_as_clear_for_a_short_piece_running_away_from_it():
+    # a 15 mm piece beside the part (4 mm from it, its other end 19 mm): the scalp and the
+    # reach both lean weakly towards rooting it at its far end (-0.5 and -1.17); the parting's
+    # evidence is weighed by how far the ends' distances differ against half the piece's
+    # chord, so it roots the piece at the part (against 30 mm, 0.5 of the parting's weight,
+    # it lost to them)
+    parting = np.array([[0.0, 100.0, z] for z in np.linspace(-50, 50, 21)])
+    scalp = lambda q: 30.0 - np.atleast_2d(q)[:, 0] * (10.0 / 15.0)  # noqa: E731
+    reach = lambda q: -np.atleast_2d(q)[:, 0] * (0.6 / 15.0)  # noqa: E731
+    flow = DirectionParams(method="flow")
+    short = record([line([4, 100, 0], [19, 100, 0])])
+    out, summary = orient_guides(short, G, flow, scalp_distance=scalp, reach=reach, parting_points=parting)
+    np.testing.assert_allclose(out.curves[0][0], [4, 100, 0])
+    assert summary["rooted_by_parting"] == 1
+    alone, _ = orient_guides(short, G, flow, scalp_distance=scalp, reach=reach)
+    np.testing.assert_allclose(alone.curves[0][0], [19, 100, 0])  # the weak hints alone
+    # along the part (both ends 4 mm from it) the parting says nothing
+    along = record([line([4, 100, -10], [4, 100, 10])])
+    out, _ = orient_guides(along, G, flow, scalp_distance=lambda q: np.atleast_2d(q)[:, 2] + 50.0,
+                           parting_points=parting)
+    np.testing.assert_allclose(out.curves[0][0], [4, 100, -10])  # nearer the scalp: the root
+
+
 @pytest.mark.parametrize("with_neighbours", [False, True])
 def test_flow_neighbours_side_by_side_agree(with_neighbours):
     # horizontal strands along x (gravity says nothing); the scalp is near x = 0 for the first

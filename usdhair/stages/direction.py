@@ -12,7 +12,8 @@ to a tie, 85–95 % of guides came out reversed): root and tip are decided from 
 Each guide gets evidence for one orientation or the other, then neighbouring guides that run
 side by side are made to agree (the hair flows as a whole):
 
-* the parting, where painted: the end nearest it is the root (the strongest hint);
+* the parting, where painted: the end nearest it is the root (the strongest hint), as clear
+  as the one end is nearer it than the other against half the guide's chord (at most 30 mm);
 * reach: hair leaves the scalp and gathers towards its tips, so the end nearer to where the
   sculpt reaches far from the scalp is the tip: a hanging hem, a tie with its tail (hair
   pulled back converges at the tie, though it rises to get there); and the end nearer the
@@ -155,7 +156,13 @@ def _evidence(guides: Guides, ends: np.ndarray, g: np.ndarray, params: Direction
         dp, _ = cKDTree(np.asarray(parting_points, dtype=np.float64)).query(ends.reshape(-1, 3))
         dp = dp.reshape(n, 2)
         by_parting = dp.min(axis=1) < params.parting_influence
-        decisive = np.clip(np.abs(dp[:, 1] - dp[:, 0]) / 30.0, 0.0, 1.0)
+        # how clearly the guide runs away from the parting: the difference of its ends'
+        # distances against half its chord (at most 30 mm). A short piece beside the parting
+        # that runs straight away from it is as clear as a long guide (against 30 mm alone,
+        # 20 mm pieces of curly grooves over a crown were left to the weaker hints and rooted
+        # away from the parting: zoo120), and one that runs along the parting is not
+        chord = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+        decisive = np.clip(np.abs(dp[:, 1] - dp[:, 0]) / np.clip(0.5 * chord, 1e-6, 30.0), 0.0, 1.0)
         score += np.where(by_parting, W_PARTING * np.sign(dp[:, 1] - dp[:, 0]) * decisive, 0.0)
     return score, by_parting
 
