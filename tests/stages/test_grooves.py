@@ -14,6 +14,7 @@ from usdhair.stages.curvature import vertex_curvature
 from usdhair.stages.grooves import PARTING_CLEAR, groove_guides
 from usdhair.stages.guides import extend_along_grooves, generate_guides
 
+from ..stagekit import grid_quads
 from .test_curvature import wavy
 
 LAM, AMP = 8.0, 0.6           # groove spacing and depth (mm)
@@ -108,8 +109,7 @@ def test_grooves_round_a_cylinder():
     T, Z = np.meshgrid(th, z, indexing="ij")
     r = r0 - AMP * np.cos(n * T)
     pts = np.stack([r * np.cos(T), r * np.sin(T), Z], -1).reshape(-1, 3)
-    g = np.arange(T.size).reshape(T.shape)
-    q = np.stack([g[:-1, :-1].ravel(), g[1:, :-1].ravel(), g[1:, 1:].ravel(), g[:-1, 1:].ravel()], 1)
+    q = grid_quads(*T.shape)
     tris = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
 
     def radial(p):
@@ -249,8 +249,7 @@ def test_traces_stay_in_narrow_curly_grooves_of_uneven_depth():
     phase = (X - curl * np.sin(2 * np.pi * Y / period)).ravel()
     depth = amp * (1.0 + 0.5 * np.cos(np.pi * phase / lam))
     pts = np.stack([X.ravel(), Y.ravel(), -depth * np.cos(2 * np.pi * phase / lam)], 1)
-    g = np.arange(X.size).reshape(X.shape)
-    q = np.stack([g[:-1, :-1].ravel(), g[1:, :-1].ravel(), g[1:, 1:].ravel(), g[:-1, 1:].ravel()], 1)
+    q = grid_quads(*X.shape)
     tris = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
     curv = vertex_curvature(pts, tris, CURV, outward=UP)
     guides = groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold, min_length=15.0)

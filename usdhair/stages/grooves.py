@@ -138,7 +138,7 @@ def _snap(q: SurfaceQuery, x: np.ndarray, n: np.ndarray, b: np.ndarray) -> np.nd
         level = zt - (zt[:, :1] + (zt[:, -1:] - zt[:, :1]) * u[None, :])
         valley = level.min(axis=1) < -TILT_DEPTH
         z[tilted[valley]] = level[valley]
-        i = np.argmin(z, axis=1)
+        i[tilted[valley]] = np.argmin(level[valley], axis=1)
     ds = s[1] - s[0]
     w = int(round(0.75 / ds))
     k = np.clip(i[:, None] + np.arange(-w, w + 1)[None, :], 0, len(s) - 1)
