@@ -219,10 +219,11 @@ def test_known_different_variant_fails_the_default_golden(shortest_run):
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "not stable: 1e-4 mm of noise on the sculpt moves the groove guides by up to 0.1 mm (1000 times the noise), "
-    "turns flow-field voxels by up to 22 degrees, and the completion traces through them end up to 0.7 mm away "
-    "(2 of 57 guides; with another noise seed 3 guides, a groove guide's root by 3.5 mm after the scalp "
-    "connection); the shortest strategy's extraction is stable (0.0002 mm) but not its scalp connection"))
+    "not stable: 1e-4 mm of noise on the sculpt moves 2 of the 55 guides, both traced by coverage completion "
+    "through the flow field, by up to 2 mm (the shortest strategy's: 2 of 76, traced, by up to 1 mm); the "
+    "groove guides stay within tolerance, and so does the scalp connection since S points to the exact closest "
+    "scalp point (towards the nearest subdivided vertex, a root equally far from two moved 3.3 mm with the "
+    "CPU's rounding)"))
 def test_golden_is_stable_under_tiny_noise(tmp_path):
     """Noise of 1e-4 mm on every hair point (5000 times below the tolerance) leaves the output
     within the golden's tolerances."""

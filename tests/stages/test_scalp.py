@@ -124,6 +124,26 @@ def test_growth_on_a_sphere_lands_every_root_on_the_cap(head, rate):
     assert res.summary()["roots_on_scalp"] == len(guides)
 
 
+def test_growth_along_s_alone_lands_on_the_closest_scalp_point_and_moves_with_the_root(head):
+    """S points to the closest point of the scalp surface (the paper's grid made infinitely
+    fine): grown along S alone, a root lands where a perpendicular from it meets the scalp, and
+    roots 0.1 mm apart land about 0.1 mm apart. Towards the nearest of the scalp's subdivided
+    vertices instead, roots landed on those vertices (up to about 2 mm off) and jumped between
+    them, which the last bit of rounding could decide for a root equally far from two."""
+    sdf, cap, scalp = head
+    t = np.linspace(0.0, 6.0, 61)  # 0.1 mm apart, over more than one vertex spacing
+    starts = np.stack([t - 3.0, np.full_like(t, R + 12.0), np.full_like(t, 7.0)], 1)
+    starts *= (R + 12.0) / np.linalg.norm(starts, axis=1, keepdims=True)
+    guides = [np.stack([p, p * 1.05, p * 1.1]) for p in starts]  # pointing away from the head
+    out, res = connect_to_scalp(Guides.make(guides, "groove"), sdf=sdf, flow=None, scalp=scalp,
+                                params=ScalpParams(rate=1.0), segment_length=0.5, push_offset=0.2)
+    assert res.on_scalp.all() and not res.steered.any()
+    _, foot, _, _ = brute_force(starts, *scalp_triangles(sdf, cap))
+    np.testing.assert_allclose(out.roots, foot, atol=1e-3)
+    gaps = np.linalg.norm(np.diff(out.roots, axis=0), axis=1)
+    assert gaps.max() < 0.15, gaps.max()
+
+
 def test_roots_already_on_the_scalp_stay_where_they_are(head):
     sdf, cap, scalp = head
     e = np.linspace(1.2, 0.6, 40)[:, None]

@@ -1,10 +1,10 @@
 """§3.8 Scalp connection: grow every guide backwards from its root until it reaches the scalp.
 
 The scalp polygons are subdivided until every piece is smaller than ``max_triangle_area``
-mm²; S(p) is the unit direction from p to the nearest of their vertices (computed exactly at
-p with a KD-tree, which is the paper's field S on an arbitrarily fine grid, so it extends
-wherever growth goes), H(p) the hair-flow field. From the root p_1, with d_1 the reversed
-growing direction there:
+mm² (their vertices stand in where the closest point lies across the parting); S(p) is the
+unit direction from p to the closest point of the scalp surface (computed exactly at p, which
+is the paper's field S on an arbitrarily fine grid, so it extends wherever growth goes), H(p)
+the hair-flow field. From the root p_1, with d_1 the reversed growing direction there:
 
     d_{i+1} = t [S(p_i) − ½ H(p_i)] + (1 − t) d_i,   p_{i+1} = p_i + δ d_{i+1} / ‖d_{i+1}‖
 
@@ -105,7 +105,7 @@ def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | 
         if len(idx) == 0:
             break
         pa = p[idx]
-        S = _toward_scalp(pa, scalp, trees, None if barrier is None else barrier[2][idx])
+        S = _toward_scalp(pa, scalp, trees, None if barrier is None else barrier[2][idx], barrier)
         target = S - 0.5 * flow.sample(pa) if (flow is not None and rate < 1.0) else S
         d[idx] = _unit(rate * target + (1.0 - rate) * d[idx])
         if volume is not None:
@@ -146,18 +146,26 @@ def _side_trees(scalp: Scalp, barrier) -> dict | None:
     return {sgn: (cKDTree(scalp.points[m]), scalp.points[m]) for sgn, m in ((1.0, h >= 0), (-1.0, h < 0)) if m.any()}
 
 
-def _toward_scalp(pa: np.ndarray, scalp: Scalp, trees: dict | None, side: np.ndarray | None) -> np.ndarray:
-    """(P, 3) unit S of Eq. 6: towards the nearest scalp point (on the guide's side)."""
-    if not trees:
-        return _unit(scalp.points[scalp.tree.query(pa)[1]] - pa)
-    S = np.zeros_like(pa)
-    for sgn, (tree, pts) in trees.items():
-        m = side == sgn
-        if m.any():
-            S[m] = pts[tree.query(pa[m])[1]] - pa[m]
-    other = ~np.isin(side, list(trees))
-    if other.any():
-        S[other] = scalp.points[scalp.tree.query(pa[other])[1]] - pa[other]
+def _toward_scalp(pa: np.ndarray, scalp: Scalp, trees: dict | None, side: np.ndarray | None,
+                  barrier=None) -> np.ndarray:
+    """(P, 3) unit S of Eq. 6: towards the closest point of the scalp surface (on the guide's
+    side of the part).
+
+    The exact closest point is the limit of the paper's ever finer scalp grid, and it moves
+    continuously with p. The nearest subdivided vertex does not: from a root equally far from
+    two of them (a parting on a symmetric head), the last bit of rounding chose which, and the
+    root landed 3.3 mm to one side or the other of where it grows straight down. Where the
+    closest point lies across the part, the nearest scalp vertex on the guide's side is used.
+    """
+    closest, _, _ = scalp.proximity.query(pa)
+    S = closest - pa
+    if trees:
+        c0, nrm, _ = barrier
+        wrong = np.sign((closest - c0) @ nrm) != side
+        for sgn, (tree, pts) in trees.items():
+            m = wrong & (side == sgn)
+            if m.any():
+                S[m] = pts[tree.query(pa[m])[1]] - pa[m]
     return _unit(S)
 
 
