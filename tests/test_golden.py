@@ -219,11 +219,11 @@ def test_known_different_variant_fails_the_default_golden(shortest_run):
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "not stable: 1e-4 mm of noise on the sculpt moves 2 of the 55 guides, both traced by coverage completion "
-    "through the flow field, by up to 2 mm (the shortest strategy's: 2 of 76, traced, by up to 1 mm); the "
-    "groove guides stay within tolerance, and so does the scalp connection since S points to the exact closest "
-    "scalp point (towards the nearest subdivided vertex, a root equally far from two moved 3.3 mm with the "
-    "CPU's rounding)"))
+    "not stable: 1e-4 mm of noise on the sculpt moves 3 or 4 of the 74 guides, all traced by coverage "
+    "completion through the flow field, by up to 2.4 mm (the shortest strategy's: 2 of 76, traced, by up to "
+    "1 mm); the groove guides stay within tolerance, and so does the scalp connection since S points to the "
+    "exact closest scalp point (towards the nearest subdivided vertex, a root equally far from two moved "
+    "3.3 mm with the CPU's rounding)"))
 def test_golden_is_stable_under_tiny_noise(tmp_path):
     """Noise of 1e-4 mm on every hair point (5000 times below the tolerance) leaves the output
     within the golden's tolerances."""

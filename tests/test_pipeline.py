@@ -156,9 +156,10 @@ def test_extract_repeats_the_runs_extraction(extraction):
 def test_rising_flow_reverses_every_guide(extraction):
     """``direction.flow=rising`` roots every guide at the other end of the same path. Only
     falling guides have their roots carried on towards the parting (``guides.extend``): a
-    rising guide is its falling twin reversed, less that extension."""
-    falling, _, p = _extract(extraction, {})
-    rising, summary, _ = _extract(extraction, {"direction.flow": "rising"})
+    rising guide is its falling twin reversed, less that extension. Grafting is off: it carries
+    roots back along other guides, and which end is the root decides where it does."""
+    falling, _, p = _extract(extraction, {"connection.graft_distance": 0.0})
+    rising, summary, _ = _extract(extraction, {"direction.flow": "rising", "connection.graft_distance": 0.0})
     assert summary["direction"]["flow"] == "rising"
     assert len(falling) == len(rising) > 0
     for f, r in zip(falling.curves, rising.curves):

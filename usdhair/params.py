@@ -197,6 +197,9 @@ class ConnectionParams:
         ``max_angle`` degrees of each other, of the gap and of the flow there, the root at most
         ``max_offset`` mm (+ 10 % of the gap) to the side of the tip's line; what joins the
         fragments of a wavy, noisy or interrupted groove).
+    graft_distance : beyond the paper, a root more than this far (mm) from the scalp and this
+        close to another guide running the same way (within ``max_angle``) is carried back
+        along that guide to its root (0: off; see :func:`~usdhair.stages.connection.graft_roots`).
     """
 
     max_end_distance: float = 30.0
@@ -205,9 +208,11 @@ class ConnectionParams:
     method: str = "flow"
     max_angle: float = 30.0
     max_offset: float = 2.5
+    graft_distance: float = 3.0
 
     def __post_init__(self) -> None:
         _positive("connection", self, "max_end_distance", "max_rms", "max_angle", "max_offset")
+        _require(self.graft_distance >= 0, "connection", "graft_distance", "must be >= 0 (0: off)", self.graft_distance)
         _choice("connection", "method", self.method, ("circle", "flow"))
         _require(self.end_points >= 3, "connection", "end_points", "must be >= 3", self.end_points)
 

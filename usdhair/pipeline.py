@@ -92,7 +92,7 @@ class RunResult:
 def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, sdf=None, scalp=None) -> tuple[Guides, Any]:
     """§3.1–3.5 (and the preparation before them): guides from curvature analysis, and the
     sculpt's own strand directions (for the flow field)."""
-    from .stages.connection import connect_guides
+    from .stages.connection import connect_guides, graft_roots
     from .stages.curvature import kept_triangles, vertex_curvature
     from .stages.direction import orient_guides, sculpt_reach
     from .stages.flowfield import SculptLines
@@ -141,6 +141,10 @@ def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, 
         joined, summary["connection"] = connect_guides(
             oriented, p.connection, segment_length=p.plausibility.segment_length, order=p.guides.spline_order,
             smoothing=p.guides.smoothing, flow_direction=_line_sampler(lines) if p.connection.method == "flow" else None)
+        if scalp is not None:
+            joined, grafts = graft_roots(joined, p.connection, scalp_distance=scalp.distance,
+                                         segment_length=p.plausibility.segment_length)
+            summary["connection"].update(grafts)
     if p.guides.extend > 0 and sculpt.parting_points is not None:
         from .curves import resample
 

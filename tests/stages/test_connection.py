@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from usdhair.curves import resample
 from usdhair.guides import Guides
 from usdhair.params import ConnectionParams
-from usdhair.stages.connection import circle_fit_rms, connect_guides
+from usdhair.stages.connection import circle_fit_rms, connect_guides, graft_roots
 
 CIRCLE = ConnectionParams(method="circle")
 FLOW = ConnectionParams(method="flow")
@@ -157,3 +158,86 @@ def test_flow_direction_must_agree_with_the_ends():
     assert connect([a, b], FLOW, flow_direction=across)[1]["connections"] == 0
     # the paper's circle test ignores the flow
     assert connect([a, b], CIRCLE, flow_direction=across)[1]["connections"] == 1
+
+
+# --------------------------------------------------------------------------- grafting
+def _height(p):
+    """Distance to a flat scalp, the plane z = 0."""
+    return np.abs(np.atleast_2d(p)[:, 2])
+
+
+def _line(a, b, step=0.5):
+    return resample(np.array([a, b], dtype=np.float64), step)
+
+
+def _graft(curves, **kw):
+    params = ConnectionParams(**kw)
+    return graft_roots(Guides.make(curves, "groove"), params, scalp_distance=_height, segment_length=0.5)
+
+
+def test_a_root_beside_another_guide_is_carried_back_along_it_to_its_root():
+    trunk = _line([0, 0, 0], [0, 0, 60])                     # rooted on the scalp
+    branch = _line([2, 0, 30], [12, 0, 70])                  # rooted mid-air beside it, heading up
+    out, res = _graft([trunk, branch])
+    assert res == {"grafted": 1}
+    np.testing.assert_array_equal(out.curves[0], trunk)     # the other guide is left as it was
+    g = out.curves[1]
+    np.testing.assert_allclose(g[0], trunk[0])               # its root is now the trunk's
+    np.testing.assert_allclose(g[-1], branch[-1])            # its tip is its own
+    # it runs along the trunk to the junction (the trunk's point nearest its old root), across
+    # to its old root, then along itself: on that polyline, and all along it
+    path = resample(np.array([[0, 0, 0], [0, 0, 30], [2, 0, 30], [12, 0, 70]], dtype=np.float64), 0.01)
+    d_out, _ = cKDTree(path).query(g)
+    d_back, _ = cKDTree(g).query(path)
+    assert d_out.max() < 0.01 and d_back.max() < 0.26
+    assert np.linalg.norm(np.diff(g, axis=0), axis=1).max() <= 0.5 + 1e-9
+    assert out.get("connected").tolist() == [0, 1]
+
+
+@pytest.mark.parametrize("case", ["opposite", "on the scalp", "too far", "off", "at the tip"])
+def test_a_root_is_not_grafted_where_it_does_not_continue_the_other_guide(case):
+    trunk = _line([0, 0, 0], [0, 0, 60])
+    branch, kw = {
+        "opposite": (_line([2, 0, 30], [12, 0, 0.5]), {}),    # heading down, against the trunk
+        "on the scalp": (_line([2, 0, 1.0], [12, 0, 60]), {}),  # rooted where hair grows already
+        "too far": (_line([3.5, 0, 30], [12, 0, 70]), {}),
+        "off": (_line([2, 0, 30], [12, 0, 70]), {"graft_distance": 0.0}),
+        "at the tip": (_line([1, 0, 61], [12, 0, 90]), {}),   # beside the trunk's tip: a join's, not a graft's
+    }[case]
+    out, res = _graft([trunk, branch], **kw)
+    assert res == {"grafted": 0}
+    for a, b in zip(out.curves, [trunk, branch]):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_grafts_follow_chains_and_never_loop():
+    a = _line([0, 0, 0], [0, 0, 60])
+    b = _line([2, 0, 20], [2, 0, 80])     # beside a
+    c = _line([4, 0, 50], [4, 0, 100])    # beside b (a is 4 mm away)
+    out, res = _graft([a, b, c])
+    assert res == {"grafted": 2}
+    for g in out.curves:
+        np.testing.assert_allclose(g[0], a[0])
+    assert out.curves[2][-1].tolist() == c[-1].tolist()
+    # a whorl: four arcs round a circle, each rooted beside the one before it, the last beside
+    # the first; the grafts go round until they would close the loop
+    def arc(k):
+        a = np.radians(np.linspace(90 * k, 90 * k + 120, 200))
+        r = 30.0 + 1.5 * (k % 2)
+        return resample(np.stack([r * np.cos(a), r * np.sin(a), np.full_like(a, 20.0)], 1), 0.5)
+    arcs = [arc(k) for k in range(4)]
+    out, res = _graft(arcs)
+    assert res == {"grafted": 3}
+    # a guide rooted beside the loop (1.5 mm outside the second arc, heading its way) keeps
+    # its graft: it runs into the loop without being part of it
+    a = np.radians(150.0)
+    root = np.array([33.0 * np.cos(a), 33.0 * np.sin(a), 20.0])
+    spur = _line(root, root + 30.0 * np.array([-np.sin(a), np.cos(a), 0.0]))
+    out, res = _graft([spur] + arcs)
+    assert res == {"grafted": 4}
+    np.testing.assert_allclose(out.curves[0][0], arcs[0][0])  # the loop is cut at its first guide
+    out, res = _graft(arcs)
+    kept = [k for k in range(4) if len(out.curves[k]) == len(arcs[k]) and np.array_equal(out.curves[k], arcs[k])]
+    assert len(kept) == 1
+    for g in out.curves:
+        np.testing.assert_allclose(g[0], arcs[kept[0]][0])

@@ -6,6 +6,9 @@ it, a least-squares circle; a candidate whose RMS error is below ``max_rms`` may
 Candidates are taken by increasing error, connecting when neither end is connected yet and
 no loop would form; each chain of connected guides is refitted with one spline and resampled.
 A straight continuation fits a circle of infinite radius: the error is then that of the line.
+
+Beyond the paper, :func:`graft_roots` carries a root that lies off the scalp beside another
+guide's middle back along that guide to its root.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..curves import fit_spline
+from ..curves import fit_spline, resample
 from ..guides import Guides
 from ..params import ConnectionParams
 
@@ -161,3 +164,90 @@ def _end_tangent(points: np.ndarray, k: int, *, tip: bool) -> np.ndarray:
     d = seg[-1] - seg[0]
     n = np.linalg.norm(d)
     return d / n if n > 0 else d
+
+
+def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, segment_length: float,
+                reach: int = 4) -> tuple[Guides, dict]:
+    """Beyond the paper: a guide whose root lies off the scalp beside another guide, heading
+    the way that guide runs there, is carried back along it to its root.
+
+    A groove tracer stops where its valley runs into a valley already traced (grooves that
+    merge in a Y, a wave whose trace crossed into its neighbour), so such a root sits in the
+    middle of the hair, and growth from it to the scalp cut straight through the hair (95 % of
+    those grown points more than 2 mm from any strand on the curly tuning shots). The strand
+    there comes from where the other guide comes from: the grafted guide is the other's
+    points up to the junction, then its own. Grafts are followed in chains (the other may be
+    grafted too); one that would close a loop is not made.
+
+    Parameters
+    ----------
+    guides : polylines (mm), root first, about ``segment_length`` apart.
+    params : ``graft_distance`` (mm; 0 turns grafting off) and ``max_angle`` (degrees) between
+        the guide's heading at its root and the other guide's at the junction.
+    scalp_distance : callable (P, 3) -> (P,) mm to the scalp; roots within ``graft_distance``
+        of it are where hair grows already and are left alone.
+    reach : points before and after a point its tangent is taken over.
+
+    Returns
+    -------
+    The guides, grafted ones with ``connected`` set, and the stage's count.
+    """
+    n = len(guides)
+    if n < 2 or params.graft_distance <= 0:
+        return guides, {"grafted": 0}
+    curves = [np.asarray(c, dtype=np.float64) for c in guides.curves]
+    pts = np.concatenate(curves)
+    owner = np.concatenate([np.full(len(c), i) for i, c in enumerate(curves)])
+    start = np.concatenate([[0], np.cumsum([len(c) for c in curves])[:-1]])
+    k_of = np.arange(len(pts)) - start[owner]
+    lengths = np.array([len(c) for c in curves])
+    tan = pts[np.minimum(k_of + reach, lengths[owner] - 1) + start[owner]] - pts[np.maximum(k_of - reach, 0) + start[owner]]
+    tan /= np.maximum(np.linalg.norm(tan, axis=1, keepdims=True), 1e-12)
+    roots = np.array([c[0] for c in curves])
+    heading = np.array([c[min(reach, len(c) - 1)] - c[0] for c in curves])
+    heading /= np.maximum(np.linalg.norm(heading, axis=1, keepdims=True), 1e-12)
+    off = np.asarray(scalp_distance(roots)) > params.graft_distance
+    cos_max = np.cos(np.radians(params.max_angle))
+    tip_points = int(np.ceil(params.graft_distance / segment_length))
+    tree = cKDTree(pts)
+    parent = np.full(n, -1)
+    junction = np.zeros(n, dtype=np.int64)
+    for i in np.flatnonzero(off):
+        near = np.asarray(tree.query_ball_point(roots[i], params.graft_distance), dtype=np.int64)
+        # another guide's points past its root and short of its tip (a root beside a tip is a
+        # join's, see connect_guides), running the same way
+        near = near[(owner[near] != i) & (k_of[near] > 0) & (k_of[near] < lengths[owner[near]] - 1 - tip_points)]
+        near = near[tan[near] @ heading[i] >= cos_max]
+        if len(near):
+            j = near[np.argmin(np.linalg.norm(pts[near] - roots[i], axis=1))]
+            parent[i], junction[i] = owner[j], k_of[j]
+    # a loop of grafts (round a whorl) is cut at the first of its guides; a chain that runs
+    # into a loop it is not part of is left for that guide to cut
+    for i in range(n):
+        seen, j = {i}, parent[i]
+        while j >= 0:
+            if j == i:
+                parent[i] = -1
+                break
+            if j in seen:
+                break
+            seen.add(j)
+            j = parent[j]
+    done: dict[int, np.ndarray] = {}
+    for i in range(n):
+        # up the chain to a guide already done (or not grafted), then down it again
+        chain, j = [], i
+        while j >= 0 and j not in done:
+            chain.append(j)
+            j = parent[j]
+        for j in reversed(chain):
+            o = parent[j]
+            if o < 0:
+                done[j] = curves[j]
+            else:
+                head = done[o][:len(done[o]) - len(curves[o]) + junction[j] + 1]
+                done[j] = np.concatenate([head, curves[j]])
+    grafted = parent >= 0
+    out = [resample(done[i], segment_length) if grafted[i] else curves[i] for i in range(n)]
+    connected = guides.get("connected") | grafted.astype(np.int64)
+    return guides.replace(curves=out, connected=connected), {"grafted": int(grafted.sum())}
