@@ -177,7 +177,7 @@ def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, seg
     those grown points more than 2 mm from any strand on the curly tuning shots). The strand
     there comes from where the other guide comes from: the grafted guide is the other's
     points up to the junction, then its own. Grafts are followed in chains (the other may be
-    grafted too); one that would close a loop is not made.
+    grafted too); a loop of them (round a whorl) is cut at its first guide.
 
     Parameters
     ----------
