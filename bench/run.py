@@ -5,8 +5,10 @@
 
 Quality: ``usdhair process`` on each sample, guides compared with the ground truth (coverage,
 precision, median direction error, reversed share, guide length percentiles). Speed: the
-short groove style generated at finer resolutions (no USD I/O), each size in its own process
-so that its peak memory is its own; wall time per stage and peak RSS. Prints Markdown tables.
+short groove style written as a shot at finer resolutions and run through ``usdhair process``
+(USD read and write included), each size in its own process; wall time, per stage and in
+all, and peak RSS (``--usdhair CHECKOUT`` runs another checkout's package, for before and
+after). Prints Markdown tables.
 """
 
 from __future__ import annotations
@@ -22,7 +24,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-HEAD_UV_COUNT = 113  # UV-sphere head of 113 x 113 segments: about 50k triangles, as the target names
+#: the pipeline's stages in the order they run, for the speed table's columns
+STAGE_ORDER = ["read", "headsdf", "prepare", "curvature", "groups", "guides", "plausibility", "direction",
+               "connection", "repulsion", "flowfield", "scalp", "clearance", "containment", "completion", "binding",
+               "strands", "write"]
 sys.path.insert(0, str(ROOT))
 
 
@@ -48,7 +53,7 @@ def quality() -> list[dict]:
             res = process(ROOT / "samples" / name, output=Path(tmp) / "out.hair.usda")
             wall = time.perf_counter() - t0
         truth, _ = gen.load_truth(ROOT / "samples" / (name.split(".")[0] + ".truth.npz"))
-        q = guide_quality(res.result.extracted, truth)
+        q = guide_quality(list(res.result.extracted.curves), truth)
         rows.append({"sample": name, "triangles": res.result.summary["hair_triangles"], **q, "wall_s": wall,
                      "splits": res.result.summary["plausibility"]["splits"],
                      "connections": res.result.summary["connection"]["connections"],
@@ -67,7 +72,7 @@ def scalp_coverage(res, radius: float = 10.0) -> float:
     tri = shot.head.triangles[shot.head.face_mask_to_triangles(shot.scalp_faces)]
     p = shot.head.points[tri]
     area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
-    d, _ = cKDTree(np.array([c[0] for c in res.result.curves])).query(p.mean(axis=1))
+    d, _ = cKDTree(res.result.guides.roots).query(p.mean(axis=1))
     return float(area[d <= radius].sum() / area.sum())
 
 
@@ -88,8 +93,8 @@ def strategies() -> tuple[list[dict], list[dict]]:
             with tempfile.TemporaryDirectory() as tmp:
                 res = process(ROOT / "samples" / name, output=Path(tmp) / "o.hair.usda",
                               sets={"guides.strategy": strategy})
-            q = guide_quality(res.result.extracted, truth)
-            qa = guide_quality(res.result.curves, truth)
+            q = guide_quality(list(res.result.extracted.curves), truth)
+            qa = guide_quality(list(res.result.guides.curves), truth)
             rows.append({"sample": name, "strategy": strategy, "chosen": res.result.summary["guides"]["chosen"],
                          "guides": len(res.result.extracted), "coverage": q["coverage"], "precision": q["precision"],
                          "dir": q["direction_median_deg"], "coverage_all": qa["coverage"],
@@ -102,11 +107,11 @@ def strategies() -> tuple[list[dict], list[dict]]:
             for name in sorted(gen.REAL_PAIRS):
                 path = gen.write_real(data, Path(tmp), name)
                 res = process(path, sets={"guides.strategy": "auto"})
-                body = np.concatenate([c[1:] for c in res.result.curves])
+                body = np.concatenate([c[1:] for c in res.result.guides.curves])
                 real.append({"shot": name, "curvature_guides": len(res.result.extracted),
-                             "guides": len(res.result.curves), "scalp_cov": scalp_coverage(res),
+                             "guides": len(res.result.guides), "scalp_cov": scalp_coverage(res),
                              "roots": res.result.summary["scalp"]["roots_on_scalp_share"],
-                             "inside": int((res.head.sdf.distance(body) < 0).sum()),
+                             "inside": int((res.result.sdf.distance(body) < 0).sum()),
                              "total_s": sum(res.result.timings.values())})
     return rows, real
 
@@ -119,55 +124,23 @@ def _head_quality(res, truth) -> dict:
     from usdhair.usd.reader import read_shot
 
     shot = read_shot(res.shot_summary["stage"])
-    sdf, flow = res.head.sdf, res.head.flow
+    sdf, flow = res.result.sdf, res.result.flow
     scalp = np.concatenate([shot.head.face_mask_to_triangles(shot.scalp_faces),
                             np.zeros(len(sdf.triangles) - len(shot.head.triangles), dtype=bool)])
     from usdhair.geometry import MeshProximity
 
-    roots = np.array([c[0] for c in res.result.curves])
+    roots = res.result.guides.roots
     _, d, _ = MeshProximity(sdf.points, sdf.triangles[scalp]).query(roots)
-    body = np.concatenate([c[1:] for c in res.result.curves])
+    body = np.concatenate([c[1:] for c in res.result.guides.curves])
     f = sdf.distance(body)
     pts = np.concatenate([resample(t, 1.0) for t in truth])
     tan = np.concatenate([np.gradient(resample(t, 1.0), axis=0) for t in truth])
     tan /= np.linalg.norm(tan, axis=1, keepdims=True)
     ang = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", flow.sample(pts), tan), -1, 1)))
     return {"roots_on_scalp": float(np.mean(d <= 1.0)), "points_inside": int((f < 0).sum()),
-            "final_guides": len(res.result.curves), "traced": int(res.result.summary["completion"]["traced"]),
+            "final_guides": len(res.result.guides), "traced": int(res.result.summary["completion"]["traced"]),
             "max_penetration_mm": float(max(0.0, -f.min())), "flow_angle_median_deg": float(np.median(ang)),
-            "steered": int(res.result.primvars["steered"].sum())}
-
-
-def _speed_one(triangles: int) -> dict:
-    """Runs in a child process: build a sculpt of about ``triangles`` triangles and time it."""
-    import numpy as np
-
-    from usdhair.pipeline import attach_to_head, extract_guides
-
-    gen = _generator()
-    style = _style_for(gen, triangles)
-    hair = gen.build_hair(style)
-    q = hair["quads"]
-    tris = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
-    part = hair["points"][hair["parting"] > 0.5]
-    t0 = time.perf_counter()
-    res = extract_guides(hair["points"], tris, gravity=np.array([0.0, -1.0, 0.0]), parting_points=part)
-    total = time.perf_counter() - t0
-    import trimesh
-
-    uv = trimesh.creation.uv_sphere(radius=gen.HEAD_RADIUS, count=[HEAD_UV_COUNT, HEAD_UV_COUNT])
-    head_pts, head_tris = np.asarray(uv.vertices, dtype=np.float64), np.asarray(uv.faces, dtype=np.int64)
-    scalp = gen.scalp_faces(head_pts, head_tris, style)
-    t1 = time.perf_counter()
-    head = attach_to_head(res.curves, head_points=head_pts, head_triangles=head_tris, scalp_triangles=scalp,
-                          hair_points=hair["points"], hair_triangles=tris)
-    head_total = time.perf_counter() - t1
-    paper_total = head_total - head.timings.get("completion", 0.0)
-    peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return {"triangles": int(len(tris)), "head_triangles": int(len(head_tris)), "guides": len(res.curves),
-            "total_s": total, "head_total_s": head_total, "paper_head_s": paper_total,
-            "peak_rss_mib": peak_kib / 1024.0,
-            **{f"{k}_s": v for k, v in res.timings.items()}, **{f"{k}_s": v for k, v in head.timings.items()}}
+            "steered": int(res.result.guides.get("steered").sum())}
 
 
 def _style_for(gen, triangles: int):
@@ -183,9 +156,11 @@ def _style_for(gen, triangles: int):
                      base.across_step * f)
 
 
-def large(triangles: int) -> dict:
+def large(triangles: int, package: Path | None = None) -> dict:
     """Write a shot of about ``triangles`` triangles and run ``usdhair process`` on it in a child
-    process; its wall time and peak memory (RSS of the child)."""
+    process: its wall time, peak memory (RSS of the child) and the time of every stage
+    (``package``: a checkout whose usdhair runs instead of this one)."""
+    import os
     import tempfile
 
     gen = _generator()
@@ -193,22 +168,21 @@ def large(triangles: int) -> dict:
         style = _style_for(gen, triangles)
         path = gen.write_yup(style, Path(tmp), ".usdc")
         cmd = [sys.executable, "-m", "usdhair", "process", str(path), "--json"]
+        env = {**os.environ, "PYTHONPATH": str(package)} if package is not None else None
         t0 = time.perf_counter()
-        out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        # from the package's folder: ``python -m`` puts the working directory first on sys.path
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env, cwd=str(package or ROOT))
         wall = time.perf_counter() - t0
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
         data = json.loads(out.stdout)
     return {"triangles": data["summary"]["hair_triangles"], "guides": data["guides"], "wall_s": wall,
-            "peak_rss_mib": peak}
+            "peak_rss_mib": peak, **{f"{k}_s": v for k, v in data.get("timings_s", {}).items()}}
 
 
-def speed(sizes: list[int]) -> list[dict]:
-    rows = []
-    for n in sizes:
-        out = subprocess.run([sys.executable, __file__, "--child", str(n)], capture_output=True, text=True,
-                             check=True)
-        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    return rows
+def speed(sizes: list[int], package: Path | None = None) -> list[dict]:
+    """:func:`large` at each size, smallest first: one child process each, and the children's
+    peak RSS so far is then the latest one's."""
+    return [large(n, package) for n in sorted(sizes)]
 
 
 def _table(rows: list[dict], cols: list[tuple[str, str, str]]) -> str:
@@ -228,11 +202,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--strategies", action="store_true", help="only: every strategy on every sample")
     ap.add_argument("--large", type=int, metavar="TRIANGLES",
                     help="only: write a shot this large and time `usdhair process` on it, with peak memory")
-    ap.add_argument("--child", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--usdhair", type=Path, metavar="CHECKOUT",
+                    help="--speed and --large: run the usdhair package of this checkout instead of this one")
     args = ap.parse_args(argv)
-    if args.child:
-        print(json.dumps(_speed_one(args.child)))
-        return 0
     if args.strategies:
         rows, real = strategies()
         print("### Strategies on the groove samples (guides from curvature analysis; coverage also with completion)\n")
@@ -249,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
                                 ("total_s", "total s", ".2f")]))
         return 0
     if args.large:
-        r = large(args.large)
+        r = large(args.large, args.usdhair)
         print("### A large sculpt through `usdhair process` (USD read and write included)\n")
         print(_table([r], [("triangles", "triangles", "d"), ("guides", "guides", "d"), ("wall_s", "wall s", ".1f"),
                            ("peak_rss_mib", "peak RSS MiB", ".0f")]))
@@ -277,18 +249,13 @@ def main(argv: list[str] | None = None) -> int:
                             ("write_s", "write s", ".2f")]))
         print()
     if args.speed or both:
-        rows = speed([int(s) for s in args.sizes.split(",")])
-        stages = ["curvature", "groups", "guides", "plausibility", "direction", "connection"]
-        print("### Speed of §3.1–3.5 against sculpt size (one process per size)\n")
-        print(_table(rows, [("triangles", "triangles", "d"), ("guides", "guides", "d")]
-                     + [(f"{s}_s", f"{s} s", ".3f") for s in stages]
-                     + [("total_s", "total s", ".2f"), ("peak_rss_mib", "peak RSS MiB", ".0f")]))
-        head_stages = ["headsdf", "repulsion", "flowfield", "scalp", "clearance"]
-        print("\n### Speed of §3.6–3.8 (head of %d triangles), and the completion beyond the paper\n"
-              % rows[0]["head_triangles"])
-        print(_table(rows, [("triangles", "sculpt triangles", "d")]
-                     + [(f"{s}_s", f"{s} s", ".3f") for s in head_stages]
-                     + [("paper_head_s", "§3.6–3.8 total s", ".2f"), ("completion_s", "completion s", ".2f")]))
+        rows = speed([int(s) for s in args.sizes.split(",")], args.usdhair)
+        timed = [k[:-2] for k in rows[0] if k.endswith("_s") and k != "wall_s"]
+        stages = [s for s in STAGE_ORDER if s in timed] + [s for s in timed if s not in STAGE_ORDER]
+        print("### Speed against sculpt size (`usdhair process`, one child process per size)\n")
+        print(_table(rows, [("triangles", "triangles", "d"), ("guides", "guides", "d"), ("wall_s", "wall s", ".2f"),
+                            ("peak_rss_mib", "peak RSS MiB", ".0f")]
+                     + [(f"{s}_s", f"{s} s", ".2f") for s in stages]))
     return 0
 
 

@@ -131,8 +131,30 @@ def fit_spline(points: np.ndarray, *, order: int = 6, smoothing: float = 0.5) ->
     # spline of degree 5 otherwise overshoots its ends by more than the tolerance.
     w = np.ones(len(pts))
     w[[0, -1]] = 100.0
-    tck, _ = interpolate.splprep([pts[:, 0], pts[:, 1], pts[:, 2]], w=w, u=u, k=degree, s=s, quiet=2)
-    knots, coeffs, k = tck
-    ctrl = np.stack([np.asarray(c) for c in coeffs], axis=1)
-    n = len(knots) - k - 1
-    return Spline(np.asarray(knots, dtype=np.float64), ctrl[:n], k)
+    # FITPACK can report success for a smoothing spline that swings far off between its data
+    # (on a real shell, a 19-point, 46 mm groove path fitted at degree 5 reached 386 m away,
+    # and the flow field then asked for 684 TiB): a fit that leaves the points' polyline by
+    # more than ``OFF_PATH`` mm + 3 smoothing tolerances is made again at degree 3, then 1
+    limit = OFF_PATH + 3.0 * smoothing
+    for k in dict.fromkeys((degree, min(degree, 3), 1)):
+        tck, _ = interpolate.splprep([pts[:, 0], pts[:, 1], pts[:, 2]], w=w, u=u, k=k, s=s, quiet=2)
+        knots, coeffs, k = tck
+        ctrl = np.stack([np.asarray(c) for c in coeffs], axis=1)
+        spline = Spline(np.asarray(knots, dtype=np.float64), ctrl[:len(knots) - k - 1], k)
+        if k == 1 or _off_path(spline, pts) <= limit:
+            return spline
+    return spline
+
+
+#: mm a fitted spline may leave the polyline of its points by, beyond 3 smoothing tolerances
+OFF_PATH = 3.0
+
+
+def _off_path(spline: "Spline", pts: np.ndarray) -> float:
+    """Largest distance (mm) of the spline, sampled about every 0.5 mm of the points' length,
+    from the polyline through the points (the points resampled every 0.5 mm)."""
+    from scipy.spatial import cKDTree
+
+    dense = resample(pts, 0.5)
+    n = max(8, int(np.ceil(arc_length(pts)[-1] / 0.5)) * 2)
+    return float(cKDTree(dense).query(spline.evaluate(np.linspace(0.0, 1.0, n)))[0].max())

@@ -240,7 +240,10 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     min_strength : below this (mm⁻¹) the sculpt shows no strand and the guides decide.
     """
     vs = params.voxel_size
-    span = np.ptp(hair_points, axis=0) / vs + 2 * params.median_radius / vs + 4
+    # the grid spans the guides too (Eq. 1 sets voxels at their points): a guide far outside
+    # the sculpt must meet the budget's clear error, not NumPy's allocation failure
+    extent = np.concatenate([hair_points] + [np.asarray(g).reshape(-1, 3) for g in guides])
+    span = np.ptp(extent, axis=0) / vs + 2 * params.median_radius / vs + 4
     budget.check(f"the flow field's voxel grids ({' x '.join(f'{x:.0f}' for x in span)} at {vs:g} mm)",
                  float(np.prod(span)) * 8.0 * 8, "check the sculpt's units or raise flowfield.voxel_size")
     vox = hair_voxels(hair_points, hair_triangles, voxel_size=vs, closed=closed)
