@@ -48,7 +48,6 @@ class Scalp:
     triangle: np.ndarray
     points: np.ndarray
     proximity: MeshProximity
-    tree: cKDTree
 
     @classmethod
     def build(cls, sdf: HeadSDF, scalp_triangles: np.ndarray, max_triangle_area: float) -> "Scalp":
@@ -56,7 +55,7 @@ class Scalp:
         mask = np.concatenate([np.asarray(scalp_triangles, dtype=bool),
                                np.zeros(len(sdf.triangles) - len(scalp_triangles), dtype=bool)])
         pts = sample_triangles(sdf.points, sdf.triangles[mask], max_area=max_triangle_area)
-        return cls(mask, pts, MeshProximity(sdf.points, sdf.triangles[mask]), cKDTree(pts))
+        return cls(mask, pts, MeshProximity(sdf.points, sdf.triangles[mask]))
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """(P,) exact distance (mm) to the scalp surface."""
