@@ -83,6 +83,15 @@ def resample(points: np.ndarray, spacing: float) -> np.ndarray:
     return np.stack([np.interp(t, s, pts[:, i]) for i in range(3)], axis=1)
 
 
+def chord_tangents(points: np.ndarray, reach: int = 2) -> np.ndarray:
+    """(K, 3) unit directions of a polyline along the chord from ``reach`` points before each
+    point to ``reach`` after (fewer at its ends)."""
+    g = np.asarray(points, dtype=np.float64)
+    k = np.arange(len(g))
+    t = g[np.minimum(k + reach, len(g) - 1)] - g[np.maximum(k - reach, 0)]
+    return t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
+
+
 def resampled_with_tangents(curves, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every curve resampled every ``step`` mm, stacked: (P, 3) points, (P, 3) unit tangents
     and (P,) the index of the curve each point belongs to. Curves of fewer than two points or
@@ -137,12 +146,11 @@ def fit_spline(points: np.ndarray, *, order: int = 6, smoothing: float = 0.5) ->
     # more than ``OFF_PATH`` mm + 3 smoothing tolerances is made again at degree 3, then 1
     limit = OFF_PATH + 3.0 * smoothing
     for k in dict.fromkeys((degree, min(degree, 3), 1)):
-        tck, _ = interpolate.splprep([pts[:, 0], pts[:, 1], pts[:, 2]], w=w, u=u, k=k, s=s, quiet=2)
-        knots, coeffs, k = tck
+        (knots, coeffs, k), _ = interpolate.splprep([pts[:, 0], pts[:, 1], pts[:, 2]], w=w, u=u, k=k, s=s, quiet=2)
         ctrl = np.stack([np.asarray(c) for c in coeffs], axis=1)
         spline = Spline(np.asarray(knots, dtype=np.float64), ctrl[:len(knots) - k - 1], k)
         if k == 1 or _off_path(spline, pts) <= limit:
-            return spline
+            break
     return spline
 
 

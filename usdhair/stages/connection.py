@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..curves import fit_spline, resample
+from ..curves import chord_tangents, fit_spline, resample
 from ..guides import Guides
 from ..params import ConnectionParams
 
@@ -196,30 +196,27 @@ def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, seg
     if n < 2 or params.graft_distance <= 0:
         return guides, {"grafted": 0}
     curves = [np.asarray(c, dtype=np.float64) for c in guides.curves]
-    pts = np.concatenate(curves)
-    owner = np.concatenate([np.full(len(c), i) for i, c in enumerate(curves)])
-    start = np.concatenate([[0], np.cumsum([len(c) for c in curves])[:-1]])
-    k_of = np.arange(len(pts)) - start[owner]
     lengths = np.array([len(c) for c in curves])
-    tan = pts[np.minimum(k_of + reach, lengths[owner] - 1) + start[owner]] - pts[np.maximum(k_of - reach, 0) + start[owner]]
-    tan /= np.maximum(np.linalg.norm(tan, axis=1, keepdims=True), 1e-12)
-    roots = np.array([c[0] for c in curves])
-    heading = np.array([c[min(reach, len(c) - 1)] - c[0] for c in curves])
-    heading /= np.maximum(np.linalg.norm(heading, axis=1, keepdims=True), 1e-12)
-    off = np.asarray(scalp_distance(roots)) > params.graft_distance
+    pts = np.concatenate(curves)
+    owner = np.repeat(np.arange(n), lengths)
+    start = np.cumsum(lengths) - lengths
+    k_of = np.arange(len(pts)) - start[owner]
+    tan = np.concatenate([chord_tangents(c, reach) for c in curves])
+    heading = tan[start]  # at the root: the chord to ``reach`` points on
+    off = np.flatnonzero(np.asarray(scalp_distance(guides.roots)) > params.graft_distance)
     cos_max = np.cos(np.radians(params.max_angle))
     tip_points = int(np.ceil(params.graft_distance / segment_length))
-    tree = cKDTree(pts)
+    hits = cKDTree(pts).query_ball_point(pts[start[off]], params.graft_distance) if len(off) else []
     parent = np.full(n, -1)
     junction = np.zeros(n, dtype=np.int64)
-    for i in np.flatnonzero(off):
-        near = np.asarray(tree.query_ball_point(roots[i], params.graft_distance), dtype=np.int64)
+    for i, near in zip(off, hits):
+        near = np.asarray(near, dtype=np.int64)
         # another guide's points past its root and short of its tip (a root beside a tip is a
         # join's, see connect_guides), running the same way
         near = near[(owner[near] != i) & (k_of[near] > 0) & (k_of[near] < lengths[owner[near]] - 1 - tip_points)]
         near = near[tan[near] @ heading[i] >= cos_max]
         if len(near):
-            j = near[np.argmin(np.linalg.norm(pts[near] - roots[i], axis=1))]
+            j = near[np.argmin(np.linalg.norm(pts[near] - pts[start[i]], axis=1))]
             parent[i], junction[i] = owner[j], k_of[j]
     # a loop of grafts (round a whorl) is cut at the first of its guides; a chain that runs
     # into a loop it is not part of is left for that guide to cut

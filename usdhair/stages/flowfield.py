@@ -25,6 +25,7 @@ from scipy import fft
 from scipy.spatial import cKDTree
 
 from .. import kernels, vdb
+from ..curves import chord_tangents
 from ..geometry import core_slices, on_cores, query_workers
 from ..limits import MemoryBudget
 from ..params import FlowfieldParams
@@ -91,26 +92,17 @@ def hair_voxels(points: np.ndarray, triangles: np.ndarray, *, voxel_size: float,
 def known_directions(index: np.ndarray, voxel_size: float, guides: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 1: (K, 3) voxel indices containing guide points and the direction of the guide
     point nearest each centre (along the chord from two points before it to two after, see
-    :func:`_tangents`)."""
+    :func:`~usdhair.curves.chord_tangents`: guides keep their groove's small wiggles, within
+    ``guides.smoothing``, and a tangent from the two nearest points only would turn a voxel
+    with each of them)."""
     pts = np.concatenate(guides)
-    tan = np.concatenate([_tangents(g) for g in guides])
+    tan = np.concatenate([chord_tangents(g) for g in guides])
     ijk = np.round(pts / voxel_size).astype(np.int64)
     d2 = ((pts - ijk * voxel_size) ** 2).sum(axis=1)
     order = np.lexsort((d2, ijk[:, 2], ijk[:, 1], ijk[:, 0]))
     ijk, tan = ijk[order], tan[order]
     first = np.concatenate([[True], np.any(np.diff(ijk, axis=0) != 0, axis=1)])
     return ijk[first], tan[first]
-
-
-def _tangents(g: np.ndarray, reach: int = 2) -> np.ndarray:
-    """(K, 3) unit directions of a polyline along the chord from ``reach`` points before each
-    point to ``reach`` after (fewer at its ends). Guides keep their groove's small wiggles
-    (within ``guides.smoothing``); a tangent from the two nearest points only would turn a
-    voxel with each of them."""
-    g = np.asarray(g, dtype=np.float64)
-    k = np.arange(len(g))
-    t = g[np.minimum(k + reach, len(g) - 1)] - g[np.maximum(k - reach, 0)]
-    return t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
 
 
 def shepard(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, *, power: float = 4.0,
@@ -242,8 +234,10 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     vs = params.voxel_size
     # the grid spans the guides too (Eq. 1 sets voxels at their points): a guide far outside
     # the sculpt must meet the budget's clear error, not NumPy's allocation failure
-    extent = np.concatenate([hair_points] + [np.asarray(g).reshape(-1, 3) for g in guides])
-    span = np.ptp(extent, axis=0) / vs + 2 * params.median_radius / vs + 4
+    ends = [np.asarray(hair_points)] + [np.asarray(g).reshape(-1, 3) for g in guides if len(g)]
+    lo = np.min([e.min(axis=0) for e in ends], axis=0)
+    hi = np.max([e.max(axis=0) for e in ends], axis=0)
+    span = (hi - lo) / vs + 2 * params.median_radius / vs + 4
     budget.check(f"the flow field's voxel grids ({' x '.join(f'{x:.0f}' for x in span)} at {vs:g} mm)",
                  float(np.prod(span)) * 8.0 * 8, "check the sculpt's units or raise flowfield.voxel_size")
     vox = hair_voxels(hair_points, hair_triangles, voxel_size=vs, closed=closed)
