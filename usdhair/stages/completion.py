@@ -115,10 +115,11 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
         # neither pile up against the surface nor sag to the scalp
         inside_now = entered[idx] & ~rise
         if inside_now.any():  # (a rising trace keeps no depth: its distance is not needed)
-            dq, _, nq = volume.signed_distance(q[inside_now])
+            dq, _, nq = volume.signed_distance(q[inside_now], came_from=pa[inside_now],
+                                               came_from_distance=ds[inside_now])
             q[inside_now] += (0.5 * (-DEPTH - dq))[:, None] * nq
         q, _ = push_out(q, sdf, offset=push_offset)
-        at_q = volume.signed_distance(q)
+        at_q = volume.signed_distance(q, came_from=pa, came_from_distance=ds)
         stop = ends | ~volume.contains(q, margin=1.0, sculpt=at_q)
         if inside_now.any():
             under = _under_overhang(at_q[1][inside_now], at_q[2][inside_now], sdf, off_head)

@@ -43,17 +43,38 @@ class HairVolume:
         self.head = head
         self.sculpt = proximity if proximity is not None else MeshProximity(points, triangles)
 
-    def signed_distance(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def signed_distance(self, p: np.ndarray, *, came_from: np.ndarray | None = None,
+                        came_from_distance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(P,) distance to the sculpt, negative on its inner side; the closest points; and
-        the outward unit normals there."""
+        the outward unit normals there.
+
+        ``came_from`` (P, 3) and ``came_from_distance`` (P,): where each point moved from in a
+        straight line and what this gave there. A closed sculpt's side is then inherited
+        where the move cannot have crossed the surface, and the winding number is asked only
+        for the rest (a trace's points, each one step from the last, mostly lie deep in the
+        hair: the winding number was half of tracing's time).
+        """
+        p = np.atleast_2d(np.asarray(p, dtype=np.float64))
         c, d, tri = self.sculpt.query(p)
         n = self.sculpt.face_normals[tri]
-        side = np.einsum("ij,ij->i", np.atleast_2d(p) - c, n)
-        if self.closed:
+        if not self.closed:
+            side = np.einsum("ij,ij->i", p - c, n)
+            return np.where(side < 0, -d, d), c, n
+        inside = np.zeros(len(p), dtype=bool)
+        ask = np.ones(len(p), dtype=bool)
+        if came_from is not None and came_from_distance is not None and len(p):
+            # A segment that meets the surface has a point X on it with |aX| + |Xb| = |ab|,
+            # and each end is at least its distance from X away: so where the two ends'
+            # distances add up to more than the segment's length, it stays on one side (the
+            # winding number changes only across the surface).
+            prev = np.asarray(came_from_distance, dtype=np.float64)
+            moved = np.linalg.norm(p - np.atleast_2d(came_from), axis=1)
+            known = (prev != 0.0) & (np.abs(prev) + d > moved)
+            inside[known] = prev[known] < 0
+            ask = ~known
+        if ask.any():
             # either winding: a closed sculpt as authored may face inwards
-            inside = np.abs(self.sculpt.winding(p)) > 0.5
-        else:
-            inside = side < 0
+            inside[ask] = np.abs(self.sculpt.winding(p[ask])) > 0.5
         return np.where(inside, -d, d), c, n
 
     def contains(self, p: np.ndarray, margin: float = 0.0, *, beside_edge: bool = False,
