@@ -304,16 +304,12 @@ def _build_one(f: dict, out_dir: Path, data_dir: Path) -> Path:
     surface, thickness, boundary_mm = region(head, f, r_shape, spec)
     # resolution: the edge length that gives the target triangle count
     area = _area(surface)
-    pieces_factor = (2.0 if closed else 1.0) * (1.15 if f["layout"] in ("ponytail", "swept_fringe") else 1.0)
-    per_tri = f["triangles"] / (6.0 if f["faces"] != "tri" else 1.0)
-    edge = math.sqrt(4 * area * pieces_factor / (math.sqrt(3) * per_tri))
-    # a sculpt has the polygons its grooves need: never edges longer than MAX_EDGE
-    edge = min(edge, MAX_EDGE * (2.0 if f["faces"] != "tri" else 1.0))
+    edge, mesh_edge = mesh_edges(f, area, f["triangles"])
     # grooves the resolution can show (a groove is at least 3.6 edges wide)
+    g_edge = groove_edge(f, area)
     r_gr = _rng(f, "grooves")
     quads = f["faces"] != "tri"
-    mesh_edge = 0.5 * edge if quads else edge  # splitting triangles into quads halves the edges
-    w_lo = max(2.0, 1.8 * mesh_edge)
+    w_lo = max(2.0, 1.8 * g_edge)
     hw = sorted(r_gr.uniform(max(w_lo, 2.0), 7.5, 2))
     hw = (hw[0], max(hw[1], hw[0] + 0.5))
     dmax = min(4.0, 0.9 * hw[0] + 0.5)
@@ -325,7 +321,7 @@ def _build_one(f: dict, out_dir: Path, data_dir: Path) -> Path:
         amp, lam = r_gr.uniform(4.0, 6.0), r_gr.uniform(25.0, 35.0)
     # a groove cannot turn tighter than its own width, nor than the mesh can show: the wave's
     # tightest radius λ²/(4π²A) is kept above the widest half-width and three edges
-    amp = min(amp, lam ** 2 / (4 * math.pi ** 2 * max(hw[1], 3.0 * mesh_edge)))
+    amp = min(amp, lam ** 2 / (4 * math.pi ** 2 * max(hw[1], 3.0 * g_edge)))
     gstyle = GrooveStyle(depth=(d[0], max(d[1], d[0] + 0.3)), half_width=hw, wave_amplitude=amp, wave_length=lam,
                          interrupted=f["interrupted"], merge=f["merge"], hem=f["hem"],
                          fade_length=r_gr.uniform(15.0, 30.0))
@@ -371,6 +367,27 @@ def _build_one(f: dict, out_dir: Path, data_dir: Path) -> Path:
             "strands": len(all_grooves), "closed": closed}
     write_truth(out_dir / f"{f['name']}.truth.npz", truth, meta)
     return stage_path
+
+
+def mesh_edges(f: dict, area: float, triangles: int) -> tuple[float, float]:
+    """The edge length (mm) of the chart's triangles that gives about ``triangles`` triangles
+    over a base surface of ``area`` mm² for the shot's features ``f``, and the sculpt's mesh
+    edge (half of it where triangles are split into quads)."""
+    quads = f["faces"] != "tri"
+    pieces_factor = (2.0 if f["shell"] == "closed" else 1.0) * (1.15 if f["layout"] in ("ponytail", "swept_fringe") else 1.0)
+    per_tri = triangles / (6.0 if quads else 1.0)
+    edge = math.sqrt(4 * area * pieces_factor / (math.sqrt(3) * per_tri))
+    # a sculpt has the polygons its grooves need: never edges longer than MAX_EDGE
+    edge = min(edge, MAX_EDGE * (2.0 if quads else 1.0))
+    return edge, (0.5 * edge if quads else edge)
+
+
+def groove_edge(f: dict, area: float) -> float:
+    """The mesh edge (mm) a shot's grooves are sized for: its own, or for either shot of a
+    resolution pair the coarser one's (a pair is one sculpt at two resolutions: sized for each
+    resolution, the finer shot had other, narrower and more grooves, 66 strands where its
+    coarse twin had 37)."""
+    return mesh_edges(f, area, PAIR_TRIANGLES[0] if f.get("pair") else f["triangles"])[1]
 
 
 def _area(surface: BaseSurface) -> float:

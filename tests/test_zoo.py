@@ -46,6 +46,55 @@ def test_validation_strata_give_every_value_to_at_least_three_shots():
     assert zoo._block(50) is None
 
 
+class _Plane:
+    """A flat chart surface (95 mm per chart unit, as the head's), the whole plane inside."""
+
+    def __call__(self, c):
+        c = np.atleast_2d(c)
+        return np.stack([95.0 * c[:, 0], 95.0 * c[:, 1], np.zeros(len(c))], axis=1)
+
+    @staticmethod
+    def inside(c):
+        return np.ones(len(np.atleast_2d(c)), dtype=bool)
+
+
+def test_a_strand_traced_back_into_its_source_ends_there():
+    """Traced back towards a parting, past its crown end, a strand reaches the end and stops
+    (it used to swing across it for the rest of its 600 mm: a coil of truth in a few mm)."""
+    strands = sys.modules["zoolib.strands"]
+    layout = strands.Layout("part", np.array([0.0, 0.5]), np.array([0.0, -0.2]))
+    seeds = np.array([[0.02, -0.45], [-0.03, -0.38], [0.1, -0.3]])
+    res = strands.trace_batch(_Plane(), layout, seeds, -np.ones(len(seeds)), occupancy=strands._Occupancy(),
+                              first_id=0, spacing=1e-3, step=1.0, max_length=600.0, inside=_Plane.inside)
+    for seed, (path, why) in zip(seeds, res):
+        p3 = _Plane()(path)
+        to_end = np.linalg.norm(_Plane()(seed[None]) - _Plane()(layout.end[None]))
+        assert why == "source"
+        # a straight run to the end: as long as the way there, within two steps (the last
+        # may swing aside past the end before the next would turn back)
+        assert np.linalg.norm(np.diff(p3, axis=0), axis=1).sum() <= to_end + 2.0
+        assert np.linalg.norm(p3[-1] - _Plane()(layout.end[None])[0]) <= 1.5
+    # traced forwards (away from the source) nothing turns back
+    fwd = strands.trace_batch(_Plane(), layout, seeds, np.ones(len(seeds)), occupancy=strands._Occupancy(),
+                              first_id=0, spacing=1e-3, step=1.0, max_length=50.0, inside=_Plane.inside)
+    assert [w for _, w in fwd] == ["length"] * len(seeds)
+
+
+def test_a_resolution_pair_carries_the_same_grooves():
+    """Both shots of a pair size their grooves for the coarser mesh (one sculpt at two
+    resolutions); a shot alone sizes them for its own."""
+    seed = next(s for s in range(101, 141) if zoo.features(s)["pair"])
+    f = zoo.features(seed)
+    area = 60000.0
+    (low, low_t), (high, high_t) = zoo.shot_names(seed, f)
+    assert low_t < high_t
+    coarse = zoo.mesh_edges(f, area, low_t)[1]
+    assert zoo.mesh_edges(f, area, high_t)[1] < coarse
+    assert zoo.groove_edge(dict(f, triangles=high_t), area) == zoo.groove_edge(dict(f, triangles=low_t), area) == coarse
+    alone = dict(f, triangles=high_t, pair=False)
+    assert zoo.groove_edge(alone, area) == zoo.mesh_edges(f, area, high_t)[1]
+
+
 #: the shot the generator tests look at (a closed wavy style with a crown whorl, quads on the
 #: procedural head, Z-up centimetres, a translated rig); it is also a floor shot below
 SMALL_SEED = 990

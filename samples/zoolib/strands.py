@@ -5,7 +5,8 @@ tip: away from a crown whorl (with a twist), away from a parting line, or toward
 Strands are its streamlines, evenly spaced in 3-D (Jobard & Lefer 1997): seeded at the source
 (around the whorl, along both sides of the parting, along the hairline for a tie), traced with
 steps of ``step`` mm on the surface, ended where they leave the region, come within half a
-spacing of another strand (they converge), or reach the tie; then strands are started in
+spacing of another strand (they converge), reach the tie, or turn back (traced back into
+a source); then strands are started in
 every gap wider than the spacing and traced both ways (hair emerging from under the outer
 layer where the flow diverges). Tracing advances all strands of a round at once.
 """
@@ -160,6 +161,7 @@ def trace_batch(surface: BaseSurface, layout: Layout, seeds: np.ndarray, directi
     recent_pts: list[np.ndarray] = []
     recent_own: list[np.ndarray] = []
     tree, tree_own = cKDTree(old_pts[0]), old_own[0]
+    last_dir = np.zeros((n, 2))
     for it in range(int(max_length / step)):
         idx = np.flatnonzero(active)
         if len(idx) == 0:
@@ -173,6 +175,14 @@ def trace_batch(surface: BaseSurface, layout: Layout, seeds: np.ndarray, directi
         p3 = surface(nxt)
         out = ~inside(nxt)
         stop = out.copy()
+        if it > 0:
+            # A streamline turns back only at a singular point of its field: traced back into
+            # a source (a parting's crown end, a fringe's origin) it would swing across it
+            # for the rest of its length (600 mm of strand in a few millimetres, as truth and
+            # as grooves carved over one another, on 8 of the 44 validation shots).
+            back = np.einsum("ij,ij->i", v2, last_dir[idx]) < 0.0
+            why[idx[back & ~stop]] = "source"
+            stop |= back
         if layout.kind == "tie":
             at_tie = np.linalg.norm(nxt - layout.origin, axis=1) < layout.sink_radius
             why[idx[at_tie & ~stop]] = "tie"
@@ -196,6 +206,7 @@ def trace_batch(surface: BaseSurface, layout: Layout, seeds: np.ndarray, directi
         stop |= crowded
         keep = ~stop
         c[idx[keep]] = nxt[keep]
+        last_dir[idx[keep]] = v2[keep]
         for j in np.flatnonzero(keep):
             paths[idx[j]].append(nxt[j].copy())
         recent_pts.append(p3[keep])
