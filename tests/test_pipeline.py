@@ -126,6 +126,31 @@ def test_process_is_deterministic(tiny, tmp_path):
     assert b.vdb.read_bytes() == a.vdb.read_bytes()
 
 
+def test_the_written_field_is_the_sculpts_and_the_guides_trace_the_guides_field(tiny, tmp_path):
+    """By default the VDB carries the sculpt's field (the one ``source=sculpt`` traces
+    through, bit for bit) while the guides are those traced through the guides' field (bit
+    for bit those of ``written=source``, whose VDB differs)."""
+    name, _, default, _ = tiny
+    assert default.result.params.flowfield.written == "sculpt"
+
+    def run_with(sub, sets):
+        folder = tmp_path / sub
+        folder.mkdir()
+        shutil.copy(SAMPLES / name, folder / name)
+        return process(folder / name, sets=sets)
+
+    same = run_with("same", {"flowfield.written": "source"})
+    sculpt = run_with("sculpt", {"flowfield.source": "sculpt", "flowfield.written": "source"})
+    for a, b in zip(default.result.guides.curves, same.result.guides.curves, strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(default.result.flow.index, sculpt.result.flow.index)
+    np.testing.assert_array_equal(default.result.flow.directions, sculpt.result.flow.directions)
+    np.testing.assert_array_equal(default.result.flow.index, same.result.flow.index)
+    assert not np.array_equal(default.result.flow.directions, same.result.flow.directions)
+    assert default.result.summary["flowfield"]["written"] == "sculpt"
+    assert same.result.summary["flowfield"]["written"] == "guides"
+
+
 @pytest.fixture(scope="module")
 def extraction(tiny):
     """What ``extract`` needs, from the shared run: the sculpt, the head's field, the scalp."""

@@ -234,9 +234,12 @@ class FlowfieldParams:
     """§3.7 hair-flow field: voxel size (mm), Shepard power and neighbours (0 = all), median
     radius (mm) and angle (degrees).
 
-    source : ``guides`` (the paper's: Shepard interpolation of the guides' directions) or
-        ``sculpt`` (beyond the paper: wherever the sculpt shows strands, the direction of its
-        grooves and crests, signed by the guides; the guides' interpolation elsewhere).
+    source : the field coverage completion traces guides through: ``guides`` (the paper's:
+        Shepard interpolation of the guides' directions) or ``sculpt`` (beyond the paper:
+        wherever the sculpt shows strands, the direction of its grooves and crests, signed by
+        the guides; the guides' interpolation elsewhere).
+    written : the field written as the flow VDB (and that strands follow where their guides
+        diverge): ``guides`` or ``sculpt`` as for ``source``, or ``source`` (the same field).
     """
 
     voxel_size: float = 3.0
@@ -245,9 +248,16 @@ class FlowfieldParams:
     median_radius: float = 30.0
     median_angle: float = 18.0
     source: str = "guides"
+    written: str = "sculpt"
 
     def __post_init__(self) -> None:
         _choice("flowfield", "source", self.source, ("guides", "sculpt"))
+        _choice("flowfield", "written", self.written, ("guides", "sculpt", "source"))
+
+    @property
+    def written_source(self) -> str:
+        """``guides`` or ``sculpt``: the source of the field written."""
+        return self.source if self.written == "source" else self.written
         _positive("flowfield", self, "voxel_size", "shepard_power", "median_radius", "median_angle")
         _require(self.shepard_neighbours >= 0, "flowfield", "shepard_neighbours",
                  "must be >= 0 (0 = exact Shepard over all known voxels)", self.shepard_neighbours)

@@ -172,12 +172,13 @@ def _line_sampler(lines):
 
 def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams, timer: _Timer, summary: dict,
            sdf, scalp, budget: MemoryBudget) -> tuple[Guides, Any]:
-    """§3.6–3.8 and beyond: repulsion, flow field, growth to the scalp, clearance, completion."""
+    """§3.6–3.8 and beyond: repulsion, flow field, growth to the scalp, clearance, completion; the
+    guides and the flow field to write."""
     from .interop import parting_plane
     from .stages.clearance import clear_head
     from .stages.completion import combing_field, complete_coverage
     from .stages.containment import contain_guides
-    from .stages.flowfield import flow_field
+    from .stages.flowfield import flow_field, hair_voxels
     from .stages.repulsion import repulse_guides
     from .stages.scalp import connect_to_scalp
     from .geometry import is_closed
@@ -189,15 +190,25 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     summary["repulsion"] = rep.summary()
     with timer.stage("flowfield"):
         if len(guides):
-            flow = flow_field(prep.points, prep.triangles, list(guides.curves), p.flowfield, closed=prep.closed,
-                              budget=budget, lines=lines)
+            curves = list(guides.curves)
+            vox = hair_voxels(prep.points, prep.triangles, voxel_size=p.flowfield.voxel_size, closed=prep.closed)
+            flow = flow_field(prep.points, prep.triangles, curves, p.flowfield, closed=prep.closed,
+                              budget=budget, lines=lines, voxels=vox)
+            # Traced through the sculpt's own directions, guides ran worse (tuning seeds: their
+            # flow p90 higher on 17 of 22); written, those directions are the better field
+            # (the VDB's median error lower on 18 of 22, its p90 on 19, the guides the same).
+            written = flow if p.flowfield.written_source == p.flowfield.source else flow_field(
+                prep.points, prep.triangles, curves, p.flowfield, closed=prep.closed, budget=budget, lines=lines,
+                voxels=vox, source=p.flowfield.written_source)
         else:
             # no guide to interpolate: comb the sculpt along gravity instead
-            flow = combing_field(prep.points, prep.triangles, sculpt.gravity, closed=prep.closed,
-                                 voxel_size=p.flowfield.voxel_size, flow=p.direction.flow)
+            flow = written = combing_field(prep.points, prep.triangles, sculpt.gravity, closed=prep.closed,
+                                           voxel_size=p.flowfield.voxel_size, flow=p.direction.flow)
     summary["flowfield"] = {"voxels": int(len(flow.index)), "known_voxels": int(flow.known.sum()),
                             "median_replaced": flow.median_replaced, "sculpt_closed": bool(prep.closed),
-                            "source": p.flowfield.source if len(guides) else "combing (no guides)"}
+                            "source": p.flowfield.source if len(guides) else "combing (no guides)",
+                            "written": p.flowfield.written_source if len(guides) else "combing (no guides)",
+                            "written_median_replaced": written.median_replaced}
     volume = HairVolume(prep.points, prep.triangles, closed=prep.closed, head=sdf, proximity=prep.proximity)
     # containment holds guides to the sculpt as the artist authored it (what the hair volume
     # is): preparation's remesh moves the surface a little, and beside a hem, where two
@@ -232,7 +243,7 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     rd = scalp.distance(guides.roots) if len(guides) else np.zeros(0)
     summary["scalp"] = {**conn.summary(), "roots_on_scalp": int(np.sum(rd <= p.scalp.attach_distance)),
                         "roots_on_scalp_share": round(float(np.mean(rd <= p.scalp.attach_distance)) if len(rd) else 0.0, 6)}
-    return guides.replace(rootOnScalp=(rd <= p.scalp.attach_distance).astype(np.int64), rootDistance=rd), flow
+    return guides.replace(rootOnScalp=(rd <= p.scalp.attach_distance).astype(np.int64), rootDistance=rd), written
 
 
 def bind(guides: Guides, shot, sculpt: Sculpt, timer: _Timer) -> Guides:

@@ -14,6 +14,11 @@
    the neighbour most aligned with the neighbourhood sum s, found in O(k). Moreover, if d'(h_i)
    is within half the angle of s, the median (at least as aligned with s) is within the full
    angle of d'(h_i) and Eq. 5 keeps d'(h_i): only the other voxels need the argmax at all.
+
+Beyond the paper, ``source = sculpt`` fills the voxels no guide passes through with the
+sculpt's own groove and crest directions where it shows them (:func:`_from_sculpt`). The
+pipeline builds two fields on the same voxels: the one coverage completion traces through
+(``flowfield.source``) and the one written as the flow VDB (``flowfield.written``).
 """
 
 from __future__ import annotations
@@ -218,7 +223,8 @@ class SculptLines:
 
 def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list[np.ndarray],
                params: FlowfieldParams, *, closed: bool, budget: MemoryBudget, lines: SculptLines | None = None,
-               min_strength: float = 0.02) -> FlowField:
+               min_strength: float = 0.02, source: str | None = None,
+               voxels: np.ndarray | None = None) -> FlowField:
     """The hair-flow field H of a sculpt and its guides (mm, world space).
 
     Parameters
@@ -230,6 +236,9 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     budget : memory limit, checked before the voxel grids are allocated.
     lines : the sculpt's groove directions, for ``source = sculpt``.
     min_strength : below this (mm⁻¹) the sculpt shows no strand and the guides decide.
+    source : ``guides`` or ``sculpt``, in place of ``params.source`` (the written field's).
+    voxels : the hair's voxels (:func:`hair_voxels` at ``params.voxel_size``) when they are
+        known already (a second field of the same sculpt).
     """
     vs = params.voxel_size
     # the grid spans the guides too (Eq. 1 sets voxels at their points): a guide far outside
@@ -240,7 +249,7 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     span = (hi - lo) / vs + 2 * params.median_radius / vs + 4
     budget.check(f"the flow field's voxel grids ({' x '.join(f'{x:.0f}' for x in span)} at {vs:g} mm)",
                  float(np.prod(span)) * 8.0 * 8, "check the sculpt's units or raise flowfield.voxel_size")
-    vox = hair_voxels(hair_points, hair_triangles, voxel_size=vs, closed=closed)
+    vox = hair_voxels(hair_points, hair_triangles, voxel_size=vs, closed=closed) if voxels is None else voxels
     k_idx, k_dir = known_directions(vox, vs, guides)
     allv, inv = np.unique(np.concatenate([k_idx, vox]), axis=0, return_inverse=True)
     inv = inv.ravel()
@@ -250,7 +259,7 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     dirs[inv[:len(k_idx)]] = k_dir
     unknown = ~known
     interpolated = unknown.copy()
-    if params.source == "sculpt" and lines is not None and len(lines.points):
+    if (source or params.source) == "sculpt" and lines is not None and len(lines.points):
         from_sculpt = _from_sculpt(allv[unknown] * vs, k_idx * vs, k_dir, lines, params, min_strength)
         dirs[unknown] = from_sculpt[0]
         interpolated[np.flatnonzero(unknown)[from_sculpt[1]]] = False
