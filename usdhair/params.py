@@ -253,14 +253,14 @@ class FlowfieldParams:
     def __post_init__(self) -> None:
         _choice("flowfield", "source", self.source, ("guides", "sculpt"))
         _choice("flowfield", "written", self.written, ("guides", "sculpt", "source"))
+        _positive("flowfield", self, "voxel_size", "shepard_power", "median_radius", "median_angle")
+        _require(self.shepard_neighbours >= 0, "flowfield", "shepard_neighbours",
+                 "must be >= 0 (0 = exact Shepard over all known voxels)", self.shepard_neighbours)
 
     @property
     def written_source(self) -> str:
         """``guides`` or ``sculpt``: the source of the field written."""
         return self.source if self.written == "source" else self.written
-        _positive("flowfield", self, "voxel_size", "shepard_power", "median_radius", "median_angle")
-        _require(self.shepard_neighbours >= 0, "flowfield", "shepard_neighbours",
-                 "must be >= 0 (0 = exact Shepard over all known voxels)", self.shepard_neighbours)
 
 
 @dataclass(frozen=True)
