@@ -73,7 +73,8 @@ class RunResult:
     extracted : the guides from curvature analysis, after §3.5 (before the head stages).
     summary : counts per stage (deterministic); timings : seconds per stage.
     grids : ``{"flow": Vec3SGrid, "headSdf": FloatGrid}`` in mm world space.
-    sdf, flow : the head's distance field and the flow field, for sampling.
+    sdf, flow : the head's distance field and the flow field written (``flowfield.written``),
+        for sampling.
     params : the parameters used.
     strands : the groom preview's strands (``strands.count`` > 0), or None.
     """
