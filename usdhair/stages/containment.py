@@ -43,9 +43,12 @@ def contain_guides(guides: Guides, volume: HairVolume, params: ContainmentParams
         return guides, counts
     sizes = np.array([len(c) for c in guides.curves])
     pts = np.concatenate(guides.curves)
-    inside = volume.contains(pts, margin=params.margin, beside_edge=True)
-    # the root is on the scalp, where the volume's test is not defined
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    first = np.zeros(len(pts), dtype=bool)
+    first[starts] = True
+    inside = volume.contains(pts, margin=params.margin, beside_edge=True,
+                             sculpt=volume.signed_distance_along(pts, first))
+    # the root is on the scalp, where the volume's test is not defined
     inside[starts] = True
     keep, curves = [], []
     for i, (c, ok) in enumerate(zip(guides.curves, np.split(inside, np.cumsum(sizes)[:-1]))):

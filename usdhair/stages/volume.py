@@ -77,6 +77,28 @@ class HairVolume:
             inside[ask] = np.abs(self.sculpt.winding(p[ask])) > 0.5
         return np.where(inside, -d, d), c, n
 
+    def signed_distance_along(self, p: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`signed_distance` of the points of polylines, (P, 3) one after the other
+        (``starts`` (P,) bool: where each begins). A closed sculpt's side is inherited along
+        each segment that cannot cross the surface (its ends' distances add up to more than
+        its length, as for ``came_from``), so the winding number is asked once per run of such
+        segments: a guide's points, 2 mm apart, mostly lie deep in the hair."""
+        p = np.atleast_2d(np.asarray(p, dtype=np.float64))
+        c, d, tri = self.sculpt.query(p)
+        n = self.sculpt.face_normals[tri]
+        if not self.closed or not len(p):
+            side = np.einsum("ij,ij->i", p - c, n)
+            return np.where(side < 0, -d, d), c, n
+        starts = np.asarray(starts, dtype=bool)
+        linked = np.zeros(len(p), dtype=bool)
+        seg = np.linalg.norm(p[1:] - p[:-1], axis=1)
+        linked[1:] = ~starts[1:] & (d[:-1] > 0.0) & (d[1:] > 0.0) & (d[:-1] + d[1:] > seg)
+        run = np.cumsum(~linked) - 1
+        first = np.flatnonzero(~linked)
+        # either winding: a closed sculpt as authored may face inwards
+        inside = (np.abs(self.sculpt.winding(p[first])) > 0.5)[run]
+        return np.where(inside, -d, d), c, n
+
     def contains(self, p: np.ndarray, margin: float = 0.0, *, beside_edge: bool = False,
                  sculpt: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """(P,) bool: in the volume, or within ``margin`` mm outside it. With ``beside_edge``
