@@ -25,6 +25,15 @@ UNDER = 0.3
 NEAR_HEAD = 1.0
 
 
+def _stays_on_one_side(d_a: np.ndarray, d_b: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """(P,) bool: a straight segment of ``length`` whose ends lie ``d_a`` and ``d_b`` from the
+    surface cannot cross it. A segment that meets the surface has a point X on it with
+    |aX| + |Xb| = |ab|, and each end is at least its distance from X away: so where the two
+    distances add up to more than the length, it stays on one side (and a closed surface's
+    winding number changes only across the surface)."""
+    return d_a + d_b > length
+
+
 class HairVolume:
     """Inside tests and the outward direction of the hair volume's boundary.
 
@@ -50,54 +59,58 @@ class HairVolume:
 
         ``came_from`` (P, 3) and ``came_from_distance`` (P,): where each point moved from in a
         straight line and what this gave there. A closed sculpt's side is then inherited
-        where the move cannot have crossed the surface, and the winding number is asked only
-        for the rest (a trace's points, each one step from the last, mostly lie deep in the
-        hair: the winding number was half of tracing's time).
+        where the move cannot have crossed the surface (:func:`_stays_on_one_side`), and the
+        winding number is asked only for the rest (a trace's points, each one step from the
+        last, mostly lie deep in the hair: the winding number was half of tracing's time).
         """
-        p = np.atleast_2d(np.asarray(p, dtype=np.float64))
-        c, d, tri = self.sculpt.query(p)
-        n = self.sculpt.face_normals[tri]
+        p, c, d, n = self._nearest(p)
         if not self.closed:
-            side = np.einsum("ij,ij->i", p - c, n)
-            return np.where(side < 0, -d, d), c, n
+            return self._open_signed(p, c, d, n), c, n
         inside = np.zeros(len(p), dtype=bool)
         ask = np.ones(len(p), dtype=bool)
         if came_from is not None and came_from_distance is not None and len(p):
-            # A segment that meets the surface has a point X on it with |aX| + |Xb| = |ab|,
-            # and each end is at least its distance from X away: so where the two ends'
-            # distances add up to more than the segment's length, it stays on one side (the
-            # winding number changes only across the surface).
             prev = np.asarray(came_from_distance, dtype=np.float64)
             moved = np.linalg.norm(p - np.atleast_2d(came_from), axis=1)
-            known = (prev != 0.0) & (np.abs(prev) + d > moved)
+            known = (prev != 0.0) & _stays_on_one_side(np.abs(prev), d, moved)
             inside[known] = prev[known] < 0
             ask = ~known
         if ask.any():
-            # either winding: a closed sculpt as authored may face inwards
-            inside[ask] = np.abs(self.sculpt.winding(p[ask])) > 0.5
+            inside[ask] = self._winding_inside(p[ask])
         return np.where(inside, -d, d), c, n
 
     def signed_distance_along(self, p: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`signed_distance` of the points of polylines, (P, 3) one after the other
         (``starts`` (P,) bool: where each begins). A closed sculpt's side is inherited along
-        each segment that cannot cross the surface (its ends' distances add up to more than
-        its length, as for ``came_from``), so the winding number is asked once per run of such
-        segments: a guide's points, 2 mm apart, mostly lie deep in the hair."""
-        p = np.atleast_2d(np.asarray(p, dtype=np.float64))
-        c, d, tri = self.sculpt.query(p)
-        n = self.sculpt.face_normals[tri]
+        each segment that cannot cross the surface (:func:`_stays_on_one_side`), so the
+        winding number is asked once per run of such segments: a guide's points, 2 mm apart,
+        mostly lie deep in the hair."""
+        p, c, d, n = self._nearest(p)
         if not self.closed or not len(p):
-            side = np.einsum("ij,ij->i", p - c, n)
-            return np.where(side < 0, -d, d), c, n
+            return self._open_signed(p, c, d, n), c, n
         starts = np.asarray(starts, dtype=bool)
         linked = np.zeros(len(p), dtype=bool)
         seg = np.linalg.norm(p[1:] - p[:-1], axis=1)
-        linked[1:] = ~starts[1:] & (d[:-1] > 0.0) & (d[1:] > 0.0) & (d[:-1] + d[1:] > seg)
+        linked[1:] = ~starts[1:] & (d[:-1] > 0.0) & (d[1:] > 0.0) & _stays_on_one_side(d[:-1], d[1:], seg)
         run = np.cumsum(~linked) - 1
-        first = np.flatnonzero(~linked)
-        # either winding: a closed sculpt as authored may face inwards
-        inside = (np.abs(self.sculpt.winding(p[first])) > 0.5)[run]
+        inside = self._winding_inside(p[np.flatnonzero(~linked)])[run]
         return np.where(inside, -d, d), c, n
+
+    def _nearest(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The points as (P, 3) float64, their closest sculpt points, distances and the normals
+        of the faces those lie on."""
+        p = np.atleast_2d(np.asarray(p, dtype=np.float64))
+        c, d, tri = self.sculpt.query(p)
+        return p, c, d, self.sculpt.face_normals[tri]
+
+    @staticmethod
+    def _open_signed(p: np.ndarray, c: np.ndarray, d: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """An open sculpt's signed distance: negative under the nearest face (its normal)."""
+        return np.where(np.einsum("ij,ij->i", p - c, n) < 0, -d, d)
+
+    def _winding_inside(self, p: np.ndarray) -> np.ndarray:
+        """(P,) bool, inside the closed sculpt by its winding number, of either sign (a closed
+        sculpt as authored may face inwards)."""
+        return np.abs(self.sculpt.winding(p)) > 0.5
 
     def contains(self, p: np.ndarray, margin: float = 0.0, *, beside_edge: bool = False,
                  sculpt: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
