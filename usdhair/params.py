@@ -87,6 +87,12 @@ class CurvatureParams:
         ``majority`` (beyond the paper: a vertex also passes when most of its neighbours do,
         and a triangle is kept when two of its vertices pass; a groove a few triangles wide
         then stays one group instead of breaking into fragments at every noisy vertex).
+    relief : beyond the paper, radius (mm) over which the base shape the grooves are carved
+        into (a ponytail's tube, a bun, the head's dome) is measured and its bending across
+        the groove taken off the minimum curvature, so that a groove on a 12 mm tail is about
+        as concave as on the crown (0: off, the surface's own curvature; see
+        :func:`usdhair.stages.curvature.base_tensors`). Not the default: on the tuning seeds
+        it covered the tails (zoo005 0.748 -> 0.793) but widened grooves elsewhere.
     """
 
     measure: str = "min_principal"
@@ -94,12 +100,15 @@ class CurvatureParams:
     scale: float = 1.5
     outer_only: bool = True
     kept: str = "majority"
+    relief: float = 0.0
 
     def __post_init__(self) -> None:
         _choice("curvature", "measure", self.measure, ("gaussian", "mean", "min_principal"))
         _choice("curvature", "kept", self.kept, ("all", "majority"))
         _require(math.isfinite(self.threshold), "curvature", "threshold", "must be finite", self.threshold)
         _require(math.isfinite(self.scale) and self.scale >= 0, "curvature", "scale", "must be >= 0 (mm)", self.scale)
+        _require(math.isfinite(self.relief) and self.relief >= 0, "curvature", "relief", "must be >= 0 (mm; 0: off)",
+                 self.relief)
 
 
 @dataclass(frozen=True)
@@ -128,8 +137,10 @@ class GuidesParams:
         guide per branch, not one for its longest path.
     min_branch_length : shorter branches give no guide (mm).
     extend : beyond the paper, each guide is carried on along its groove at both ends while the
-        groove goes on fading, at most this far (mm; 0: not at all). See
-        :func:`usdhair.stages.guides.extend_along_grooves`.
+        groove goes on fading, at most this far (mm; 0: not at all), and a root this close to
+        the painted parting on to it. See :func:`usdhair.stages.guides.extend_along_grooves`.
+        60 mm was chosen on the tuning seeds (against 20: coverage higher on 22 of 22, the
+        guides' flow median lower on 18, p90 on 14).
     groove_step, groove_gap : the ``groove`` strategy's step along a valley, and the longest
         stretch where the groove fades that a trace bridges (mm; see
         :mod:`usdhair.stages.grooves`).
@@ -141,7 +152,7 @@ class GuidesParams:
     centring: float = 1.0
     branches: bool = True
     min_branch_length: float = 15.0
-    extend: float = 20.0
+    extend: float = 60.0
     groove_step: float = 0.75
     groove_gap: float = 20.0
 

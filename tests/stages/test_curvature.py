@@ -199,3 +199,69 @@ def test_inputs_are_not_mutated():
     vertex_curvature(pts, tris, PER_VERTEX, outward=lambda q: q)
     np.testing.assert_array_equal(pts, p0)
     np.testing.assert_array_equal(tris, t0)
+
+
+def grooved_tube(radius: float, grooves: int, amp: float, step: float = 0.5, height: float = 60.0):
+    """A tube along z whose radius dips by ``amp`` mm at ``grooves`` valleys running along it:
+    r(θ) = radius − amp cos(grooves θ); the grooves' wavelength round it is 2π radius / grooves."""
+    nt = int(round(2 * np.pi * radius / step))
+    nz = int(round(height / step)) + 1
+    th = np.linspace(0, 2 * np.pi, nt, endpoint=False)
+    z = np.linspace(-height / 2, height / 2, nz)
+    T, Z = np.meshgrid(th, z, indexing="ij")
+    r = radius - amp * np.cos(grooves * T)
+    pts = np.stack([r * np.cos(T), r * np.sin(T), Z], -1).reshape(-1, 3)
+    g = np.arange(nt * nz).reshape(nt, nz)
+    a, b = g[:, :-1], np.roll(g, -1, 0)[:, :-1]
+    c, d = np.roll(g, -1, 0)[:, 1:], g[:, 1:]
+    tris = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    bottom = (np.abs(np.mod(T * grooves / (2 * np.pi) + 0.5, 1.0) - 0.5) * 2 * np.pi * radius / grooves < step / 2)
+    return pts, tris, (bottom & (np.abs(Z) < height / 2 - 10)).ravel()
+
+
+def test_relief_measures_a_groove_on_a_tube_almost_as_on_a_plane():
+    # five grooves round a 12 mm tube (a ponytail's tail), and the same grooves on a plane
+    radius, n, amp = 12.0, 5, 1.0
+    lam = 2 * np.pi * radius / n
+    tube_p, tube_t, tube_bottom = grooved_tube(radius, n, amp)
+    flat_p, flat_t = wavy(lam, amp)
+    flat_bottom, _ = _valleys(flat_p, lam, 0.5)
+    relief = CurvatureParams(relief=12.0)
+    on_plane = vertex_curvature(flat_p, flat_t, CurvatureParams()).k_min[flat_bottom]
+    raw = vertex_curvature(tube_p, tube_t, CurvatureParams()).k_min[tube_bottom]
+    carved = vertex_curvature(tube_p, tube_t, relief).k_min[tube_bottom]
+    # the tube's convexity (1/12 mm⁻¹) takes more than half of the groove away ...
+    assert raw.max() > 0.5 * on_plane.mean()
+    # ... and the relief gets most of it back (over the relief's radius the tube's normals turn
+    # by some 30°, and the mean of its bending read in one tangent plane is that much smaller)
+    assert np.all(carved < 0.8 * on_plane.mean()) and np.all(carved > 1.05 * on_plane.mean())
+    # on the plane there is no base to take off: the relief is the groove, but for what of a
+    # 15 mm wave a Gaussian of σ = 6 mm lets through into the base (exp(−2π²σ²/λ²) = 4 %)
+    flat_relief = vertex_curvature(flat_p, flat_t, relief).k_min[flat_bottom]
+    np.testing.assert_allclose(flat_relief, on_plane, rtol=0.06)
+    assert np.all(flat_relief > on_plane)
+    # a smooth tube bends least along its axis, where its base does not bend: nothing to take off
+    smooth_p, smooth_t, smooth_line = grooved_tube(radius, n, 0.0)
+    assert np.all(np.abs(vertex_curvature(smooth_p, smooth_t, relief).k_min[smooth_line]) < 1e-3 / radius)
+
+
+def test_relief_of_a_sphere_is_flat_across_and_sheets_facing_apart_stay_apart():
+    # a closed shell 6 mm thick: its outer sheet faces away from the head inside it, the inner
+    # sheet (normals inwards) towards it; the two lie closer than the relief's radius
+    outer_p, outer_t = sphere(40.0, 4)
+    inner_p, inner_t = sphere(34.0, 4)
+    pts = np.concatenate([outer_p, inner_p])
+    tris = np.concatenate([outer_t, inner_t[:, ::-1] + len(outer_p)])
+    away = lambda q: q / np.linalg.norm(q, axis=1, keepdims=True)  # noqa: E731
+    relief = CurvatureParams(relief=12.0)
+    c = vertex_curvature(pts, tris, relief, outward=away)
+    raw = vertex_curvature(pts, tris, CurvatureParams(), outward=away)
+    np.testing.assert_array_equal(c.outer, np.arange(len(pts)) < len(outer_p))
+    # a sphere is all base: of its 1/40 and −1/34 mm⁻¹ across, a few per cent are left;
+    # k_max and the directions stay the surface's own
+    assert np.abs(c.k_min).max() < 0.1 / 40
+    np.testing.assert_array_equal(c.k_max, raw.k_max)
+    np.testing.assert_array_equal(c.dir_min, raw.dir_min)
+    # without telling the sheets apart, each would take the other's bending for its base
+    mixed = vertex_curvature(pts, tris, relief)
+    assert np.abs(mixed.k_min).max() > 0.5 / 40

@@ -34,7 +34,9 @@ class Curvature:
     ----------
     gaussian : (N,) mm⁻².
     mean : (N,) mm⁻¹.
-    k_min, k_max : (N,) principal curvatures, mm⁻¹.
+    k_min, k_max : (N,) principal curvatures, mm⁻¹; with ``CurvatureParams.relief``, k_min is
+        the relief's: the bending across the groove less its base shape's (see
+        :func:`base_tensors`).
     dir_min, dir_max : (N, 3) their unit directions (tangent).
     normals : (N, 3) unit normals of the (denoised) surface.
     outer : (N,) bool, vertices whose surface faces away from the head (all True when unknown).
@@ -130,15 +132,22 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
         for _ in range(k):
             acc = A @ acc
             wsum = A @ wsum
-    acc = acc.reshape(len(pts), 3, 3) / np.maximum(wsum, 1e-30)[:, None, None]
     if A is not None:
         # the normals the tensors are read in, smoothed like the tensors: the noise of a
         # jittered sculpt tilts per-vertex normals by tens of degrees
         nrm = _smooth_normals(nrm, A, passes_for(p.scale, edge))
-    curv = _principal(acc, nrm)
-    outer = None
+    away = None
     if outward is not None:
-        outer = np.einsum("ij,ij->i", curv.normals, outward(np.asarray(points, dtype=np.float64))) > 0.0
+        away = np.einsum("ij,ij->i", nrm, outward(np.asarray(points, dtype=np.float64)))
+    curv = _principal(acc.reshape(len(pts), 3, 3) / np.maximum(wsum, 1e-30)[:, None, None], nrm)
+    if p.relief > 0:
+        # across the groove only: the directions stay the surface's, so that round a curl's
+        # roll (far more convex along the groove than its base is across it) the groove does
+        # not turn into one running along the hem
+        base = base_tensors(pts, acc, wsum, p.relief, facing=away).reshape(len(pts), 3, 3)
+        k_min = curv.k_min - np.einsum("ni,nij,nj->n", curv.dir_min, base, curv.dir_min)
+        curv = Curvature(curv.gaussian, curv.mean, k_min, curv.k_max, curv.dir_min, curv.dir_max, curv.normals)
+    outer = None if away is None else away > 0.0
     flow = strength = None
     if A is not None:
         flow, strength = line_field(curv, A, passes_for(FLOW_RADIUS_FACTOR * p.scale, edge))
@@ -148,6 +157,61 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
 
 #: the surface is denoised over this share of the curvature scale before it is measured
 DENOISE = 1.0
+
+
+def base_tensors(points: np.ndarray, acc: np.ndarray, wsum: np.ndarray, radius: float, *,
+                 facing: np.ndarray | None = None) -> np.ndarray:
+    """(N, 9) the shape operator of the surface's base shape at each vertex: the
+    area-weighted mean of the vertex tensors over about ``radius`` mm.
+
+    Beyond the paper. A groove carved into a ponytail's tube, round a curl or over a hem's
+    fold bends across by the groove's concavity *plus* the convexity of the shape it is carved
+    into: on a 12 mm tube that convexity cancels it (zoo005's tail: k_min −0.029 mm⁻¹ at the
+    groove bottoms against −0.109 on the head, so 43 % of them passed the −0.03 threshold
+    against 96 %). Over a patch wider than a groove and its crests, the relief's own bending
+    averages out (the integral of the shape operator depends on the normals at the patch's
+    rim), leaving the base's; the groove is that much more concave than its base.
+
+    The mean is taken on a voxel grid (cells of ``radius``/3, a Gaussian of σ = ``radius``/2,
+    read back trilinearly): O(N), where a mesh average over that radius would take hundreds of
+    passes at 2M triangles. With ``facing`` ((N,) the cosine between each vertex normal and
+    the direction away from the head), the sides facing the head and facing away are kept
+    apart, softly: the two sheets of a closed sculpt, a hem's fold or a curl's roll lie closer
+    than ``radius`` and bend opposite ways.
+
+    acc, wsum : (N, 9) area-weighted tensor sums and (N,) their weights at each vertex.
+    """
+    from scipy import ndimage
+
+    h = radius / 3.0
+    lo = points.min(axis=0) - 4 * h
+    g = (points - lo) / h
+    i0 = np.floor(g).astype(np.int64)
+    f = g - i0
+    dims = i0.max(axis=0) + 6
+    n = len(points)
+    # trilinear weights of each vertex on its cell's 8 corners, as one sparse (N, cells) map
+    # (rows of 8 distinct cells, built as CSR directly): splatting is its transpose, reading
+    # back the map itself
+    wx, wy, wz = (np.stack([1 - f[:, k], f[:, k]], axis=1) for k in range(3))
+    ix, iy, iz = (i0[:, [k]] + np.array([[0, 1]]) for k in range(3))
+    stride = np.array([dims[1] * dims[2], dims[2], 1])
+    cols = (ix[:, :, None, None] * stride[0] + iy[:, None, :, None] * stride[1] + iz[:, None, None, :]).reshape(n, 8)
+    data = (wx[:, :, None, None] * wy[:, None, :, None] * wz[:, None, None, :]).reshape(n, 8)
+    ncell = int(np.prod(dims))
+    M = sparse.csr_matrix((data.ravel(), cols.ravel(), np.arange(0, 8 * n + 1, 8)), shape=(n, ncell))
+    if facing is None:
+        sides = np.ones((n, 1))
+    else:
+        c = np.clip(facing, -1.0, 1.0)
+        sides = np.stack([(0.5 * (1 + c)) ** 2, (0.5 * (1 - c)) ** 2], axis=1)
+    vals = np.concatenate([acc, wsum[:, None]], axis=1)   # (N, 10)
+    out = np.zeros((n, 10))
+    for k in range(sides.shape[1]):
+        grid = np.asarray(M.T @ (vals * sides[:, [k]])).reshape(*dims, 10)
+        grid = ndimage.gaussian_filter(grid, sigma=(1.5, 1.5, 1.5, 0), mode="constant")
+        out += sides[:, [k]] * (M @ grid.reshape(ncell, 10))
+    return out[:, :9] / np.maximum(out[:, [9]], 1e-30)
 
 
 def _smooth_normals(nrm: np.ndarray, A: sparse.csr_matrix, passes: int) -> np.ndarray:
