@@ -164,9 +164,9 @@ def base_tensors(points: np.ndarray, acc: np.ndarray, wsum: np.ndarray, radius: 
     """(N, 9) the shape operator of the surface's base shape at each vertex: the
     area-weighted mean of the vertex tensors over about ``radius`` mm.
 
-    Beyond the paper. A groove carved into a ponytail's tube, round a curl or over a hem's
-    fold bends across by the groove's concavity *plus* the convexity of the shape it is carved
-    into: on a 12 mm tube that convexity cancels it (zoo005's tail: k_min −0.029 mm⁻¹ at the
+    Beyond the paper. A groove carved along a ponytail's tube or over a bun bends across by
+    the groove's concavity *plus* the convexity of the shape it is carved into: on a 12 mm
+    tube that convexity cancels it (zoo005's tail: k_min −0.029 mm⁻¹ at the
     groove bottoms against −0.109 on the head, so 43 % of them passed the −0.03 threshold
     against 96 %). Over a patch wider than a groove and its crests, the relief's own bending
     averages out (the integral of the shape operator depends on the normals at the patch's
@@ -180,6 +180,10 @@ def base_tensors(points: np.ndarray, acc: np.ndarray, wsum: np.ndarray, radius: 
     than ``radius`` and bend opposite ways.
 
     acc, wsum : (N, 9) area-weighted tensor sums and (N,) their weights at each vertex.
+
+    The grid (10 floats a cell, per side) is not counted in the run's memory budget: a head's
+    sculpt at ``radius`` 12 mm takes some 60³ cells (35 MB), but a sculpt a metre across would
+    take 1.2 GB a side.
     """
     from scipy import ndimage
 
