@@ -182,8 +182,8 @@ def base_tensors(points: np.ndarray, acc: np.ndarray, wsum: np.ndarray, radius: 
     acc, wsum : (N, 9) area-weighted tensor sums and (N,) their weights at each vertex.
 
     The grid (10 floats a cell, per side) is not counted in the run's memory budget: a head's
-    sculpt at ``radius`` 12 mm takes some 60³ cells (35 MB), but a sculpt a metre across would
-    take 1.2 GB a side.
+    sculpt at ``radius`` 12 mm takes some 60³ cells (17 MB a side), but a sculpt a metre across
+    would take 1.3 GB a side.
     """
     from scipy import ndimage
 
