@@ -139,8 +139,8 @@ class GuidesParams:
     extend : beyond the paper, each guide is carried on along its groove at both ends while the
         groove goes on fading, at most this far (mm; 0: not at all), and a root this close to
         the painted parting on to it. See :func:`usdhair.stages.guides.extend_along_grooves`.
-        60 mm was chosen on the tuning seeds (against 20: coverage higher on 22 of 22, the
-        guides' flow median lower on 18, p90 on 14).
+        60 mm won on the tuning seeds (coverage higher on 22 of 22) but broke two hard rules
+        on the holdout seeds (a stray point on zoo150, 5.9 % of zoo154's guides reversed).
     groove_step, groove_gap : the ``groove`` strategy's step along a valley, and the longest
         stretch where the groove fades that a trace bridges (mm; see
         :mod:`usdhair.stages.grooves`).
@@ -152,7 +152,7 @@ class GuidesParams:
     centring: float = 1.0
     branches: bool = True
     min_branch_length: float = 15.0
-    extend: float = 60.0
+    extend: float = 20.0
     groove_step: float = 0.75
     groove_gap: float = 20.0
 
