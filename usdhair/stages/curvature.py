@@ -17,7 +17,7 @@ passes follows from the mean edge length (a pass spreads over about 0.65 edge).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import sparse
@@ -145,8 +145,7 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
         # roll (far more convex along the groove than its base is across it) the groove does
         # not turn into one running along the hem
         base = base_tensors(pts, acc, wsum, p.relief, facing=away).reshape(len(pts), 3, 3)
-        k_min = curv.k_min - np.einsum("ni,nij,nj->n", curv.dir_min, base, curv.dir_min)
-        curv = Curvature(curv.gaussian, curv.mean, k_min, curv.k_max, curv.dir_min, curv.dir_max, curv.normals)
+        curv = replace(curv, k_min=curv.k_min - np.einsum("ni,nij,nj->n", curv.dir_min, base, curv.dir_min))
     outer = None if away is None else away > 0.0
     flow = strength = None
     if A is not None:
