@@ -8,8 +8,9 @@ against their ground truth with :mod:`usdhair.evaluate`.
 Seeds 1–20 are for tuning, 101–140 (the default) the validation set; the tests use others.
 Shots, truth and written layers stay in ``--out``; ``zoo.jsonl`` there has one JSON object
 per shot (``seed``, ``name``, ``features``, ``triangles``, ``wall_s``, ``exit_code`` and
-every metric), and ``summary.md`` per metric the worst shot, the 10 % point from the worst end
-and the median, how many shots meet the fidelity target, and the shots that miss one.
+every metric; while it runs, ``zoo.partial.jsonl`` holds the rows so far), and ``summary.md``
+per metric the worst shot, the 10 % point from the worst end and the median, how many shots
+meet the fidelity target, and the shots that miss one.
 ``--docs`` also writes ``docs/zoo.md`` (that table) and ``docs/zoo.png`` (a contact sheet:
 each shot's guides over its sculpt, coloured by kind). Shots already generated are reused;
 ``usdhair process`` runs in a subprocess per shot, so ``wall_s`` is what a user waits for
@@ -286,17 +287,24 @@ def main(argv: list[str] | None = None) -> int:
         rows = [json.loads(line) for line in open(args.out / "zoo.jsonl", encoding="utf-8")]
         rows = [r for r in rows if r.get("seed") in set(seeds)]
         jobs = []
-    elif args.jobs > 1:
-        with ProcessPoolExecutor(args.jobs) as pool:
-            for res in pool.map(_job, jobs):
-                rows += res
-                for r in res:
-                    print(_line(r), flush=True)
     else:
-        for j in jobs:
-            for r in _job(j):
-                rows.append(r)
-                print(_line(r), flush=True)
+        # each row is kept as it comes, so a run stopped part way loses only its shots in flight
+        partial = args.out / "zoo.partial.jsonl"
+        partial.unlink(missing_ok=True)
+
+        def keep(res: list[dict]) -> None:
+            rows.extend(res)
+            with open(partial, "a", encoding="utf-8") as f:
+                for r in res:
+                    f.write(json.dumps(r, sort_keys=True, default=str) + "\n")
+                    print(_line(r), flush=True)
+        if args.jobs > 1:
+            with ProcessPoolExecutor(args.jobs) as pool:
+                for res in pool.map(_job, jobs):
+                    keep(res)
+        else:
+            for j in jobs:
+                keep(_job(j))
     if not args.summary_only:
         pair_metrics(rows, args.out)
     rows.sort(key=lambda r: r["name"])
@@ -304,6 +312,7 @@ def main(argv: list[str] | None = None) -> int:
         with open(args.out / "zoo.jsonl", "w", encoding="utf-8") as f:
             for r in rows:
                 f.write(json.dumps(r, sort_keys=True, default=str) + "\n")
+        (args.out / "zoo.partial.jsonl").unlink(missing_ok=True)
     table, misses = summarise(rows)
     failed = [f"{r['name']}: exit {r['exit_code']}: {r.get('error', '')}" for r in rows if r.get("exit_code")]
     text = (f"{len(rows)} shots from seeds {args.seeds}, {time.perf_counter() - t0:.0f} s\n\n{table}\n\n"

@@ -88,7 +88,8 @@ def test_set_options_are_typed_and_frozen():
     ("scalp.rate=1.5", r"must be in \]0, 1\]"),
     ("output.point_count=3", "must be 0 .* or at least 4"),
     ("flowfield.voxel_size=0", r"flowfield\.voxel_size = 0.0: must be a finite number > 0"),
-    ("flowfield.written=vdb", "must be one of guides, sculpt, source"),
+    ("flowfield.written=vdb", "must be one of guides, sculpt, blend, source"),
+    ("connection.trace=-1", r"connection\.trace = -1.0: must be >= 0 \(0: off\)"),
     # a renamed key is checked under its new name
     ("guides.complete=maybe", r"completion\.enabled = 'maybe': expected a bool"),
 ])

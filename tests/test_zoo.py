@@ -204,9 +204,10 @@ FLOORS = [
     # plane out kept this curly sculpt's traces in their grooves (coverage 0.903 -> 0.916) as
     # more fragments, each with a root segment grown to the scalp from mid-groove (0.748);
     # grafting such roots onto the guide beside them took it to 0.826 (coverage 0.930); the
-    # written VDB from the sculpt's own directions took its median error 6.45 -> 5.88
+    # written VDB from the sculpt's own directions took its median error 6.45 -> 5.88; joins
+    # traced along the sculpt's lines (connection.trace) precision 0.824 -> 0.829
     (911, "open curly bob, centre part, ICT head, n-gons", {
-        "truth_coverage_2mm_aligned": 0.92, "curv_precision_2mm": 0.82, "flow_dir_err_deg_median": 19.0,
+        "truth_coverage_2mm_aligned": 0.92, "curv_precision_2mm": 0.825, "flow_dir_err_deg_median": 19.0,
         "vdb_flow_dir_err_deg_median": 6.2, "dir_reversed_frac": 0.01, "stray_points_5mm": 0,
         "roots_on_scalp": 1.0, "points_inside_head": 0}),
     (990, "closed wavy short, crown whorl, procedural head, quads, Z-up cm", {

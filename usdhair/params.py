@@ -211,6 +211,10 @@ class ConnectionParams:
     graft_distance : beyond the paper, a root more than this far (mm) from the scalp and this
         close to another guide running the same way (within ``max_angle``) is carried back
         along that guide to its root (0: off; see :func:`~usdhair.stages.connection.graft_roots`).
+    trace : beyond the paper, with ``flow``: a tip and a root the straight test refuses still
+        join where a walk along the sculpt's strand lines from the tip passes within this many
+        mm of the root, heading its way (0: off; see
+        :func:`~usdhair.stages.connection.trace_joins`).
     """
 
     max_end_distance: float = 30.0
@@ -220,10 +224,12 @@ class ConnectionParams:
     max_angle: float = 30.0
     max_offset: float = 2.5
     graft_distance: float = 3.0
+    trace: float = 2.0
 
     def __post_init__(self) -> None:
         _positive("connection", self, "max_end_distance", "max_rms", "max_angle", "max_offset")
         _require(self.graft_distance >= 0, "connection", "graft_distance", "must be >= 0 (0: off)", self.graft_distance)
+        _require(self.trace >= 0, "connection", "trace", "must be >= 0 (0: off)", self.trace)
         _choice("connection", "method", self.method, ("circle", "flow"))
         _require(self.end_points >= 3, "connection", "end_points", "must be >= 3", self.end_points)
 
@@ -246,11 +252,15 @@ class FlowfieldParams:
     radius (mm) and angle (degrees).
 
     source : the field coverage completion traces guides through: ``guides`` (the paper's:
-        Shepard interpolation of the guides' directions) or ``sculpt`` (beyond the paper:
+        Shepard interpolation of the guides' directions), ``sculpt`` (beyond the paper:
         wherever the sculpt shows strands, the direction of its grooves and crests, signed by
-        the guides; the guides' interpolation elsewhere).
+        the guides; the guides' interpolation elsewhere) or ``blend`` (beyond the paper: the
+        guides' field after its median filter, turned onto the sculpt's strand line wherever
+        the sculpt shows one within 45° of it and 6 mm of the voxel: the guides give the sign
+        and the course, the sculpt the waves and curls).
     written : the field written as the flow VDB (and that strands follow where their guides
-        diverge): ``guides`` or ``sculpt`` as for ``source``, or ``source`` (the same field).
+        diverge): ``guides``, ``sculpt`` or ``blend`` as for ``source``, or ``source`` (the
+        same field).
     """
 
     voxel_size: float = 3.0
@@ -262,8 +272,8 @@ class FlowfieldParams:
     written: str = "sculpt"
 
     def __post_init__(self) -> None:
-        _choice("flowfield", "source", self.source, ("guides", "sculpt"))
-        _choice("flowfield", "written", self.written, ("guides", "sculpt", "source"))
+        _choice("flowfield", "source", self.source, ("guides", "sculpt", "blend"))
+        _choice("flowfield", "written", self.written, ("guides", "sculpt", "blend", "source"))
         _positive("flowfield", self, "voxel_size", "shepard_power", "median_radius", "median_angle")
         _require(self.shepard_neighbours >= 0, "flowfield", "shepard_neighbours",
                  "must be >= 0 (0 = exact Shepard over all known voxels)", self.shepard_neighbours)

@@ -141,7 +141,8 @@ def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, 
     with timer.stage("connection"):
         joined, summary["connection"] = connect_guides(
             oriented, p.connection, segment_length=p.plausibility.segment_length, order=p.guides.spline_order,
-            smoothing=p.guides.smoothing, flow_direction=_line_sampler(lines) if p.connection.method == "flow" else None)
+            smoothing=p.guides.smoothing, flow_direction=_line_sampler(lines) if p.connection.method == "flow" else None,
+            lines=lines)
         if scalp is not None:
             joined, grafts = graft_roots(joined, p.connection, scalp_distance=scalp.distance,
                                          segment_length=p.plausibility.segment_length)
@@ -162,12 +163,8 @@ PARTING_STOP = 2.5
 
 
 def _line_sampler(lines):
-    from scipy.spatial import cKDTree
-
-    tree = cKDTree(lines.points)
-
     def sample(q: np.ndarray) -> np.ndarray:
-        return lines.directions[tree.query(q)[1]]
+        return lines.directions[lines.tree.query(q)[1]]
     return sample
 
 

@@ -241,3 +241,51 @@ def test_grafts_follow_chains_and_never_loop():
     assert len(kept) == 1
     for g in out.curves:
         np.testing.assert_allclose(g[0], arcs[kept[0]][0])
+
+
+def whorl_lines(strength=0.1, spacing=0.7, extent=40.0):
+    """A plane's strand lines turning round the origin (a crown whorl), unsigned."""
+    from usdhair.stages.flowfield import SculptLines
+
+    g = np.arange(-extent, extent + 1e-9, spacing)
+    x, y = np.meshgrid(g, g)
+    pts = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], 1)
+    d = np.stack([-pts[:, 1], pts[:, 0], np.zeros(len(pts))], 1)
+    d /= np.maximum(np.linalg.norm(d, axis=1), 1e-9)[:, None]
+    return SculptLines(pts, d, np.full(len(pts), strength))
+
+
+def test_a_traced_join_follows_a_whorl_where_straight_tangents_disagree():
+    # one strand round a 15 mm whorl, broken over 50 degrees of its turn (a 12.7 mm chord):
+    # its ends' tangents differ by 50 degrees, more than the straight test's 30
+    first, second = arc(0.0, np.radians(120), r=15.0), arc(np.radians(170), np.radians(280), r=15.0)
+    lines = whorl_lines()
+    straight, _ = connect([first, second], ConnectionParams(trace=0.0), lines=lines)
+    assert len(straight) == 2
+    traced, summary = connect([first, second], ConnectionParams(trace=2.0), lines=lines)
+    # the second's tip walks on round to the first's root too: that join would close a loop
+    assert summary["traced_candidates"] == 2 and summary["connections"] == 1 and len(traced) == 1
+    (joined,) = traced.curves
+    np.testing.assert_allclose(joined[0], first[0], atol=0.5)
+    np.testing.assert_allclose(joined[-1], second[-1], atol=0.5)
+    # the joined guide goes round the whorl over the gap instead of cutting its chord (which
+    # comes 3.5 mm inside the circle), and never jumps
+    r = np.linalg.norm(joined[:, :2], axis=1)
+    assert np.max(np.abs(r - 15.0)) < 1.0
+    assert np.linalg.norm(np.diff(joined, axis=0), axis=1).max() <= 2.0 + 1e-9
+
+
+def test_a_traced_join_refuses_a_root_off_the_walk_against_it_or_where_no_line_shows():
+    first = arc(0.0, np.radians(120), r=15.0)
+    lines = whorl_lines()
+    p = ConnectionParams(trace=2.0)
+    # the next turn out, 4 mm off the walk round the whorl
+    off, _ = connect([first, arc(np.radians(170), np.radians(280), r=19.0)], p, lines=lines)
+    assert len(off) == 2
+    # on the walk, but running back against it
+    back, _ = connect([first, arc(np.radians(200), np.radians(170), r=15.0)], p, lines=lines)
+    assert len(back) == 2
+    # where the sculpt shows no line the walk goes straight on, off the circle
+    flat, summary = connect([first, arc(np.radians(170), np.radians(280), r=15.0)], p,
+                            lines=whorl_lines(strength=0.0))
+    assert len(flat) == 2 and summary["traced_candidates"] == 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from usdhair.curves import resample
 from usdhair.geometry import close_holes, sample_triangles
@@ -254,3 +255,71 @@ def test_trilinear_sampling_is_exact_on_a_linear_field_and_the_same_sums_compile
     noisy = rng.normal(size=vals.shape).astype(np.float32)
     np.testing.assert_array_equal(vdb.sample_trilinear(noisy, origin, w2i, pts),
                                   vdb.sample_trilinear(noisy[..., None], origin, w2i, pts)[:, 0])
+
+
+def _wavy_sheet(extent=60.0, spacing=1.5, slope=np.radians(30.0), wavelength=20.0):
+    """A flat open sheet (z = 0) whose strands wave in its plane about +x: their direction at
+    x is (1, tan(slope) cos(2 pi x / wavelength), 0), unsigned as the sculpt shows it."""
+    from usdhair.stages.flowfield import SculptLines
+
+    g = np.arange(0.0, extent + 1e-9, spacing)
+    x, y = np.meshgrid(g, g, indexing="ij")
+    pts = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], 1)
+    n = len(g)
+    q = np.arange(n * n).reshape(n, n)
+    a, b, c, d = q[:-1, :-1].ravel(), q[1:, :-1].ravel(), q[1:, 1:].ravel(), q[:-1, 1:].ravel()
+    tris = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    line = np.stack([np.ones(len(pts)), np.tan(slope) * np.cos(2 * np.pi * pts[:, 0] / wavelength),
+                     np.zeros(len(pts))], 1)
+    line /= np.linalg.norm(line, axis=1, keepdims=True)
+    sign = np.where(np.arange(len(pts)) % 2 == 0, 1.0, -1.0)[:, None]  # the sculpt's lines have no sign
+    return pts, tris, SculptLines(pts, line * sign, np.full(len(pts), 0.1))
+
+
+@pytest.mark.parametrize("written", ["blend", "guides"])
+def test_blend_turns_the_guides_field_onto_the_sculpts_waves_and_keeps_its_sign(written):
+    from usdhair.limits import MemoryBudget
+    from usdhair.params import FlowfieldParams
+    from usdhair.stages.flowfield import flow_field
+
+    pts, tris, lines = _wavy_sheet()
+    # one guide, straight along +x at the sheet's edge: Shepard's field is +x everywhere
+    guide = resample(np.array([[0.0, 0.0, 0.0], [60.0, 0.0, 0.0]]), 2.0)
+    field = flow_field(pts, tris, [guide], FlowfieldParams(), closed=False, budget=MemoryBudget(4096.0),
+                       lines=lines, source=written)
+    far = np.abs(field.centres[:, 1]) > 9.0  # voxels well away from the guide's own
+    d = field.directions[far]
+    _, j = cKDTree(lines.points).query(field.centres[far])
+    wave = np.abs(lines.directions[j])  # the true direction: +x and the wave's sign
+    wave[:, 1] = lines.directions[j, 1] * np.sign(lines.directions[j, 0])
+    err = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", d, wave), -1, 1)))
+    if written == "blend":
+        assert err.max() < 1e-4  # every voxel takes its line (degrees), signed the guide's way
+    else:
+        assert np.all(np.abs(d[:, 0]) > np.cos(np.radians(1.0))) and np.percentile(err, 75) > 15.0
+
+
+def test_blend_keeps_the_guides_field_across_a_line_too_far_turned_out_of_reach_or_not_shown():
+    from usdhair.limits import MemoryBudget
+    from usdhair.params import FlowfieldParams
+    from usdhair.stages.flowfield import BLEND_REACH, SculptLines, flow_field
+
+    pts, tris, lines = _wavy_sheet()
+    guide = resample(np.array([[0.0, 0.0, 0.0], [60.0, 0.0, 0.0]]), 2.0)
+    x, y = pts[:, 0], pts[:, 1]
+    # x < 20: lines 60 degrees off the flow; 20-40: waves not shown; x >= 40: waves shown,
+    # but only up to y = 30
+    turned = np.where((x < 20.0)[:, None], [[np.cos(np.radians(60)), np.sin(np.radians(60)), 0.0]], lines.directions)
+    strength = np.where((x >= 20.0) & (x < 40.0), 0.0, 0.1)
+    keep = (x < 40.0) | (y <= 30.0)
+    some = SculptLines(pts[keep], turned[keep], strength[keep])
+    kw = dict(closed=False, budget=MemoryBudget(4096.0), lines=some)
+    blend = flow_field(pts, tris, [guide], FlowfieldParams(), source="blend", **kw)
+    plain = flow_field(pts, tris, [guide], FlowfieldParams(), source="guides", **kw)
+    c = blend.centres
+    waves = (c[:, 0] >= 41.0) & (c[:, 1] <= 30.0) & (c[:, 1] > 3.0)
+    kept = ~((c[:, 0] >= 38.0) & (c[:, 1] <= 30.0 + BLEND_REACH + 1.0))
+    assert waves.sum() > 20 and kept.sum() > 100
+    np.testing.assert_array_equal(blend.directions[kept], plain.directions[kept])
+    turn = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", blend.directions[waves], plain.directions[waves]), -1, 1)))
+    assert np.percentile(turn, 75) > 15.0

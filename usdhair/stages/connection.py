@@ -45,7 +45,7 @@ def circle_fit_rms(points: np.ndarray) -> float:
 
 
 def connect_guides(guides: Guides, params: ConnectionParams, *, segment_length: float, order: int,
-                   smoothing: float, flow_direction=None) -> tuple[Guides, dict]:
+                   smoothing: float, flow_direction=None, lines=None) -> tuple[Guides, dict]:
     """Join guides whose tip and root continue each other.
 
     Parameters
@@ -56,6 +56,9 @@ def connect_guides(guides: Guides, params: ConnectionParams, *, segment_length: 
         joined guides.
     flow_direction : callable (P, 3) -> (P, 3) unit (line) directions of the hair flow, for
         the ``flow`` test (ignored without it).
+    lines : :class:`~usdhair.stages.flowfield.SculptLines`, the sculpt's own strand lines, for
+        ``params.trace`` (ignored without it): a tip and a root the straight test refuses join
+        where a walk along those lines from the tip reaches the root (see :func:`trace_joins`).
 
     Returns
     -------
@@ -67,19 +70,31 @@ def connect_guides(guides: Guides, params: ConnectionParams, *, segment_length: 
     if n < 2:
         return guides, {"candidates": 0, "connections": 0}
     cands = _candidates(polylines, params, flow_direction)
+    bridges: dict[tuple[int, int], np.ndarray] = {}
+    traced = 0
+    if params.method == "flow" and params.trace > 0 and lines is not None and len(lines.points):
+        straight = {(a, b) for _, a, b in cands}
+        extra, bridges = trace_joins(polylines, lines, params, segment_length=segment_length, skip=straight)
+        traced = len(extra)
+        cands = sorted(cands + extra)
     chains, links = _chains(n, cands)
     curves, first, connected = [], [], []
     for chain in chains:
         if len(chain) == 1:
             curves.append(np.array(polylines[chain[0]], dtype=np.float64))
         else:
-            joined = np.concatenate([polylines[i] for i in chain])
+            parts = [polylines[chain[0]]]
+            for a, b in zip(chain[:-1], chain[1:]):
+                if (a, b) in bridges:
+                    parts.append(bridges[a, b])
+                parts.append(polylines[b])
+            joined = np.concatenate(parts)
             curves.append(fit_spline(joined, order=order, smoothing=smoothing).to_polyline(segment_length))
         first.append(chain[0])
         connected.append(len(chain) > 1)
     out = guides.select(np.array(first, dtype=np.int64)).replace(curves=curves,
                                                                  connected=np.array(connected, dtype=np.int64))
-    return out, {"candidates": len(cands), "connections": links}
+    return out, {"candidates": len(cands), "traced_candidates": traced, "connections": links}
 
 
 def _candidates(polylines: list[np.ndarray], params: ConnectionParams, flow_direction) -> list[tuple[float, int, int]]:
@@ -124,6 +139,87 @@ def _candidates(polylines: list[np.ndarray], params: ConnectionParams, flow_dire
                           / params.max_angle, a, b))
     cands.sort()
     return cands
+
+
+def trace_joins(polylines: list[np.ndarray], lines, params: ConnectionParams, *, segment_length: float,
+                skip=frozenset(), step: float = 1.0, min_strength: float = 0.02) -> tuple[list[tuple[float, int, int]], dict]:
+    """Beyond the paper: tip–root candidates joined by walking the sculpt's strand lines.
+
+    A groove that curls, waves or fades gives fragments whose straight end tangents disagree
+    (on the tuning seeds' curly whorl zoo015, 25 tips have a root of their own strand within
+    30 mm downstream and the straight test took 2 of them), so the downstream fragment kept a
+    root in the middle of the hair and grew straight through it to the scalp. The groove itself still shows
+    where the strand goes: from each tip a walk of ``step`` mm follows the sculpt's line field
+    (signed to go on the way it came; straight on where the sculpt shows no line), held to the
+    surface, for up to 1.5 ``max_end_distance``. A root within ``trace`` mm of the walk, met
+    heading within ``max_angle`` of the root's own tangent, may join the tip.
+
+    Parameters
+    ----------
+    polylines : guides (mm), root first, about ``segment_length`` apart.
+    lines : the sculpt's strand lines (points, unit unsigned directions, strength in mm⁻¹).
+    params : ``max_end_distance`` (mm between tip and root), ``trace`` (mm from the walk),
+        ``max_angle`` (degrees).
+    skip : (tip guide, root guide) pairs already candidates.
+    min_strength : below this (mm⁻¹) a line is not shown and the walk goes straight on.
+
+    Returns
+    -------
+    (cost, a, b) candidates, their cost (the walk's length over ``max_end_distance`` plus the
+    arrival angle over ``max_angle``) on the straight test's scale, and {(a, b): the walk's
+    points between tip and root, (M, 3) mm}.
+    """
+    roots = np.array([p[0] for p in polylines])
+    tips = np.array([p[-1] for p in polylines])
+    pairs = cKDTree(tips).query_ball_tree(cKDTree(roots), r=params.max_end_distance)
+    a_of = [a for a, bs in enumerate(pairs) for b in bs if a != b and (a, b) not in skip]
+    if not a_of:
+        return [], {}
+    # tangents over about 4 mm: a 20 mm chord misses where a curl turns
+    k = max(2, int(round(4.0 / max(segment_length, 1e-9))) + 1)
+    tip_tan = np.array([_end_tangent(p, k, tip=True) for p in polylines])
+    root_tan = np.array([_end_tangent(p, k, tip=False) for p in polylines])
+    starts = np.unique(a_of)
+    steps = int(np.ceil(1.5 * params.max_end_distance / step))
+    tree = lines.tree
+    x = tips[starts].copy()
+    h = tip_tan[starts].copy()
+    walk = np.empty((steps + 1, len(starts), 3))
+    head = np.empty((steps + 1, len(starts), 3))
+    walk[0], head[0] = x, h
+    for s in range(1, steps + 1):
+        _, near = tree.query(x, k=4)
+        d = lines.directions[near]
+        w = lines.strength[near]
+        # the four nearest lines' mean axis, signed along the walk
+        d = d * np.sign(np.einsum("pkc,pc->pk", d, h))[..., None]
+        m = np.einsum("pk,pkc->pc", w, d)
+        norm = np.linalg.norm(m, axis=1)
+        shown = (norm > 1e-12) & (w.mean(axis=1) >= min_strength)
+        h = np.where(shown[:, None], m / np.maximum(norm, 1e-12)[:, None], h)
+        x = x + step * h
+        # held to the surface: moved to the nearest lines' centre but for the part along the
+        # heading (the step itself)
+        c = lines.points[near].mean(axis=1) - x
+        x = x + c - np.einsum("pc,pc->p", c, h)[:, None] * h
+        walk[s], head[s] = x, h
+    cos_max = np.cos(np.radians(params.max_angle))
+    col = {int(a): i for i, a in enumerate(starts)}
+    cands, bridges = [], {}
+    for a, bs in enumerate(pairs):
+        for b in bs:
+            if a == b or (a, b) in skip:
+                continue
+            i = col[a]
+            dist = np.linalg.norm(walk[:, i] - roots[b], axis=1)
+            j = int(np.argmin(dist))
+            if dist[j] > params.trace or j == 0 or head[j, i] @ root_tan[b] < cos_max:
+                continue
+            cands.append((j * step / params.max_end_distance
+                          + np.degrees(np.arccos(np.clip(head[j, i] @ root_tan[b], -1, 1))) / params.max_angle, a, b))
+            every = max(1, int(round(segment_length / step)))
+            bridges[a, b] = walk[1:j:every, i]
+    return cands, bridges
 
 
 def _chains(n: int, cands: list[tuple[float, int, int]]) -> tuple[list[list[int]], int]:

@@ -16,14 +16,18 @@
    angle of d'(h_i) and Eq. 5 keeps d'(h_i): only the other voxels need the argmax at all.
 
 Beyond the paper, ``source = sculpt`` fills the voxels no guide passes through with the
-sculpt's own groove and crest directions where it shows them (:func:`_from_sculpt`). The
-pipeline builds two fields on the same voxels: the one coverage completion traces through
-(``flowfield.source``) and the one written as the flow VDB (``flowfield.written``).
+sculpt's own groove and crest directions where it shows them (:func:`_from_sculpt`);
+``source = blend`` keeps the guides' filtered field but turns it onto the sculpt's strand line
+wherever the sculpt shows one close to it (:func:`_sculpt_axis`): the wave and the curl that
+the interpolation and the median smooth away. The pipeline builds two fields on the same
+voxels: the one coverage completion traces through (``flowfield.source``) and the one
+written as the flow VDB (``flowfield.written``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy import fft
@@ -220,6 +224,12 @@ class SculptLines:
     directions: np.ndarray
     strength: np.ndarray
 
+    @cached_property
+    def tree(self) -> cKDTree:
+        """A k-d tree of ``points``, built once for the stages that ask it (connection's walks,
+        the flow fields)."""
+        return cKDTree(self.points)
+
 
 def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list[np.ndarray],
                params: FlowfieldParams, *, closed: bool, budget: MemoryBudget, lines: SculptLines | None = None,
@@ -234,9 +244,10 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     params : voxel size, Shepard's power, the median filter, and the ``source``.
     closed : whether the sculpt is a closed volume (then its inside counts too).
     budget : memory limit, checked before the voxel grids are allocated.
-    lines : the sculpt's groove directions, for ``source = sculpt``.
+    lines : the sculpt's groove directions, for ``source = sculpt`` and ``blend``.
     min_strength : below this (mm⁻¹) the sculpt shows no strand and the guides decide.
-    source : ``guides`` or ``sculpt``, in place of ``params.source`` (the written field's).
+    source : ``guides``, ``sculpt`` or ``blend``, in place of ``params.source`` (the written
+        field's).
     voxels : the hair's voxels (:func:`hair_voxels` at ``params.voxel_size``) when they are
         known already (a second field of the same sculpt).
     """
@@ -268,7 +279,39 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
                                 neighbours=params.shepard_neighbours)
     filtered, changed = median_filter(allv, dirs, voxel_size=vs, radius=params.median_radius,
                                       angle=params.median_angle, only=interpolated)
+    if (source or params.source) == "blend" and lines is not None and len(lines.points):
+        filtered = _sculpt_axis(allv[unknown] * vs, filtered, unknown, lines, min_strength)
     return FlowField(vs, allv, filtered, known, changed)
+
+
+#: ``blend`` takes the sculpt's strand line where it lies within this angle (degrees) of the
+#: guides' field (a wave or a curl turns the strands by up to about 40° from their mean course;
+#: a line across the flow is another groove's or a hem's, not this hair's) ...
+BLEND_ANGLE = 45.0
+#: ... and where a sculpt point that shows it lies within this distance (mm) of the voxel (two
+#: voxels at the default 3 mm: completion traces run 2.5 mm under the surface)
+BLEND_REACH = 6.0
+
+
+def _sculpt_axis(centres: np.ndarray, field: np.ndarray, where: np.ndarray, lines: SculptLines,
+                 min_strength: float) -> np.ndarray:
+    """``blend``: the guides' filtered field (V, 3), its rows ``where`` (V,) bool (voxel centres
+    ``centres``, mm) turned onto the strand line of the nearest sculpt point, where that point
+    lies within :data:`BLEND_REACH`, shows a line (``min_strength``, mm⁻¹) and the line lies
+    within :data:`BLEND_ANGLE` of the field there. The guides give the sign and the course
+    (Shepard's sum and the 30 mm median smooth waves and curls away: on the curly tuning shots
+    the traced guides ran a median 19–30° off the strands); the sculpt gives the wave."""
+    d, j = lines.tree.query(centres, distance_upper_bound=BLEND_REACH, workers=query_workers(len(centres)))
+    ok = np.isfinite(d)
+    jj = np.where(ok, j, 0)
+    line = lines.directions[jj]
+    f = field[where]
+    dot = np.einsum("ij,ij->i", line, f)
+    use = ok & (lines.strength[jj] >= min_strength) & (np.abs(dot) >= np.cos(np.radians(BLEND_ANGLE)))
+    out = field.copy()
+    rows = np.flatnonzero(where)[use]
+    out[rows] = line[use] * np.sign(dot[use])[:, None]
+    return out
 
 
 def _from_sculpt(centres: np.ndarray, k_pts: np.ndarray, k_dir: np.ndarray, lines: SculptLines,
@@ -278,7 +321,7 @@ def _from_sculpt(centres: np.ndarray, k_pts: np.ndarray, k_dir: np.ndarray, line
     voxels: only the sign is needed); where the sculpt shows no strand, or its direction
     crosses the guides', the guides' field. Also returns which voxels took the sculpt's."""
     guide_field = shepard(centres, k_pts, k_dir, power=params.shepard_power, neighbours=min(32, len(k_pts)))
-    _, j = cKDTree(lines.points).query(centres)
+    _, j = lines.tree.query(centres, workers=query_workers(len(centres)))
     line = lines.directions[j]
     dot = np.einsum("ij,ij->i", line, guide_field)
     use = (lines.strength[j] >= min_strength) & (np.abs(dot) >= 0.3)
