@@ -14,7 +14,8 @@ against the baseline: the time beyond the guides' own (wall clock; ``extra_cpu_s
 CPU seconds of the whole run, which a machine busy with other work inflates less;
 ``load_1min`` how busy it was). ``strands.jsonl`` in ``--out`` has one
 object per shot, ``strands.md`` the table: per metric the worst shot, the 10 % point from the
-worst end and the median. ``--docs`` writes that table into ``docs/strands.md``.
+worst end and the median. ``--docs`` adds that table to ``docs/strands.md`` as a new section
+(the runs before it stay).
 """
 
 from __future__ import annotations
@@ -203,8 +204,23 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "strands.md").write_text(text, encoding="utf-8")
     print(text)
     if args.docs:
-        (ROOT / "docs" / "strands.md").write_text("# Groom preview: strands on zoo shots\n\n" + text, encoding="utf-8")
+        append_docs(ROOT / "docs" / "strands.md", text, _commit())
     return 0
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              cwd=str(ROOT), check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "an unknown commit"
+
+
+def append_docs(path: Path, text: str, commit: str) -> None:
+    """``docs/strands.md`` keeps the history of its runs: this one is added as a new section
+    (named by the commit), never written over the ones before."""
+    old = path.read_text(encoding="utf-8") if path.exists() else "# Groom preview: strands on zoo shots\n"
+    path.write_text(old.rstrip("\n") + f"\n\n## Run at {commit}\n\n" + text, encoding="utf-8")
 
 
 if __name__ == "__main__":

@@ -11,8 +11,9 @@ per shot (``seed``, ``name``, ``features``, ``triangles``, ``wall_s``, ``exit_co
 every metric; while it runs, ``zoo.partial.jsonl`` holds the rows so far), and ``summary.md``
 per metric the worst shot, the 10 % point from the worst end and the median, how many shots
 meet the fidelity target, and the shots that miss one.
-``--docs`` also writes ``docs/zoo.md`` (that table) and ``docs/zoo.png`` (a contact sheet:
-each shot's guides over its sculpt, coloured by kind). Shots already generated are reused;
+``--docs`` also writes ``docs/zoo.md`` (that table, below the text kept from the file
+already there) and ``docs/zoo.png`` (a contact sheet: each shot's guides over its sculpt,
+coloured by kind). Shots already generated are reused;
 ``usdhair process`` runs in a subprocess per shot, so ``wall_s`` is what a user waits for
 (USD read and write included); with ``--jobs 2`` two shots share the two cores.
 """
@@ -322,9 +323,24 @@ def main(argv: list[str] | None = None) -> int:
     print(text)
     if args.docs:
         docs = ROOT / "docs"
-        (docs / "zoo.md").write_text("# Sculpt zoo: validation figures\n\n" + text, encoding="utf-8")
+        write_docs(docs / "zoo.md", text)
         contact_sheet(rows, args.out, docs / "zoo.png")
     return 0
+
+
+def write_docs(path: Path, text: str) -> None:
+    """``docs/zoo.md``: the run's figures in place of the old ones. The text written by hand
+    above the old table (what the run measured, at which commit) is kept, not overwritten: it
+    is for whoever runs ``--docs`` to bring up to date."""
+    head = "# Sculpt zoo: validation figures\n\n"
+    if path.exists():
+        old = path.read_text(encoding="utf-8")
+        at = old.find("| metric |")
+        if at > 0:
+            head = old[:at]
+        # the run's own first line (shots, seeds, seconds) goes: the kept text says what ran
+        text = text[text.find("| metric |"):] if "| metric |" in text else text
+    path.write_text(head + text, encoding="utf-8")
 
 
 def _line(r: dict) -> str:

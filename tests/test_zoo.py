@@ -242,3 +242,25 @@ def test_the_tracer_follows_the_small_shots_grooves(small_shot):
     assert r["traces"] >= 10
     assert r["followed_mm_median"] >= 25.0 and r["followed_mm_p25"] <= r["followed_mm_median"]
     assert 0.0 <= r["followed_80pct_share"] <= 1.0 and 0.0 <= r["went_on_share"] <= 1.0
+
+
+def test_docs_keep_what_was_written_by_hand(tmp_path):
+    """``--docs`` replaces the figures, never the notes above them (``docs/zoo.md``), and
+    adds a strands run as a new section instead of writing over the runs before it."""
+    table = "| metric | target |\n|---|---|\n| `x` | 1 |\n"
+    page = tmp_path / "zoo.md"
+    bench_zoo.write_docs(page, "44 shots from seeds 101-140, 9 s\n\n" + table)
+    assert page.read_text(encoding="utf-8") == ("# Sculpt zoo: validation figures\n\n"
+                                                "44 shots from seeds 101-140, 9 s\n\n" + table)
+    page.write_text("# Sculpt zoo\n\nMeasured at abc1234, by hand.\n\n" + table + "\nold misses\n", encoding="utf-8")
+    bench_zoo.write_docs(page, "44 shots, 9 s\n\n" + table.replace("| 1 |", "| 2 |"))
+    kept = "# Sculpt zoo\n\nMeasured at abc1234, by hand.\n\n"
+    assert page.read_text(encoding="utf-8") == kept + table.replace("| 1 |", "| 2 |")
+    strands = _load("usdhair_bench_strands", ROOT / "bench" / "strands.py")
+    doc = tmp_path / "strands.md"
+    doc.write_text("# Groom preview\n\nEarlier runs, with notes.\n", encoding="utf-8")
+    strands.append_docs(doc, table, "c41a608")
+    strands.append_docs(doc, table.replace("| 1 |", "| 2 |"), "ddf9ba3")
+    text = doc.read_text(encoding="utf-8")
+    assert text.startswith("# Groom preview\n\nEarlier runs, with notes.\n\n## Run at c41a608\n\n" + table)
+    assert text.endswith("## Run at ddf9ba3\n\n" + table.replace("| 1 |", "| 2 |"))
