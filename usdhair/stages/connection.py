@@ -69,12 +69,14 @@ def connect_guides(guides: Guides, params: ConnectionParams, *, segment_length: 
     n = len(polylines)
     if n < 2:
         return guides, {"candidates": 0, "connections": 0}
-    cands = _candidates(polylines, params, flow_direction)
+    pairs = end_pairs(polylines, params.max_end_distance)
+    cands = _candidates(polylines, params, flow_direction, pairs)
     bridges: dict[tuple[int, int], np.ndarray] = {}
     traced = 0
     if params.method == "flow" and params.trace > 0 and lines is not None and len(lines.points):
         straight = {(a, b) for _, a, b in cands}
-        extra, bridges = trace_joins(polylines, lines, params, segment_length=segment_length, skip=straight)
+        extra, bridges = trace_joins(polylines, lines, params, segment_length=segment_length, pairs=pairs,
+                                     skip=straight)
         traced = len(extra)
         cands = sorted(cands + extra)
     chains, links = _chains(n, cands)
@@ -97,12 +99,18 @@ def connect_guides(guides: Guides, params: ConnectionParams, *, segment_length: 
     return out, {"candidates": len(cands), "traced_candidates": traced, "connections": links}
 
 
-def _candidates(polylines: list[np.ndarray], params: ConnectionParams, flow_direction) -> list[tuple[float, int, int]]:
-    """(cost, a, b): guide a's tip may join guide b's root."""
-    k = params.end_points
+def end_pairs(polylines: list[np.ndarray], reach: float) -> list[list[int]]:
+    """Per guide a, the guides b whose root lies within ``reach`` mm of a's tip (a itself
+    included when it is that short)."""
     roots = np.array([p[0] for p in polylines])
     tips = np.array([p[-1] for p in polylines])
-    pairs = cKDTree(tips).query_ball_tree(cKDTree(roots), r=params.max_end_distance)
+    return cKDTree(tips).query_ball_tree(cKDTree(roots), r=reach)
+
+
+def _candidates(polylines: list[np.ndarray], params: ConnectionParams, flow_direction,
+                pairs: list[list[int]]) -> list[tuple[float, int, int]]:
+    """(cost, a, b): guide a's tip may join guide b's root (``pairs``: :func:`end_pairs`)."""
+    k = params.end_points
     cos_max = np.cos(np.radians(params.max_angle))
     cands = []
     for a, bs in enumerate(pairs):
@@ -142,14 +150,16 @@ def _candidates(polylines: list[np.ndarray], params: ConnectionParams, flow_dire
 
 
 def trace_joins(polylines: list[np.ndarray], lines, params: ConnectionParams, *, segment_length: float,
-                skip=frozenset(), step: float = 1.0, min_strength: float = 0.02) -> tuple[list[tuple[float, int, int]], dict]:
+                pairs: list[list[int]], skip=frozenset(), step: float = 1.0,
+                min_strength: float = 0.02) -> tuple[list[tuple[float, int, int]], dict]:
     """Beyond the paper: tip–root candidates joined by walking the sculpt's strand lines.
 
     A groove that curls, waves or fades gives fragments whose straight end tangents disagree
     (on the tuning seeds' curly whorl zoo015, 25 tips have a root of their own strand within
     30 mm downstream and the straight test took 2 of them), so the downstream fragment kept a
-    root in the middle of the hair and grew straight through it to the scalp. The groove itself still shows
-    where the strand goes: from each tip a walk of ``step`` mm follows the sculpt's line field
+    root in the middle of the hair and grew straight through it to the scalp. The groove itself
+    still shows where the strand goes: from each tip a walk of ``step`` mm follows the sculpt's
+    line field
     (signed to go on the way it came; straight on where the sculpt shows no line), held to the
     surface, for up to 1.5 ``max_end_distance``. A root within ``trace`` mm of the walk, met
     heading within ``max_angle`` of the root's own tangent, may join the tip.
@@ -160,6 +170,7 @@ def trace_joins(polylines: list[np.ndarray], lines, params: ConnectionParams, *,
     lines : the sculpt's strand lines (points, unit unsigned directions, strength in mm⁻¹).
     params : ``max_end_distance`` (mm between tip and root), ``trace`` (mm from the walk),
         ``max_angle`` (degrees).
+    pairs : :func:`end_pairs` of the polylines at ``max_end_distance``.
     skip : (tip guide, root guide) pairs already candidates.
     min_strength : below this (mm⁻¹) a line is not shown and the walk goes straight on.
 
@@ -171,7 +182,6 @@ def trace_joins(polylines: list[np.ndarray], lines, params: ConnectionParams, *,
     """
     roots = np.array([p[0] for p in polylines])
     tips = np.array([p[-1] for p in polylines])
-    pairs = cKDTree(tips).query_ball_tree(cKDTree(roots), r=params.max_end_distance)
     a_of = [a for a, bs in enumerate(pairs) for b in bs if a != b and (a, b) not in skip]
     if not a_of:
         return [], {}
@@ -205,6 +215,7 @@ def trace_joins(polylines: list[np.ndarray], lines, params: ConnectionParams, *,
         walk[s], head[s] = x, h
     cos_max = np.cos(np.radians(params.max_angle))
     col = {int(a): i for i, a in enumerate(starts)}
+    every = max(1, int(round(segment_length / step)))
     cands, bridges = [], {}
     for a, bs in enumerate(pairs):
         for b in bs:
@@ -217,7 +228,6 @@ def trace_joins(polylines: list[np.ndarray], lines, params: ConnectionParams, *,
                 continue
             cands.append((j * step / params.max_end_distance
                           + np.degrees(np.arccos(np.clip(head[j, i] @ root_tan[b], -1, 1))) / params.max_angle, a, b))
-            every = max(1, int(round(segment_length / step)))
             bridges[a, b] = walk[1:j:every, i]
     return cands, bridges
 
