@@ -336,8 +336,8 @@ def write_docs(path: Path, text: str) -> None:
     if path.exists():
         old = path.read_text(encoding="utf-8")
         at = old.find("| metric |")
-        if at > 0:
-            head = old[:at]
+        # a page without a table yet keeps all of its text, the table after it
+        head = old[:at] if at >= 0 else old.rstrip("\n") + "\n\n"
         # the run's own first line (shots, seeds, seconds) goes: the kept text says what ran
         text = text[text.find("| metric |"):] if "| metric |" in text else text
     path.write_text(head + text, encoding="utf-8")

@@ -256,6 +256,9 @@ def test_docs_keep_what_was_written_by_hand(tmp_path):
     bench_zoo.write_docs(page, "44 shots, 9 s\n\n" + table.replace("| 1 |", "| 2 |"))
     kept = "# Sculpt zoo\n\nMeasured at abc1234, by hand.\n\n"
     assert page.read_text(encoding="utf-8") == kept + table.replace("| 1 |", "| 2 |")
+    page.write_text("# Sculpt zoo\n\nNotes, no table yet.\n", encoding="utf-8")
+    bench_zoo.write_docs(page, "44 shots, 9 s\n\n" + table)
+    assert page.read_text(encoding="utf-8") == "# Sculpt zoo\n\nNotes, no table yet.\n\n" + table
     strands = _load("usdhair_bench_strands", ROOT / "bench" / "strands.py")
     doc = tmp_path / "strands.md"
     doc.write_text("# Groom preview\n\nEarlier runs, with notes.\n", encoding="utf-8")
