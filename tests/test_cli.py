@@ -255,6 +255,22 @@ def test_console_script_runs(tmp_path):
     assert res.returncode == 2 and res.stderr.startswith("usdhair: error: ") and "Traceback" not in res.stderr
 
 
+def test_console_script_ends_quickly_with_everything_written(tiny, tmp_path):
+    # ``process`` ends the process without the interpreter's teardown: the JSON on stdout is
+    # whole, and the layer and the VDB it names are complete files that read back
+    from usdhair import vdb
+    from usdhair.usd.writer import read_guides
+
+    out = tmp_path / "tiny.out.hair.usda"
+    res = subprocess.run([sys.executable, "-m", "usdhair", "process", str(tiny), "--json", "-o", str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    data = json.loads(res.stdout)
+    assert data["guides"] > 0 and len(read_guides(str(out))["curves"]) == data["guides"]
+    grids, _ = vdb.read_grids(out.with_suffix(".vdb"))
+    assert "headSdf" in grids and all(g.activeVoxelCount() > 0 for g in grids.values())
+
+
 @pytest.mark.parametrize("argv,message", [
     (["--strands", "-3"], "strands.count = -3: must be 0 (none) to 1000000"),
     (["--strands", "10", "--set", "strands.clump=2"], "strands.clump = 2.0: must be in [0, 1]"),

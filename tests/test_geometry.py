@@ -320,15 +320,15 @@ def test_blue_noise_edge_cases():
     assert blue_noise(far, 1.0).tolist() == [0, 1, 2]
 
 
-@pytest.mark.parametrize("block", [64, 1000, None])
-def test_blue_noise_in_blocks_is_the_greedy_subset(block, monkeypatch):
-    # a block of priorities at a time (points near an earlier block's kept ones dropped, the
-    # rest resolved among themselves) gives exactly the sequential greedy subset, on random
+@pytest.mark.parametrize("cells", [8, 1000, None])
+def test_blue_noise_is_the_greedy_subset_on_any_grid(cells, monkeypatch):
+    # the compiled pass over a grid of cells (coarser than ``spacing`` where the box would need
+    # more than ``BLUE_NOISE_CELLS``) gives exactly the sequential greedy subset, on random
     # points and on a lattice whose neighbours lie exactly ``spacing`` apart (ties)
     from usdhair import geometry
 
-    if block is not None:
-        monkeypatch.setattr(geometry, "BLUE_NOISE_BLOCK", block)
+    if cells is not None:
+        monkeypatch.setattr(geometry, "BLUE_NOISE_CELLS", cells)
     rng = np.random.default_rng(2)
     lattice = np.stack(np.meshgrid(np.arange(30.0), np.arange(30.0), [0.0]), -1).reshape(-1, 3) * 2.0
     for pts, spacing in ((rng.uniform(0, 60, size=(3000, 3)), 4.0), (lattice, 2.0)):
@@ -337,6 +337,13 @@ def test_blue_noise_in_blocks_is_the_greedy_subset(block, monkeypatch):
         priority = rng.permutation(len(pts)).astype(float)
         np.testing.assert_array_equal(blue_noise(pts, spacing, priority=priority),
                                       greedy(pts, spacing, np.argsort(priority)))
+
+
+def test_blue_noise_takes_read_only_points_and_leaves_them():
+    pts = np.random.default_rng(3).uniform(0, 30, size=(500, 3))
+    frozen = pts.copy()
+    frozen.flags.writeable = False
+    np.testing.assert_array_equal(blue_noise(frozen, 3.0), blue_noise(pts, 3.0))
 
 
 # ---------------------------------------------------------------------------- grid neighbours
@@ -392,3 +399,22 @@ def test_grid_neighbours_ties_short_sets_and_threads():
     one, many = g.query(q, 8), g.query(q, 8, workers=-1)
     np.testing.assert_array_equal(one[0], many[0])
     np.testing.assert_array_equal(one[1], many[1])
+
+
+@pytest.mark.parametrize("k", [1, 8, 64])
+def test_grid_neighbour_sums_are_the_gathered_sums_bit_for_bit(k):
+    # the compiled sum adds the k nearest points' values nearest first, as NumPy's sum over
+    # the gathered (P, k, 3) block does; fewer than k points adds the ones there are
+    from usdhair.geometry import GridNeighbours
+
+    rng = np.random.default_rng(10 + k)
+    pts = rng.uniform(-40, 40, size=(4000, 3))
+    vals = rng.normal(size=(4000, 3))
+    x = np.vstack([pts[:300] + rng.normal(size=(300, 3)), rng.uniform(-200, 200, size=(20, 3))])
+    grid = GridNeighbours(pts, per_cell=max(k / 4, 1))
+    _, j = grid.query(x, k)
+    want = vals[np.atleast_2d(j.T).T].sum(axis=1) if k > 1 else vals[j]
+    np.testing.assert_array_equal(grid.neighbour_sums(x, k, vals), want)
+    few = GridNeighbours(pts[:5])
+    _, j5 = few.query(x[:3], 5)
+    np.testing.assert_array_equal(few.neighbour_sums(x[:3], 8, vals[:5]), vals[:5][j5].sum(axis=1))

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 import time
 from pathlib import Path
@@ -292,9 +293,32 @@ def _print_json(data: Any) -> None:
     sys.stdout.write("\n")
 
 
+#: commands after which the console script ends the process without the interpreter's
+#: teardown (see :func:`entry`); ``batch`` is not one: Dask's workers and clients shut down
+#: through it
+QUICK_EXIT = frozenset({"process", "preview", "inspect"})
+
+
 def entry() -> None:
-    """Console-script entry point."""
-    sys.exit(main())
+    """Console-script entry point.
+
+    After a single-shot command the process ends at once (``os._exit``) once its output is
+    flushed: unloading USD, OpenVDB, SciPy and Numba's LLVM at the interpreter's teardown took
+    0.25–0.5 s of every ``usdhair process`` (measured on the 200k bench), after everything was
+    written and closed. :func:`main`, for callers in Python, returns as always.
+    """
+    code = main()
+    argv = sys.argv[1:]
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if command not in QUICK_EXIT:
+        sys.exit(code)
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe (``| head``): nothing more to say there
+            pass
+    os._exit(code)
 
 
 if __name__ == "__main__":

@@ -47,6 +47,14 @@ def on_cores(job, items, workers: int) -> None:
             job(item)
 
 
+def _kernel_input(a, dtype) -> np.ndarray:
+    """``a`` as a C-contiguous, writable array of ``dtype`` (copied only where needed): the
+    compiled loops' signatures take no read-only array, and arrays from USD or a cache may
+    be read-only."""
+    a = np.ascontiguousarray(a, dtype=dtype)
+    return a if a.flags.writeable else a.copy()
+
+
 class GridNeighbours:
     """Exact k-nearest-neighbour queries on a fixed point set, by a uniform grid of cells
     searched in rings (:func:`usdhair.kernels.grid_knn`): the neighbours and distances of
@@ -112,6 +120,19 @@ class GridNeighbours:
         parts = core_slices(len(q), least=PARALLEL_QUERY // 2) if workers != 1 else [slice(0, len(q))]
         on_cores(rows, parts, len(parts))
         return (d[:, 0], j[:, 0]) if k == 1 else (d, j)
+
+    def neighbour_sums(self, x: np.ndarray, k: int, values: np.ndarray) -> np.ndarray:
+        """(P, 3) the sum of ``values`` (N, 3) over the ``k`` nearest points of each row of
+        ``x`` (P, 3), nearest first: ``values[query(x, k)[1]].sum(axis=1)`` bit for bit (but
+        for the order of equal distances, as :meth:`query`), without the (P, k, 3) gather."""
+        from . import kernels
+
+        q = _kernel_input(np.atleast_2d(x), np.float64)
+        v = _kernel_input(values, np.float64)
+        out = np.empty((len(q), 3))
+        kernels.grid_knn_sum(self._sorted, self.order, self.cell_start, self.lo, self.cell, self.dims, q, int(k), v,
+                             out)
+        return out
 
 
 class MeshProximity:
@@ -276,63 +297,35 @@ def blue_noise(points: np.ndarray, spacing: float, *, seed: int = 0, priority: n
     pseudo-random priority (deterministic), or in ``priority`` (lower first) when given.
 
     The subset is the greedy one: points taken in priority order, each kept unless a kept
-    point lies within ``spacing``. It is built a block of priorities at a time: a block's
-    points near a point kept in an earlier block are dropped at once (one tree query), and
-    the survivors are resolved among themselves by Luby's parallel rounds (a point wins
-    when it beats every live neighbour; a round of array operations), which give the
-    greedy choice. Building every pair within ``spacing`` at once cost seconds and
-    gigabytes on a dense sculpt (some 190 neighbours a vertex at 1M triangles).
+    point lies within ``spacing`` (inclusive). It is built in one compiled pass
+    (:func:`usdhair.kernels.greedy_spaced`) over a grid of cells at least ``spacing`` wide,
+    so that each point looks only at the kept points of its 27 cells. (Blocks of priorities
+    resolved by Luby's parallel rounds over a k-d tree's pairs gave the same subset in 3 to
+    10 times the time: the groove tracer, completion and the strands call it dozens of times
+    a run.)
     """
-    from scipy.spatial import cKDTree
+    from . import kernels
 
-    pts = np.asarray(points, dtype=np.float64)
+    pts = _kernel_input(points, np.float64).reshape(-1, 3)
     n = len(pts)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
     prio = np.random.default_rng(seed).permutation(n) if priority is None else np.argsort(np.argsort(
         -np.asarray(priority, dtype=np.float64), kind="stable"), kind="stable")
-    # the greedy order: Luby's rounds below let the higher ``prio`` win
+    # higher ``prio`` first (equal priorities: the later point first, as always)
     order = np.argsort(-prio, kind="stable")
-    kept: list[np.ndarray] = []
-    block = BLUE_NOISE_BLOCK
-    for lo in range(0, n, block):
-        idx = order[lo:lo + block]
-        if kept:
-            # a kept point within spacing (inclusive, as a ball query counts): the nearest one
-            # by a bounded query, twice as fast as counting the ball's points
-            d, _ = cKDTree(pts[np.concatenate(kept)]).query(pts[idx], distance_upper_bound=np.nextafter(spacing, np.inf),
-                                                            workers=query_workers(len(idx)))
-            idx = idx[~(d <= spacing)]
-        if len(idx):
-            kept.append(idx[_luby(pts[idx], prio[idx], spacing)])
-    return np.sort(np.concatenate(kept)) if kept else np.zeros(0, dtype=np.int64)
+    lo = pts.min(axis=0)
+    span = pts.max(axis=0) - lo
+    cell = max(float(spacing), 1e-9)
+    cells = np.prod(np.floor(span / cell) + 1)
+    if cells > BLUE_NOISE_CELLS:  # a coarser grid for a large box: still one ring of cells
+        cell *= float(np.cbrt(cells / BLUE_NOISE_CELLS)) * 1.01
+    dims = (np.floor(span / cell) + 1).astype(np.int64)
+    head = np.full(int(np.prod(dims)), -1, dtype=np.int64)
+    kept = np.zeros(n, dtype=bool)
+    kernels.greedy_spaced(pts, order.astype(np.int64), float(spacing), np.ascontiguousarray(lo), cell, dims, head, kept)
+    return np.flatnonzero(kept)
 
 
-#: points per block of :func:`blue_noise` (a block's pairs among its survivors are built at once)
-BLUE_NOISE_BLOCK = 32768
-
-
-def _luby(pts: np.ndarray, prio: np.ndarray, spacing: float) -> np.ndarray:
-    """(K,) bool: the greedy maximal subset of ``pts`` no two within ``spacing``, in the
-    order of ``prio`` (higher first), by Luby's rounds on the pairs within ``spacing``."""
-    from scipy.spatial import cKDTree
-
-    n = len(pts)
-    pairs = cKDTree(pts).query_pairs(spacing, output_type="ndarray")
-    a, b = (pairs[:, 0], pairs[:, 1]) if len(pairs) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
-    alive = np.ones(n, dtype=bool)
-    chosen = np.zeros(n, dtype=bool)
-    while alive.any():
-        live = alive[a] & alive[b]
-        la, lb = a[live], b[live]
-        beaten = np.zeros(n, dtype=bool)
-        # a point is beaten by a live neighbour of higher priority (the higher ``prio``)
-        beaten[np.where(prio[la] < prio[lb], la, lb)] = True
-        win = alive & ~beaten
-        chosen |= win
-        alive &= ~win
-        gone = np.zeros(n, dtype=bool)
-        gone[lb[win[la]]] = True
-        gone[la[win[lb]]] = True
-        alive &= ~gone
-    return chosen
+#: the most cells :func:`blue_noise`'s grid has (its cells grow beyond ``spacing`` for more)
+BLUE_NOISE_CELLS = 4_000_000

@@ -218,3 +218,206 @@ def trilinear_flat(flat: np.ndarray, shape: np.ndarray, ijk: np.ndarray, outside
                     w = wxy * (tz if dz else 1.0 - tz)
                     acc += w * flat[lin + dx * sx + dy * sy + dz]
         out[p] = acc
+
+
+@_compiled("void(f8[:, ::1], i8[::1], f8, f8[::1], f8, i8[::1], i8[::1], b1[::1])")
+def greedy_spaced(points: np.ndarray, order: np.ndarray, spacing: float, lo: np.ndarray, cell: float,
+                  dims: np.ndarray, head: np.ndarray, kept: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The greedy subset of points no two within ``spacing``: points taken in ``order``, each
+    kept unless a point kept before lies within ``spacing`` (inclusive; the square root of
+    the squared sum over x, y, z in that order, as scipy's k-d tree computes distances).
+
+    points : (N, 3); order : (N,) the order points are taken in; lo, cell, dims : a grid
+    (cells of edge ``cell`` >= ``spacing`` from the corner ``lo``, ``dims`` cells per axis,
+    every point in a cell); head : (dims.prod(),) int64, all -1 (scratch: each cell's last
+    kept point); kept : (N,) bool, all False, written.
+    """
+    n = points.shape[0]
+    nxt = np.empty(n, dtype=np.int64)
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    for t in range(order.shape[0]):
+        p = order[t]
+        x = points[p, 0]
+        y = points[p, 1]
+        z = points[p, 2]
+        cx = min(int((x - lo[0]) / cell), nx - 1)
+        cy = min(int((y - lo[1]) / cell), ny - 1)
+        cz = min(int((z - lo[2]) / cell), nz - 1)
+        near = False
+        for i in range(max(cx - 1, 0), min(cx + 1, nx - 1) + 1):
+            for j in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
+                for l in range(max(cz - 1, 0), min(cz + 1, nz - 1) + 1):
+                    s = head[(i * ny + j) * nz + l]
+                    while s >= 0:
+                        dx = x - points[s, 0]
+                        dy = y - points[s, 1]
+                        dz = z - points[s, 2]
+                        if np.sqrt(dx * dx + dy * dy + dz * dz) <= spacing:
+                            near = True
+                            break
+                        s = nxt[s]
+                    if near:
+                        break
+                if near:
+                    break
+            if near:
+                break
+        if not near:
+            kept[p] = True
+            c = (cx * ny + cy) * nz + cz
+            nxt[p] = head[c]
+            head[c] = p
+
+
+@_compiled("void(f8[:, ::1], i8[::1], i8[::1], f8[::1], f8, i8[::1], f8[:, ::1], i8, f8[:, ::1], f8[:, ::1])")
+def grid_knn_sum(sorted_points: np.ndarray, order: np.ndarray, cell_start: np.ndarray, lo: np.ndarray, cell: float,
+                 dims: np.ndarray, queries: np.ndarray, k: int, values: np.ndarray,
+                 out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The sum of ``values`` (N, 3) over the k nearest points of each query (out (Q, 3),
+    written): :func:`grid_knn`'s neighbours, added nearest first, without the (Q, k, 3)
+    gather NumPy would need."""
+    dist = np.empty((1, k))
+    index = np.empty((1, k), dtype=np.int64)
+    one = np.empty((1, 3))
+    n = values.shape[0]
+    for q in range(queries.shape[0]):
+        one[0, 0] = queries[q, 0]
+        one[0, 1] = queries[q, 1]
+        one[0, 2] = queries[q, 2]
+        grid_knn(sorted_points, order, cell_start, lo, cell, dims, one, k, dist, index)
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        for m in range(k):
+            i = index[0, m]
+            if i < n:
+                sx += values[i, 0]
+                sy += values[i, 1]
+                sz += values[i, 2]
+        out[q, 0] = sx
+        out[q, 1] = sy
+        out[q, 2] = sz
+
+
+@_compiled("void(f8[:, ::1], i8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, :, ::1], f8[:, ::1], f8[::1], b1[::1])")
+def face_systems(pts: np.ndarray, tris: np.ndarray, nrm: np.ndarray, u: np.ndarray, v: np.ndarray,
+                 ata: np.ndarray, atb: np.ndarray, area2: np.ndarray, ok: np.ndarray) -> None:  # pragma: no cover
+    """Per face, the least-squares system of its shape operator (see
+    :func:`usdhair.stages.curvature._face_tensors`, whose NumPy operations these are, in the
+    same order): the face frame ``u``, ``v`` (M, 3), the normal equations ``ata`` (M, 3, 3)
+    and ``atb`` (M, 3), twice the area ``area2`` and ``ok`` (a face of non-zero area), all
+    written. pts, nrm : (N, 3) points and unit vertex normals; tris : (M, 3)."""
+    e = np.empty((3, 3))
+    dn = np.empty((3, 3))
+    eu = np.empty(3)
+    ev = np.empty(3)
+    nu = np.empty(3)
+    nv = np.empty(3)
+    for f in range(tris.shape[0]):
+        i0 = tris[f, 0]
+        i1 = tris[f, 1]
+        i2 = tris[f, 2]
+        for c in range(3):
+            e[0, c] = pts[i2, c] - pts[i1, c]
+            e[1, c] = pts[i0, c] - pts[i2, c]
+            e[2, c] = pts[i1, c] - pts[i0, c]
+            dn[0, c] = nrm[i2, c] - nrm[i1, c]
+            dn[1, c] = nrm[i0, c] - nrm[i2, c]
+            dn[2, c] = nrm[i1, c] - nrm[i0, c]
+        # fn = cross(e2, -e1), as np.cross forms it
+        a0, a1, a2 = e[2, 0], e[2, 1], e[2, 2]
+        b0, b1, b2 = -e[1, 0], -e[1, 1], -e[1, 2]
+        f0 = a1 * b2 - a2 * b1
+        f1 = a2 * b0 - a0 * b2
+        f2 = a0 * b1 - a1 * b0
+        ar = np.sqrt((f0 * f0 + f1 * f1) + f2 * f2)
+        good = ar > 1e-12
+        if good:
+            f0 = f0 / ar
+            f1 = f1 / ar
+            f2 = f2 / ar
+        else:
+            f0 = 0.0
+            f1 = 0.0
+            f2 = 0.0
+        le = np.sqrt((a0 * a0 + a1 * a1) + a2 * a2)
+        le = max(le, 1e-12)
+        u0 = a0 / le
+        u1 = a1 / le
+        u2 = a2 / le
+        v0 = f1 * u2 - f2 * u1
+        v1 = f2 * u0 - f0 * u2
+        v2 = f0 * u1 - f1 * u0
+        for k in range(3):
+            eu[k] = (e[k, 0] * u0 + e[k, 1] * u1) + e[k, 2] * u2
+            ev[k] = (e[k, 0] * v0 + e[k, 1] * v1) + e[k, 2] * v2
+            nu[k] = (dn[k, 0] * u0 + dn[k, 1] * u1) + dn[k, 2] * u2
+            nv[k] = (dn[k, 0] * v0 + dn[k, 1] * v1) + dn[k, 2] * v2
+        suu = (eu[0] * eu[0] + eu[1] * eu[1]) + eu[2] * eu[2]
+        suv = (eu[0] * ev[0] + eu[1] * ev[1]) + eu[2] * ev[2]
+        svv = (ev[0] * ev[0] + ev[1] * ev[1]) + ev[2] * ev[2]
+        for r in range(3):
+            for c in range(3):
+                ata[f, r, c] = 0.0
+        if good:
+            ata[f, 0, 0] = suu
+            ata[f, 0, 1] = suv
+            ata[f, 1, 0] = suv
+            ata[f, 1, 1] = suu + svv
+            ata[f, 1, 2] = suv
+            ata[f, 2, 1] = suv
+            ata[f, 2, 2] = svv
+            atb[f, 0] = (eu[0] * nu[0] + eu[1] * nu[1]) + eu[2] * nu[2]
+            atb[f, 1] = ((ev[0] * nu[0] + ev[1] * nu[1]) + ev[2] * nu[2]) + (
+                (eu[0] * nv[0] + eu[1] * nv[1]) + eu[2] * nv[2])
+            atb[f, 2] = (ev[0] * nv[0] + ev[1] * nv[1]) + ev[2] * nv[2]
+        else:
+            ata[f, 0, 0] = 1.0
+            ata[f, 1, 1] = 1.0
+            ata[f, 2, 2] = 1.0
+            atb[f, 0] = 0.0
+            atb[f, 1] = 0.0
+            atb[f, 2] = 0.0
+        u[f, 0] = u0
+        u[f, 1] = u1
+        u[f, 2] = u2
+        v[f, 0] = v0
+        v[f, 1] = v1
+        v[f, 2] = v2
+        area2[f] = ar
+        ok[f] = good
+
+
+@_compiled("void(i8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], b1[::1], f8[:, ::1], f8[:, ::1], f8[::1])")
+def accumulate_shape(tris: np.ndarray, abc: np.ndarray, u: np.ndarray, v: np.ndarray, area2: np.ndarray,
+                     ok: np.ndarray, scratch: np.ndarray, acc: np.ndarray, wsum: np.ndarray) -> None:  # pragma: no cover
+    """Add one chunk of faces' area-weighted shape operators S = a uu^T + b (uv^T + vu^T) +
+    c vv^T (``abc`` (M, 3) from the solved systems) to each corner's sums ``acc`` (N, 9) and
+    ``wsum`` (N,), as ``np.bincount`` over the chunk's corners (all first corners, then the
+    second, then the third) and one addition per vertex would. scratch : (N, 10) zeros
+    (left zeros)."""
+    m = tris.shape[0]
+    s = np.empty(9)
+    for c in range(3):
+        for f in range(m):
+            w = (0.5 * area2[f]) * (1.0 if ok[f] else 0.0)
+            a = abc[f, 0]
+            b = abc[f, 1]
+            cc = abc[f, 2]
+            for i in range(3):
+                for j in range(3):
+                    s[3 * i + j] = (a * (u[f, i] * u[f, j]) + b * (u[f, i] * v[f, j] + u[f, j] * v[f, i])) + cc * (
+                        v[f, i] * v[f, j])
+            x = tris[f, c]
+            for q in range(9):
+                scratch[x, q] += s[q] * w
+            scratch[x, 9] += w
+    for c in range(3):
+        for f in range(m):
+            # a corner met again adds the zeros left: x + 0 is x
+            x = tris[f, c]
+            for q in range(9):
+                acc[x, q] += scratch[x, q]
+                scratch[x, q] = 0.0
+            wsum[x] += scratch[x, 9]
+            scratch[x, 9] = 0.0

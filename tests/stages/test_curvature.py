@@ -265,3 +265,65 @@ def test_relief_of_a_sphere_is_flat_across_and_sheets_facing_apart_stay_apart():
     # without telling the sheets apart, each would take the other's bending for its base
     mixed = vertex_curvature(pts, tris, relief)
     assert np.abs(mixed.k_min).max() > 0.5 / 40
+
+
+# ------------------------------------------------------- the compiled face sums' reference
+def _face_tensors_numpy(p: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The NumPy code the compiled loops replaced (usdhair up to e18a8bf): each face's shape operator
+    as an ambient (M, 3, 3) tensor and its area; p, n : (M, 3, 3) corners and their normals."""
+    e = np.stack([p[:, 2] - p[:, 1], p[:, 0] - p[:, 2], p[:, 1] - p[:, 0]], axis=1)
+    dn = np.stack([n[:, 2] - n[:, 1], n[:, 0] - n[:, 2], n[:, 1] - n[:, 0]], axis=1)
+    fn = np.cross(e[:, 2], -e[:, 1])
+    area2 = np.linalg.norm(fn, axis=1)
+    ok = area2 > 1e-12
+    fn = np.divide(fn, area2[:, None], out=np.zeros_like(fn), where=ok[:, None])
+    u = e[:, 2] / np.maximum(np.linalg.norm(e[:, 2], axis=1, keepdims=True), 1e-12)
+    v = np.cross(fn, u)
+    eu, ev = (e * u[:, None, :]).sum(2), (e * v[:, None, :]).sum(2)
+    nu, nv = (dn * u[:, None, :]).sum(2), (dn * v[:, None, :]).sum(2)
+    suu, suv, svv = (eu * eu).sum(1), (eu * ev).sum(1), (ev * ev).sum(1)
+    AtA = np.zeros((len(p), 3, 3))
+    AtA[:, 0, 0], AtA[:, 0, 1], AtA[:, 1, 0] = suu, suv, suv
+    AtA[:, 1, 1], AtA[:, 1, 2], AtA[:, 2, 1], AtA[:, 2, 2] = suu + svv, suv, suv, svv
+    Atb = np.stack([(eu * nu).sum(1), (ev * nu).sum(1) + (eu * nv).sum(1), (ev * nv).sum(1)], axis=1)
+    AtA[~ok] = np.eye(3)
+    Atb[~ok] = 0.0
+    a, b, c = np.linalg.solve(AtA, Atb[..., None])[..., 0].T
+    uu = u[:, :, None] * u[:, None, :]
+    uv = u[:, :, None] * v[:, None, :]
+    S = a[:, None, None] * uu + b[:, None, None] * (uv + uv.transpose(0, 2, 1)) + c[:, None, None] * (
+        v[:, :, None] * v[:, None, :])
+    return S, 0.5 * area2 * ok
+
+
+def _accumulate_numpy(pts, tris, nrm, chunk):
+    acc, wsum = np.zeros((len(pts), 9)), np.zeros(len(pts))
+    for lo in range(0, len(tris), chunk):
+        t = tris[lo:lo + chunk]
+        S, w = _face_tensors_numpy(pts[t], nrm[t])
+        corners = t.T.ravel()
+        ws = S.reshape(len(t), 9) * w[:, None]
+        for i in range(9):
+            acc[:, i] += np.bincount(corners, weights=np.tile(ws[:, i], 3), minlength=len(pts))
+        wsum += np.bincount(corners, weights=np.tile(w, 3), minlength=len(pts))
+    return acc, wsum
+
+
+@pytest.mark.parametrize("chunk", [1000, None])
+def test_compiled_face_sums_are_the_numpy_sums_bit_for_bit(chunk, monkeypatch):
+    # a noisy sphere with a zero-area face and a vertex shared across chunks: the same
+    # (N, 9) sums and weights to the last bit, chunked or not
+    from usdhair.mesh import vertex_normals
+    from usdhair.stages import curvature
+
+    pts, tris = sphere(30.0, 4)
+    pts = pts + np.random.default_rng(5).normal(scale=0.2, size=pts.shape)
+    tris = np.concatenate([tris, [[tris[0, 0], tris[0, 0], tris[0, 1]]]]).astype(np.int64)
+    nrm = vertex_normals(pts, tris)
+    if chunk is not None:
+        monkeypatch.setattr(curvature, "_CHUNK", chunk)
+    acc, wsum = curvature._accumulate(pts, tris, nrm)
+    ref_acc, ref_wsum = _accumulate_numpy(pts, tris, nrm, chunk or curvature._CHUNK)
+    np.testing.assert_array_equal(acc, ref_acc)
+    np.testing.assert_array_equal(wsum, ref_wsum)
+    assert wsum[tris[-1, 0]] > 0 and np.all(np.isfinite(acc))

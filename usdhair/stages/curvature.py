@@ -256,20 +256,30 @@ def line_field(curv: Curvature, A: sparse.csr_matrix, passes: int) -> tuple[np.n
 
 
 def _accumulate(pts: np.ndarray, tris: np.ndarray, nrm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Area-weighted sums of the face shape operators at each vertex: (N, 9) and (N,)."""
+    """Area-weighted sums of the face shape operators at each vertex: (N, 9) and (N,).
+
+    Each face's shape operator is the least-squares second fundamental form over its three
+    edges (the normals' change along each edge, in the face's frame). The faces' systems and
+    the sums are compiled loops (:mod:`usdhair.kernels`): the arithmetic of the NumPy code
+    they replaced, in the same order, so the same sums bit for bit (the test keeps that code
+    as the reference), at a fifth of the time without its dozen (M, 3, 3) temporaries. The
+    3 x 3 solves stay NumPy's (LAPACK's), so that no bit of them changes either."""
+    from .. import kernels
+
     n_pts = len(pts)
     acc = np.zeros((n_pts, 9))
     wsum = np.zeros(n_pts)
-    # Faces in chunks: the dozen (M, 3, 3) temporaries of a million-triangle mesh would not
-    # stay in cache, and allocating them anew costs more than the arithmetic.
+    scratch = np.zeros((n_pts, 10))
+    p = np.ascontiguousarray(pts, dtype=np.float64)
+    nr = np.ascontiguousarray(nrm, dtype=np.float64)
     for lo in range(0, len(tris), _CHUNK):
-        t = tris[lo:lo + _CHUNK]
-        S, w = _face_tensors(pts[t], nrm[t])
-        corners = t.T.ravel()
-        ws = S.reshape(len(t), 9) * w[:, None]
-        for i in range(9):
-            acc[:, i] += np.bincount(corners, weights=np.tile(ws[:, i], 3), minlength=n_pts)
-        wsum += np.bincount(corners, weights=np.tile(w, 3), minlength=n_pts)
+        t = np.ascontiguousarray(tris[lo:lo + _CHUNK], dtype=np.int64)
+        m = len(t)
+        u, v, atb = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
+        ata, area2, ok = np.empty((m, 3, 3)), np.empty(m), np.empty(m, dtype=bool)
+        kernels.face_systems(p, t, nr, u, v, ata, atb, area2, ok)
+        abc = np.ascontiguousarray(np.linalg.solve(ata, atb[..., None])[..., 0])
+        kernels.accumulate_shape(t, abc, u, v, area2, ok, scratch, acc, wsum)
     return acc, wsum
 
 
@@ -296,40 +306,8 @@ def _principal(acc: np.ndarray, nrm: np.ndarray) -> Curvature:
     return Curvature(K, H, k_min, k_max, d_min, d_max, nrm)
 
 
+#: faces per call of the compiled loops (the NumPy solve's (M, 3, 3) block stays in cache)
 _CHUNK = 1 << 16
-
-
-def _face_tensors(p: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Shape operator of each face as an ambient (M, 3, 3) tensor, and the face areas.
-
-    p, n : (M, 3, 3) corner positions and unit vertex normals of M faces.
-    """
-    e = np.stack([p[:, 2] - p[:, 1], p[:, 0] - p[:, 2], p[:, 1] - p[:, 0]], axis=1)   # (M, 3 edges, 3)
-    dn = np.stack([n[:, 2] - n[:, 1], n[:, 0] - n[:, 2], n[:, 1] - n[:, 0]], axis=1)
-    fn = np.cross(e[:, 2], -e[:, 1])
-    area2 = np.linalg.norm(fn, axis=1)
-    ok = area2 > 1e-12
-    fn = np.divide(fn, area2[:, None], out=np.zeros_like(fn), where=ok[:, None])
-    u = e[:, 2] / np.maximum(np.linalg.norm(e[:, 2], axis=1, keepdims=True), 1e-12)
-    v = np.cross(fn, u)
-    eu, ev = (e * u[:, None, :]).sum(2), (e * v[:, None, :]).sum(2)
-    nu, nv = (dn * u[:, None, :]).sum(2), (dn * v[:, None, :]).sum(2)
-    # Least squares for II = [[a, b], [b, c]] with II (eu, ev) = (nu, nv) over the 3 edges;
-    # the 3x3 normal equations written out (they are sparse and symmetric).
-    suu, suv, svv = (eu * eu).sum(1), (eu * ev).sum(1), (ev * ev).sum(1)
-    AtA = np.zeros((len(p), 3, 3))
-    AtA[:, 0, 0], AtA[:, 0, 1], AtA[:, 1, 0] = suu, suv, suv
-    AtA[:, 1, 1], AtA[:, 1, 2], AtA[:, 2, 1], AtA[:, 2, 2] = suu + svv, suv, suv, svv
-    Atb = np.stack([(eu * nu).sum(1), (ev * nu).sum(1) + (eu * nv).sum(1), (ev * nv).sum(1)], axis=1)
-    AtA[~ok] = np.eye(3)
-    Atb[~ok] = 0.0
-    a, b, c = np.linalg.solve(AtA, Atb[..., None])[..., 0].T
-    # S = a uu^T + b (uv^T + vu^T) + c vv^T
-    uu = u[:, :, None] * u[:, None, :]
-    uv = u[:, :, None] * v[:, None, :]
-    S = a[:, None, None] * uu + b[:, None, None] * (uv + uv.transpose(0, 2, 1)) + c[:, None, None] * (
-        v[:, :, None] * v[:, None, :])
-    return S, 0.5 * area2 * ok
 
 
 def kept_triangles(values: np.ndarray, triangles: np.ndarray, *, threshold: float,

@@ -81,12 +81,14 @@ class SurfaceQuery:
         # the base's normals: the surface's normals averaged over a groove's width, so that the
         # plane a valley's bottom is looked for against is not tilted by the groove's walls
         sub = blue_noise(self.p, BASE_SPACING)
-        self._sub_tree = cKDTree(self.p[sub])
+        # a grid's rings again (cells of about a quarter of the disc's points), and the normals
+        # summed as they are found: the k-d tree's 64 neighbours and their (P, 64, 3) gather
+        # were a fifth of the tracing on curly sculpts
+        self._sub_grid = GridNeighbours(self.p[sub], per_cell=BASE_NEIGHBOURS / 4)
         self._sub_n = self.n[sub]
 
     def base_normal(self, x: np.ndarray) -> np.ndarray:
-        _, j = self._sub_tree.query(x, k=min(BASE_NEIGHBOURS, len(self._sub_n)), workers=query_workers(len(x)))
-        n = self._sub_n[np.atleast_2d(j)].sum(axis=1)
+        n = self._sub_grid.neighbour_sums(x, min(BASE_NEIGHBOURS, len(self._sub_n)), self._sub_n)
         return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
 
     def project(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
