@@ -269,6 +269,14 @@ def test_console_script_ends_quickly_with_everything_written(tiny, tmp_path):
     assert data["guides"] > 0 and len(read_guides(str(out))["curves"]) == data["guides"]
     grids, _ = vdb.read_grids(out.with_suffix(".vdb"))
     assert "headSdf" in grids and all(g.activeVoxelCount() > 0 for g in grids.values())
+    # under a profiler the process ends as usual, so that the profile is written
+    stats = tmp_path / "inspect.prof"
+    res = subprocess.run([sys.executable, "-m", "cProfile", "-o", str(stats), "-m", "usdhair", "inspect", str(tiny)],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    import pstats
+
+    assert pstats.Stats(str(stats)).total_calls > 0
 
 
 @pytest.mark.parametrize("argv,message", [

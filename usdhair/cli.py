@@ -305,12 +305,14 @@ def entry() -> None:
     After a single-shot command the process ends at once (``os._exit``) once its output is
     flushed: unloading USD, OpenVDB, SciPy and Numba's LLVM at the interpreter's teardown took
     0.25–0.5 s of every ``usdhair process`` (measured on the 200k bench), after everything was
-    written and closed. :func:`main`, for callers in Python, returns as always.
+    written and closed. Not under a profiler or a tracer (``python -m cProfile``, coverage),
+    which write their results at the teardown. :func:`main`, for callers in Python, returns as
+    always.
     """
     code = main()
     argv = sys.argv[1:]
     command = next((a for a in argv if not a.startswith("-")), None)
-    if command not in QUICK_EXIT:
+    if command not in QUICK_EXIT or sys.getprofile() is not None or sys.gettrace() is not None:
         sys.exit(code)
     logging.shutdown()
     for stream in (sys.stdout, sys.stderr):

@@ -132,7 +132,7 @@ def shepard(targets: np.ndarray, sources: np.ndarray, values: np.ndarray, *, pow
     v = np.ascontiguousarray(values, dtype=np.float64)
     out = np.zeros((len(t), 3))
     if neighbours and neighbours < len(s):
-        d, idx = cKDTree(s).query(t, k=neighbours)
+        d, idx = cKDTree(s).query(t, k=neighbours, workers=query_workers(len(t)))
         w = 1.0 / np.maximum(d, 1e-9) ** power
         out = np.einsum("tk,tkj->tj", w, v[idx])
     else:
