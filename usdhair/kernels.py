@@ -303,10 +303,11 @@ def grid_knn_sum(sorted_points: np.ndarray, order: np.ndarray, cell_start: np.nd
 def face_systems(pts: np.ndarray, tris: np.ndarray, nrm: np.ndarray, u: np.ndarray, v: np.ndarray,
                  ata: np.ndarray, atb: np.ndarray, area2: np.ndarray, ok: np.ndarray) -> None:  # pragma: no cover
     """Per face, the least-squares system of its shape operator (see
-    :func:`usdhair.stages.curvature._face_tensors`, whose NumPy operations these are, in the
-    same order): the face frame ``u``, ``v`` (M, 3), the normal equations ``ata`` (M, 3, 3)
-    and ``atb`` (M, 3), twice the area ``area2`` and ``ok`` (a face of non-zero area), all
-    written. pts, nrm : (N, 3) points and unit vertex normals; tris : (M, 3)."""
+    :func:`usdhair.stages.curvature._accumulate`; the NumPy operations it replaced, kept as the
+    reference in its test, in the same order): the face frame ``u``, ``v`` (M, 3), the normal
+    equations ``ata`` (M, 3, 3) and ``atb`` (M, 3), twice the area ``area2`` and ``ok`` (a
+    face of non-zero area), all written. pts, nrm : (N, 3) points and unit vertex normals;
+    tris : (M, 3)."""
     e = np.empty((3, 3))
     dn = np.empty((3, 3))
     eu = np.empty(3)
@@ -353,6 +354,8 @@ def face_systems(pts: np.ndarray, tris: np.ndarray, nrm: np.ndarray, u: np.ndarr
             ev[k] = (e[k, 0] * v0 + e[k, 1] * v1) + e[k, 2] * v2
             nu[k] = (dn[k, 0] * u0 + dn[k, 1] * u1) + dn[k, 2] * u2
             nv[k] = (dn[k, 0] * v0 + dn[k, 1] * v1) + dn[k, 2] * v2
+        # least squares for II = [[a, b], [b, c]] with II (eu, ev) = (nu, nv) over the 3
+        # edges: the 3 x 3 normal equations written out (sparse and symmetric)
         suu = (eu[0] * eu[0] + eu[1] * eu[1]) + eu[2] * eu[2]
         suv = (eu[0] * ev[0] + eu[1] * ev[1]) + eu[2] * ev[2]
         svv = (ev[0] * ev[0] + ev[1] * ev[1]) + ev[2] * ev[2]

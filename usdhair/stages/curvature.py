@@ -306,7 +306,8 @@ def _principal(acc: np.ndarray, nrm: np.ndarray) -> Curvature:
     return Curvature(K, H, k_min, k_max, d_min, d_max, nrm)
 
 
-#: faces per call of the compiled loops (the NumPy solve's (M, 3, 3) block stays in cache)
+#: faces per call of the compiled loops: it bounds the per-face arrays between them (the
+#: frames and the systems NumPy solves) on a mesh of millions of faces
 _CHUNK = 1 << 16
 
 
