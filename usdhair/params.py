@@ -3,8 +3,8 @@
 Defaults are the paper's thresholds, except where the sculpt zoo's tuning seeds (1–20,
 ``bench/zoo.py``) chose another value or a method beyond the paper: ``curvature.measure``,
 ``threshold``, ``scale``, ``outer_only`` and ``kept``; ``guides.strategy``, ``branches`` and
-``extend``; ``direction.method``; ``connection.method``; ``scalp.rate``. The README's table
-gives the paper's value beside each.
+``extend``; ``direction.method``; ``connection.method`` and ``trace``; ``scalp.rate``. The
+README's table gives the paper's value beside each.
 
 One frozen dataclass per stage; :class:`PipelineParams` holds them all. Parameters come from,
 in increasing precedence: the defaults below, a TOML file (``--config``), the per-sculpt
@@ -209,8 +209,9 @@ class ConnectionParams:
         ``max_offset`` mm (+ 10 % of the gap) to the side of the tip's line; what joins the
         fragments of a wavy, noisy or interrupted groove).
     graft_distance : beyond the paper, a root more than this far (mm) from the scalp and this
-        close to another guide running the same way (within ``max_angle``) is carried back
-        along that guide to its root (0: off; see :func:`~usdhair.stages.connection.graft_roots`).
+        close to another guide running the same way (within ``graft_angle`` degrees) is carried
+        back along that guide to its root (0: off; see
+        :func:`~usdhair.stages.connection.graft_roots`).
     trace : beyond the paper, with ``flow``: a tip and a root the straight test refuses still
         join where a walk along the sculpt's strand lines from the tip passes within this many
         mm of the root, heading its way (0: off; see
@@ -224,11 +225,14 @@ class ConnectionParams:
     max_angle: float = 30.0
     max_offset: float = 2.5
     graft_distance: float = 3.0
+    graft_angle: float = 30.0
     trace: float = 2.0
 
     def __post_init__(self) -> None:
         _positive("connection", self, "max_end_distance", "max_rms", "max_angle", "max_offset")
         _require(self.graft_distance >= 0, "connection", "graft_distance", "must be >= 0 (0: off)", self.graft_distance)
+        _require(0 < self.graft_angle <= 180, "connection", "graft_angle", "must be in ]0, 180] (degrees)",
+                 self.graft_angle)
         _require(self.trace >= 0, "connection", "trace", "must be >= 0 (0: off)", self.trace)
         _choice("connection", "method", self.method, ("circle", "flow"))
         _require(self.end_points >= 3, "connection", "end_points", "must be >= 3", self.end_points)

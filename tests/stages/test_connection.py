@@ -8,6 +8,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from usdhair.curves import resample
+from usdhair.errors import ParamError
 from usdhair.guides import Guides
 from usdhair.params import ConnectionParams
 from usdhair.stages.connection import circle_fit_rms, connect_guides, graft_roots
@@ -192,6 +193,19 @@ def test_a_root_beside_another_guide_is_carried_back_along_it_to_its_root():
     assert d_out.max() < 0.01 and d_back.max() < 0.26
     assert np.linalg.norm(np.diff(g, axis=0), axis=1).max() <= 0.5 + 1e-9
     assert out.get("connected").tolist() == [0, 1]
+
+
+def test_the_graft_angle_bounds_how_far_a_root_may_turn_from_the_guide_it_joins():
+    # a branch leaving the trunk at 45°: grafted within 60°, not within 30°; the angle is the
+    # graft's own, not the joins' ``max_angle``
+    trunk = _line([0, 0, 0], [0, 0, 60])
+    branch = _line([2, 0, 30], [42, 0, 70])
+    assert _graft([trunk, branch], graft_angle=30.0)[1] == {"grafted": 0}
+    assert _graft([trunk, branch], graft_angle=60.0, max_angle=10.0)[1] == {"grafted": 1}
+    assert _graft([trunk, branch], graft_angle=40.0, max_angle=90.0)[1] == {"grafted": 0}
+    for bad in (0.0, -5.0, 181.0):
+        with pytest.raises(ParamError, match="connection.graft_angle"):
+            ConnectionParams(graft_angle=bad)
 
 
 @pytest.mark.parametrize("case", ["opposite", "on the scalp", "too far", "off", "at the tip"])

@@ -288,8 +288,8 @@ def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, seg
     Parameters
     ----------
     guides : polylines (mm), root first, about ``segment_length`` apart.
-    params : ``graft_distance`` (mm; 0 turns grafting off) and ``max_angle`` (degrees) between
-        the guide's heading at its root and the other guide's at the junction.
+    params : ``graft_distance`` (mm; 0 turns grafting off) and ``graft_angle`` (degrees)
+        between the guide's heading at its root and the other guide's at the junction.
     scalp_distance : callable (P, 3) -> (P,) mm to the scalp; roots within ``graft_distance``
         of it are where hair grows already and are left alone.
     reach : points before and after a point its tangent is taken over.
@@ -310,7 +310,7 @@ def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, seg
     tan = np.concatenate([chord_tangents(c, reach) for c in curves])
     heading = tan[start]  # at the root: the chord to ``reach`` points on
     off = np.flatnonzero(np.asarray(scalp_distance(guides.roots)) > params.graft_distance)
-    cos_max = np.cos(np.radians(params.max_angle))
+    cos_max = np.cos(np.radians(params.graft_angle))
     tip_points = int(np.ceil(params.graft_distance / segment_length))
     hits = cKDTree(pts).query_ball_point(pts[start[off]], params.graft_distance) if len(off) else []
     parent = np.full(n, -1)
