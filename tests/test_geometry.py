@@ -339,6 +339,16 @@ def test_blue_noise_is_the_greedy_subset_on_any_grid(cells, monkeypatch):
                                       greedy(pts, spacing, np.argsort(priority)))
 
 
+def test_blue_noise_and_the_grid_refuse_points_that_are_not_finite():
+    from usdhair.geometry import GridNeighbours
+
+    bad = np.array([[0.0, 0, 0], [np.nan, 1, 0], [2, 0, 0]])
+    with pytest.raises(ValueError, match="finite"):
+        blue_noise(bad, 1.0)
+    with pytest.raises(ValueError, match="finite"):
+        GridNeighbours(np.array([[0.0, 0, 0], [np.inf, 0, 0]]))
+
+
 def test_blue_noise_takes_read_only_points_and_leaves_them():
     pts = np.random.default_rng(3).uniform(0, 30, size=(500, 3))
     frozen = pts.copy()

@@ -76,6 +76,8 @@ class GridNeighbours:
 
     def __init__(self, points: np.ndarray, per_cell: float = 3.0) -> None:
         self.points = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+        if not np.isfinite(self.points).all():  # the compiled rings would leave the grid
+            raise ValueError("GridNeighbours: every point must be finite")
         n = len(self.points)
         self.lo = self.points.min(axis=0) if n else np.zeros(3)
         span = (self.points.max(axis=0) - self.lo) if n else np.zeros(3)
@@ -310,6 +312,8 @@ def blue_noise(points: np.ndarray, spacing: float, *, seed: int = 0, priority: n
     n = len(pts)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
+    if not np.isfinite(pts).all():  # the compiled pass would index cells out of its grid
+        raise ValueError("blue_noise: every point must be finite")
     prio = np.random.default_rng(seed).permutation(n) if priority is None else np.argsort(np.argsort(
         -np.asarray(priority, dtype=np.float64), kind="stable"), kind="stable")
     # higher ``prio`` first (equal priorities: the later point first, as always)
