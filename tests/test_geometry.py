@@ -406,6 +406,9 @@ def test_grid_neighbours_ties_short_sets_and_threads():
     cloud = rng.uniform(0, 100, size=(5000, 3))
     g = GridNeighbours(cloud)
     q = rng.uniform(0, 100, size=(20000, 3))
+    frozen = q.copy()
+    frozen.flags.writeable = False  # as USD hands arrays over: the compiled loop takes a copy
+    np.testing.assert_array_equal(g.query(frozen, 8)[1], g.query(q, 8)[1])
     one, many = g.query(q, 8), g.query(q, 8, workers=-1)
     np.testing.assert_array_equal(one[0], many[0])
     np.testing.assert_array_equal(one[1], many[1])

@@ -47,6 +47,13 @@ def on_cores(job, items, workers: int) -> None:
             job(item)
 
 
+def capped_cell(cell: float, span: np.ndarray, max_cells: float) -> float:
+    """The cell edge (mm) of a dense grid over a box of ``span`` (3,): ``cell``, or a little
+    more than the edge that gives ``max_cells`` cells where ``cell`` would give more."""
+    cells = np.prod(np.floor(span / cell) + 1)
+    return cell if cells <= max_cells else cell * float(np.cbrt(cells / max_cells)) * 1.01
+
+
 def _kernel_input(a, dtype) -> np.ndarray:
     """``a`` as a C-contiguous, writable array of ``dtype`` (copied only where needed): the
     compiled loops' signatures take no read-only array, and arrays from USD or a cache may
@@ -98,8 +105,7 @@ class GridNeighbours:
         self.cell_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
 
     def _capped(self, cell: float, span: np.ndarray) -> float:
-        cells = np.prod(np.floor(span / cell) + 1)
-        return cell if cells <= self.MAX_CELLS else cell * float(np.cbrt(cells / self.MAX_CELLS)) * 1.01
+        return capped_cell(cell, span, self.MAX_CELLS)
 
     def _cells(self, cell: float, span: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         dims = (np.floor(span / cell) + 1).astype(np.int64)
@@ -112,7 +118,7 @@ class GridNeighbours:
         ``workers`` > 1 (or -1, every core) shares the rows between threads."""
         from . import kernels
 
-        q = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
+        q = _kernel_input(np.atleast_2d(x), np.float64)
         d = np.empty((len(q), k))
         j = np.empty((len(q), k), dtype=np.int64)
 
@@ -320,10 +326,8 @@ def blue_noise(points: np.ndarray, spacing: float, *, seed: int = 0, priority: n
     order = np.argsort(-prio, kind="stable")
     lo = pts.min(axis=0)
     span = pts.max(axis=0) - lo
-    cell = max(float(spacing), 1e-9)
-    cells = np.prod(np.floor(span / cell) + 1)
-    if cells > BLUE_NOISE_CELLS:  # a coarser grid for a large box: still one ring of cells
-        cell *= float(np.cbrt(cells / BLUE_NOISE_CELLS)) * 1.01
+    # a coarser grid for a large box: its cells stay at least ``spacing`` wide, one ring
+    cell = capped_cell(max(float(spacing), 1e-9), span, BLUE_NOISE_CELLS)
     dims = (np.floor(span / cell) + 1).astype(np.int64)
     head = np.full(int(np.prod(dims)), -1, dtype=np.int64)
     kept = np.zeros(n, dtype=bool)
