@@ -211,7 +211,9 @@ class ConnectionParams:
     graft_distance : beyond the paper, a root more than this far (mm) from the scalp and this
         close to another guide running the same way (within ``graft_angle`` degrees) is carried
         back along that guide to its root (0: off; see
-        :func:`~usdhair.stages.connection.graft_roots`).
+        :func:`~usdhair.stages.connection.graft_roots`); beyond ``graft_line_angle`` degrees
+        only where the sculpt shows a strand line along that guide at the junction (within
+        the same angle of it).
     trace : beyond the paper, with ``flow``: a tip and a root the straight test refuses still
         join where a walk along the sculpt's strand lines from the tip passes within this many
         mm of the root, heading its way (0: off; see
@@ -225,7 +227,8 @@ class ConnectionParams:
     max_angle: float = 30.0
     max_offset: float = 2.5
     graft_distance: float = 3.0
-    graft_angle: float = 30.0
+    graft_angle: float = 60.0
+    graft_line_angle: float = 30.0
     trace: float = 2.0
 
     def __post_init__(self) -> None:
@@ -233,6 +236,8 @@ class ConnectionParams:
         _require(self.graft_distance >= 0, "connection", "graft_distance", "must be >= 0 (0: off)", self.graft_distance)
         _require(0 < self.graft_angle <= 180, "connection", "graft_angle", "must be in ]0, 180] (degrees)",
                  self.graft_angle)
+        _require(0 < self.graft_line_angle <= 180, "connection", "graft_line_angle",
+                 "must be in ]0, 180] (degrees)", self.graft_line_angle)
         _require(self.trace >= 0, "connection", "trace", "must be >= 0 (0: off)", self.trace)
         _choice("connection", "method", self.method, ("circle", "flow"))
         _require(self.end_points >= 3, "connection", "end_points", "must be >= 3", self.end_points)
@@ -327,6 +332,10 @@ class CompletionParams:
         this (mm) farther off it than the sculpt lies over the scalp at the roots (the
         median): under a curl or a hem's fold, where the interpolated flow runs against the
         sculpted strands.
+    loop_radius : a trace that comes back within this (mm) of its own path, more than 30 mm
+        of it later, is cut where the loop began (0: never): sculpted hair does not come back
+        to where it was, and such a trace went round a vortex of the interpolated flow (a
+        crown, a tie), running against the strands from there on.
     """
 
     enabled: bool = True
@@ -338,9 +347,12 @@ class CompletionParams:
     exit_angle: float = 45.0
     max_outward_angle: float = 30.0
     overhang: float = 4.0
+    loop_radius: float = 2.0
 
     def __post_init__(self) -> None:
         _positive("completion", self, "radius", "spacing", "max_length", "min_length", "min_cut_length", "overhang")
+        _require(math.isfinite(self.loop_radius) and self.loop_radius >= 0, "completion", "loop_radius",
+                 "must be >= 0 (mm; 0 = never)", self.loop_radius)
         for key in ("exit_angle", "max_outward_angle"):
             value = getattr(self, key)
             _require(0.0 < value <= 90.0, "completion", key, "must be in ]0, 90] (degrees)", value)

@@ -144,7 +144,7 @@ def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, 
             smoothing=p.guides.smoothing, flow_direction=_line_sampler(lines) if p.connection.method == "flow" else None,
             lines=lines)
         if scalp is not None:
-            joined, grafts = graft_roots(joined, p.connection, scalp_distance=scalp.distance,
+            joined, grafts = graft_roots(joined, p.connection, scalp_distance=scalp.distance, lines=lines,
                                          segment_length=p.plausibility.segment_length)
             summary["connection"].update(grafts)
     if p.guides.extend > 0 and sculpt.parting_points is not None:

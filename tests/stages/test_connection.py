@@ -12,6 +12,7 @@ from usdhair.errors import ParamError
 from usdhair.guides import Guides
 from usdhair.params import ConnectionParams
 from usdhair.stages.connection import circle_fit_rms, connect_guides, graft_roots
+from usdhair.stages.flowfield import SculptLines
 
 CIRCLE = ConnectionParams(method="circle")
 FLOW = ConnectionParams(method="flow")
@@ -201,11 +202,43 @@ def test_the_graft_angle_bounds_how_far_a_root_may_turn_from_the_guide_it_joins(
     trunk = _line([0, 0, 0], [0, 0, 60])
     branch = _line([2, 0, 30], [42, 0, 70])
     assert _graft([trunk, branch], graft_angle=30.0)[1] == {"grafted": 0}
-    assert _graft([trunk, branch], graft_angle=60.0, max_angle=10.0)[1] == {"grafted": 1}
-    assert _graft([trunk, branch], graft_angle=40.0, max_angle=90.0)[1] == {"grafted": 0}
-    for bad in (0.0, -5.0, 181.0):
-        with pytest.raises(ParamError, match="connection.graft_angle"):
-            ConnectionParams(graft_angle=bad)
+    assert _graft([trunk, branch], graft_angle=60.0, graft_line_angle=60.0, max_angle=10.0)[1] == {"grafted": 1}
+    assert _graft([trunk, branch], graft_angle=40.0, graft_line_angle=90.0, max_angle=90.0)[1] == {"grafted": 0}
+    for key in ("graft_angle", "graft_line_angle"):
+        for bad in (0.0, -5.0, 181.0):
+            with pytest.raises(ParamError, match=f"connection.{key}"):
+                ConnectionParams(**{key: bad})
+
+
+def _lines_along(direction, strength=0.05):
+    """The sculpt's strand lines on a grid round the junction, all along ``direction``."""
+    g = np.stack(np.meshgrid(np.arange(-10.0, 11.0), [0.0], np.arange(20.0, 41.0), indexing="ij"), -1).reshape(-1, 3)
+    d = np.tile(np.asarray(direction, dtype=np.float64) / np.linalg.norm(direction), (len(g), 1))
+    return SculptLines(g, d, np.full(len(g), strength))
+
+
+def test_a_graft_wider_than_the_line_angle_needs_the_sculpt_to_show_the_other_guide_there():
+    # the 45° branch of the test above, graft_angle 60°, graft_line_angle 30°: grafted only where
+    # the sculpt shows a line within 30° of the trunk at the junction (an unsigned line: either
+    # way along it), not across it, not too faint to be shown, not without lines
+    trunk = _line([0, 0, 0], [0, 0, 60])
+    branch = _line([2, 0, 30], [42, 0, 70])
+    params = ConnectionParams(graft_angle=60.0, graft_line_angle=30.0)
+
+    def grafted(lines):
+        return graft_roots(Guides.make([trunk, branch], "groove"), params, scalp_distance=_height,
+                           segment_length=0.5, lines=lines)[1]["grafted"]
+    assert grafted(_lines_along([0, 0, 1])) == 1
+    assert grafted(_lines_along([0, 0, -1])) == 1
+    assert grafted(_lines_along([np.sin(np.radians(25)), 0, np.cos(np.radians(25))])) == 1
+    assert grafted(_lines_along([np.sin(np.radians(35)), 0, np.cos(np.radians(35))])) == 0
+    assert grafted(_lines_along([1, 0, 0])) == 0
+    assert grafted(_lines_along([0, 0, 1], strength=0.01)) == 0
+    assert grafted(None) == 0
+    # within graft_line_angle no line is asked for: a branch 20° off the trunk
+    near = _line([2, 0, 30], [2 + 40 * np.tan(np.radians(20)), 0, 70])
+    assert graft_roots(Guides.make([trunk, near], "groove"), params, scalp_distance=_height,
+                       segment_length=0.5, lines=None)[1]["grafted"] == 1
 
 
 @pytest.mark.parametrize("case", ["opposite", "on the scalp", "too far", "off", "at the tip"])

@@ -12,7 +12,8 @@ from usdhair.curves import length, resample
 from usdhair.guides import Guides
 from usdhair.params import CompletionParams, RepulsionParams, ScalpParams
 from usdhair.stages.clearance import clear_head
-from usdhair.stages.completion import bare_seeds, combing_field, complete_coverage, trace_from_scalp
+from usdhair.stages.completion import (LOOP_ARC, bare_seeds, combing_field, complete_coverage, first_loop, first_loops,
+                                      trace_from_scalp)
 from usdhair.stages.flowfield import FlowField
 from usdhair.stages.scalp import Scalp, connect_to_scalp
 from usdhair.stages.volume import HairVolume
@@ -25,7 +26,7 @@ G = np.array([0.0, -1.0, 0.0])
 CAP_Y = 50.0  # scalp: the sphere's triangles whose centroid is above this height
 HAIR_R, HAIR_RIM = 95.0, 1.2  # the hair: stagekit's cap of this radius, to this polar angle (rad)
 #: the default ends of a trace
-TRACE_ENDS = {k: getattr(CompletionParams(), k) for k in ("exit_angle", "max_outward_angle", "overhang")}
+TRACE_ENDS = {k: getattr(CompletionParams(), k) for k in ("exit_angle", "max_outward_angle", "overhang", "loop_radius")}
 
 
 @pytest.fixture(scope="module")
@@ -244,6 +245,103 @@ def tilted_flow(angle: float) -> FlowField:
     down /= np.maximum(np.linalg.norm(down, axis=1, keepdims=True), 1e-12)
     a = np.radians(angle)
     return FlowField(3.0, ijk, np.cos(a) * down + np.sin(a) * out, np.zeros(len(ijk), dtype=bool))
+
+
+def swirl_flow(polar: float = 35.0) -> FlowField:
+    """Hair running round the vertical axis and drawn onto the circle of latitude at ``polar``
+    degrees (a vortex of the flow, as Shepard's sum makes where guides meet from all sides):
+    a trace comes back onto its own path. On 3 mm voxels between the head and the hair shell."""
+    ax = np.arange(-34, 35)
+    ijk = np.stack(np.meshgrid(ax, np.arange(0, 35), ax, indexing="ij"), -1).reshape(-1, 3)
+    r = np.linalg.norm(ijk * 3.0, axis=1)
+    ijk = ijk[(r > R - 3.0) & (r < HAIR_R + 6.0)]
+    c = ijk * 3.0
+    theta = np.arccos(c[:, 1] / np.linalg.norm(c, axis=1))
+    phi = np.arctan2(c[:, 2], c[:, 0])
+    round_ = np.stack([-np.sin(phi), np.zeros_like(phi), np.cos(phi)], 1)
+    e_theta = np.stack([np.cos(theta) * np.cos(phi), -np.sin(theta), np.cos(theta) * np.sin(phi)], 1)
+    pull = -np.clip((theta - np.radians(polar)) / np.radians(10.0), -1.0, 1.0)
+    d = round_ + 0.3 * pull[:, None] * e_theta
+    return FlowField(3.0, ijk, d / np.linalg.norm(d, axis=1, keepdims=True), np.zeros(len(ijk), dtype=bool))
+
+
+def test_first_loop_is_where_a_line_begins_to_come_back_to_itself():
+    t = np.radians(np.arange(0.0, 540.0, 5.0))              # a circle of 10 mm, 1.5 times round
+    circle = 10.0 * np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], 1)
+    # the first point within 2 mm of an earlier one 30 mm before it is at 350° (2 mm short of
+    # 360°: chord 2 sin(5°) 10 = 1.74 mm); the earliest point it comes back to is the start
+    assert first_loop(circle, 2.0, 30.0) == 0
+    helix = np.column_stack([circle[:, :2], 5.0 * t / (2 * np.pi)])   # a curl: 5 mm a turn
+    assert first_loop(helix, 2.0, 30.0) is None
+    assert first_loop(helix, 6.0, 30.0) is not None                  # (within 6 mm it comes back)
+    line = np.column_stack([np.arange(100.0), np.zeros(100), np.zeros(100)])
+    assert first_loop(line, 2.0, 30.0) is None
+    # a hairpin whose legs run 1.5 mm apart comes back along itself: its first loop begins on
+    # the first leg where the return leg, 30 mm of arc on, first passes within 2 mm
+    leg = np.arange(0.0, 40.0, 1.0)
+    pin = np.concatenate([np.column_stack([leg, np.zeros_like(leg), np.zeros_like(leg)]),
+                          np.column_stack([leg[::-1], np.full_like(leg, 1.5), np.zeros_like(leg)])])
+    j = first_loop(pin, 2.0, 30.0)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pin, axis=0), axis=1))])
+    # the return point k has arc s_k > s_j + 30 and |p_k - p_j| <= 2, and nothing earlier does
+    d = np.linalg.norm(pin[:, None] - pin[None], axis=2)
+    ok = (d <= 2.0) & (s[None, :] - s[:, None] > 30.0)
+    k = np.flatnonzero(ok.any(axis=0)).min()
+    assert j == np.flatnonzero(ok[:, k]).min()
+
+
+def test_first_loops_of_many_lines_at_once_are_each_lines_own_by_brute_force():
+    """One tree for all lines (each in its own slice of a fourth axis): no pair across lines,
+    every line's answer that of all its point pairs compared, lines of 0 to 3 points too."""
+    rng = np.random.default_rng(7)
+    lines = [np.cumsum(rng.normal(size=(int(n), 3)), axis=0) * 0.7 for n in rng.integers(0, 120, 150)]
+    lines = [np.zeros((0, 3)), np.zeros((1, 3)), np.zeros((3, 3))] + lines + [np.zeros((0, 3))]
+    lines.insert(3, lines[5] + 0.1)          # a line beside another: their pairs do not count
+
+    def brute(g):
+        if len(g) < 3:
+            return -1
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(g, axis=0), axis=1))])
+        ok = (np.linalg.norm(g[:, None] - g[None], axis=2) <= 2.0) & (s[None, :] - s[:, None] > 30.0)
+        back = np.flatnonzero(ok.any(axis=0))
+        return -1 if not len(back) else int(np.flatnonzero(ok[:, back.min()]).min())
+    expected = np.array([brute(g) for g in lines])
+    assert (expected >= 0).sum() > 30 and (expected < 0).sum() > 30
+    np.testing.assert_array_equal(first_loops(lines, 2.0, 30.0), expected)
+    assert len(first_loops([], 2.0, 30.0)) == 0
+
+
+def test_a_trace_round_a_vortex_of_the_flow_ends_where_its_loop_began(head, hair):
+    """Round the vertical axis every trace comes back to its path after one turn: without the
+    loop test it runs on to max_length; with it, it ends where the loop began, a prefix of the
+    unrestricted trace that comes back within loop_radius of its last point."""
+    sdf, _, scalp = head
+    _, _, _, volume = hair
+    seeds = bare_seeds(scalp.points, np.zeros((0, 3)), spacing=15.0, radius=15.0)
+    polar = np.degrees(np.arccos(seeds[:, 1] / np.linalg.norm(seeds, axis=1)))
+    seeds = seeds[(polar > 20.0) & (polar < 45.0)]         # one turn is 220-510 mm long
+    flow = swirl_flow()
+
+    def traced(loop_radius):
+        return trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=800.0,
+                                min_length=5.0, min_cut_length=5.0, push_offset=0.2, segment_length=2.0,
+                                **{**TRACE_ENDS, "loop_radius": loop_radius})
+    free, cut = traced(0.0), traced(2.0)
+    assert len(seeds) > 5 and len(free.guides) == len(seeds) and free.cut_at_loops == 0
+    assert all(first_loop(g, 2.0, LOOP_ARC) is not None for g in free.guides)   # round and back
+    assert cut.cut_at_loops == len(seeds)
+    by_seed = dict(zip(free.seeds.tolist(), free.guides))
+    for g, s in zip(cut.guides, cut.seeds):
+        assert first_loop(g, 2.0, LOOP_ARC) is None
+        full = by_seed[int(s)]
+        assert length(g) < length(full) - LOOP_ARC
+        # the same path (both resampled to 2 mm from the same steps: within half a segment) ...
+        near = np.linalg.norm(g[:, None] - full[None], axis=2)
+        assert near.min(axis=1).max() <= 1.0
+        assert near[0].argmin() == 0 and near[-1].argmin() < len(g) + 1
+        # ... up to where it began the loop: the full trace comes back there a turn later
+        along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(full, axis=0), axis=1))])
+        assert ((near[-1] <= 2.0 + 1.0) & (along > length(g) + LOOP_ARC)).any()
 
 
 def _polar_angles(head, hair, flow, **angles):

@@ -273,7 +273,7 @@ def _end_tangent(points: np.ndarray, k: int, *, tip: bool) -> np.ndarray:
 
 
 def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, segment_length: float,
-                reach: int = 4) -> tuple[Guides, dict]:
+                reach: int = 4, lines=None, min_strength: float = 0.02) -> tuple[Guides, dict]:
     """Beyond the paper: a guide whose root lies off the scalp beside another guide, heading
     the way that guide runs there, is carried back along it to its root.
 
@@ -289,10 +289,16 @@ def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, seg
     ----------
     guides : polylines (mm), root first, about ``segment_length`` apart.
     params : ``graft_distance`` (mm; 0 turns grafting off) and ``graft_angle`` (degrees)
-        between the guide's heading at its root and the other guide's at the junction.
+        between the guide's heading at its root and the other guide's at the junction; beyond
+        ``graft_line_angle`` a graft also needs ``lines`` to show a strand line at the junction
+        within that angle of the other guide (a wide graft follows hair the sculpt shows, not a
+        guide that runs across the strands, as at a whorl's centre).
     scalp_distance : callable (P, 3) -> (P,) mm to the scalp; roots within ``graft_distance``
         of it are where hair grows already and are left alone.
     reach : points before and after a point its tangent is taken over.
+    lines : the sculpt's strand lines (:class:`~usdhair.stages.flowfield.SculptLines`), for
+        grafts wider than ``graft_line_angle``; without them there are none.
+    min_strength : below this (mm⁻¹) the sculpt shows no line.
 
     Returns
     -------
@@ -311,6 +317,7 @@ def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, seg
     heading = tan[start]  # at the root: the chord to ``reach`` points on
     off = np.flatnonzero(np.asarray(scalp_distance(guides.roots)) > params.graft_distance)
     cos_max = np.cos(np.radians(params.graft_angle))
+    cos_line = np.cos(np.radians(params.graft_line_angle))
     tip_points = int(np.ceil(params.graft_distance / segment_length))
     hits = cKDTree(pts).query_ball_point(pts[start[off]], params.graft_distance) if len(off) else []
     parent = np.full(n, -1)
@@ -320,7 +327,14 @@ def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, seg
         # another guide's points past its root and short of its tip (a root beside a tip is a
         # join's, see connect_guides), running the same way
         near = near[(owner[near] != i) & (k_of[near] > 0) & (k_of[near] < lengths[owner[near]] - 1 - tip_points)]
-        near = near[tan[near] @ heading[i] >= cos_max]
+        c = tan[near] @ heading[i]
+        ok = c >= max(cos_line, cos_max)
+        wide = np.flatnonzero(~ok & (c >= cos_max))  # within graft_angle, beyond graft_line_angle
+        if len(wide) and lines is not None:
+            _, jl = lines.tree.query(pts[near[wide]])
+            along = np.abs(np.einsum("ij,ij->i", lines.directions[jl], tan[near[wide]]))
+            ok[wide[(lines.strength[jl] >= min_strength) & (along >= cos_line)]] = True
+        near = near[ok]
         if len(near):
             j = near[np.argmin(np.linalg.norm(pts[near] - pts[start[i]], axis=1))]
             parent[i], junction[i] = owner[j], k_of[j]
