@@ -232,13 +232,18 @@ def test_traces_rise_into_the_hair_and_follow_it_to_its_edge(head, hair):
         assert np.linalg.norm(full - g[-1], axis=1).min() < 1.0  # the same path, cut short
 
 
-def tilted_flow(angle: float) -> FlowField:
-    """Hair falling along the meridians but turned ``angle`` degrees away from the head, on
-    3 mm voxels between the head and the hair shell."""
+def shell_voxels() -> np.ndarray:
+    """(V, 3) int indices of the 3 mm voxels between the head and the hair shell."""
     ax = np.arange(-34, 35)
     ijk = np.stack(np.meshgrid(ax, np.arange(0, 35), ax, indexing="ij"), -1).reshape(-1, 3)
     r = np.linalg.norm(ijk * 3.0, axis=1)
-    ijk = ijk[(r > R - 3.0) & (r < HAIR_R + 6.0)]
+    return ijk[(r > R - 3.0) & (r < HAIR_R + 6.0)]
+
+
+def tilted_flow(angle: float) -> FlowField:
+    """Hair falling along the meridians but turned ``angle`` degrees away from the head, on
+    :func:`shell_voxels`."""
+    ijk = shell_voxels()
     c = ijk * 3.0
     out = c / np.linalg.norm(c, axis=1, keepdims=True)
     down = G - (out @ G)[:, None] * out
@@ -250,11 +255,8 @@ def tilted_flow(angle: float) -> FlowField:
 def swirl_flow(polar: float = 35.0) -> FlowField:
     """Hair running round the vertical axis and drawn onto the circle of latitude at ``polar``
     degrees (a vortex of the flow, as Shepard's sum makes where guides meet from all sides):
-    a trace comes back onto its own path. On 3 mm voxels between the head and the hair shell."""
-    ax = np.arange(-34, 35)
-    ijk = np.stack(np.meshgrid(ax, np.arange(0, 35), ax, indexing="ij"), -1).reshape(-1, 3)
-    r = np.linalg.norm(ijk * 3.0, axis=1)
-    ijk = ijk[(r > R - 3.0) & (r < HAIR_R + 6.0)]
+    a trace comes back onto its own path. On :func:`shell_voxels`."""
+    ijk = shell_voxels()
     c = ijk * 3.0
     theta = np.arccos(c[:, 1] / np.linalg.norm(c, axis=1))
     phi = np.arctan2(c[:, 2], c[:, 0])

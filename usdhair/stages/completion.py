@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..curves import length, resample
+from ..curves import arc_length, length, resample
 from ..geometry import MeshProximity, blue_noise
 from ..guides import Guides
 from ..params import CompletionParams
@@ -168,12 +168,10 @@ def first_loops(lines: list[np.ndarray], radius: float, min_arc: float) -> np.nd
     sizes = np.array([len(g) for g in lines], dtype=np.int64)
     if not len(lines) or sizes.max() < 3:
         return out
-    p = np.concatenate([np.asarray(g, dtype=np.float64).reshape(-1, 3) for g in lines])
+    lines = [np.asarray(g, dtype=np.float64).reshape(-1, 3) for g in lines]
+    p = np.concatenate(lines)
     owner = np.repeat(np.arange(len(lines)), sizes)
-    step = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    ends = np.cumsum(sizes)[:-1] - 1
-    step[ends[(ends >= 0) & (ends < len(step))]] = 0.0  # no step from one line's last point to the next's first
-    s = np.concatenate([[0.0], np.cumsum(step)])
+    s = np.concatenate([arc_length(g) for g in lines if len(g)])  # each line's own, from 0
     # one tree for all lines, each in its own slice of a fourth axis: no pair across lines
     gap = 4.0 * radius + 1.0
     pairs = cKDTree(np.column_stack([p, owner * gap])).query_pairs(radius, output_type="ndarray")
