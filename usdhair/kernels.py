@@ -424,3 +424,82 @@ def accumulate_shape(tris: np.ndarray, abc: np.ndarray, u: np.ndarray, v: np.nda
                 scratch[x, q] = 0.0
             wsum[x] += scratch[x, 9]
             scratch[x, 9] = 0.0
+
+
+@_compiled("void(f8[:, ::1], i8[:, ::1], f8[::1], f8, i8[::1], f8, b1[::1])")
+def mark_near_voxels(points: np.ndarray, tris: np.ndarray, lo: np.ndarray, cell: float, dims: np.ndarray,
+                     near: float, mask: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Mark the voxels of a dense grid whose centre lies within ``near`` of one of ``tris``.
+
+    Voxel (i, j, k) of the grid (``dims`` per axis, flat index (i * dims[1] + j) * dims[2] + k)
+    is centred at ``lo + cell * (i, j, k)``; each triangle tests the centres in its bounding
+    box grown by ``near``, with the exact point-triangle distance (Ericson's closest point,
+    squared, against ``near²``), and skips centres marked already. Threads given other rows
+    of ``tris`` may share ``mask``: they only ever write True.
+    """
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    near2 = near * near
+    for f in range(tris.shape[0]):
+        ax, ay, az = points[tris[f, 0], 0], points[tris[f, 0], 1], points[tris[f, 0], 2]
+        bx, by, bz = points[tris[f, 1], 0], points[tris[f, 1], 1], points[tris[f, 1], 2]
+        cx, cy, cz = points[tris[f, 2], 0], points[tris[f, 2], 1], points[tris[f, 2], 2]
+        i0 = max(int(np.ceil((min(ax, bx, cx) - near - lo[0]) / cell)), 0)
+        i1 = min(int(np.floor((max(ax, bx, cx) + near - lo[0]) / cell)), nx - 1)
+        j0 = max(int(np.ceil((min(ay, by, cy) - near - lo[1]) / cell)), 0)
+        j1 = min(int(np.floor((max(ay, by, cy) + near - lo[1]) / cell)), ny - 1)
+        k0 = max(int(np.ceil((min(az, bz, cz) - near - lo[2]) / cell)), 0)
+        k1 = min(int(np.floor((max(az, bz, cz) + near - lo[2]) / cell)), nz - 1)
+        abx, aby, abz = bx - ax, by - ay, bz - az
+        acx, acy, acz = cx - ax, cy - ay, cz - az
+        for i in range(i0, i1 + 1):
+            px = lo[0] + cell * i
+            for j in range(j0, j1 + 1):
+                py = lo[1] + cell * j
+                for k in range(k0, k1 + 1):
+                    flat = (i * ny + j) * nz + k
+                    if mask[flat]:
+                        continue
+                    pz = lo[2] + cell * k
+                    # the closest point of the triangle to p (Ericson, Real-Time Collision
+                    # Detection, 5.1.5), by its Voronoi regions
+                    apx, apy, apz = px - ax, py - ay, pz - az
+                    d1 = abx * apx + aby * apy + abz * apz
+                    d2 = acx * apx + acy * apy + acz * apz
+                    if d1 <= 0.0 and d2 <= 0.0:
+                        qx, qy, qz = ax, ay, az
+                    else:
+                        bpx, bpy, bpz = px - bx, py - by, pz - bz
+                        d3 = abx * bpx + aby * bpy + abz * bpz
+                        d4 = acx * bpx + acy * bpy + acz * bpz
+                        cpx, cpy, cpz = px - cx, py - cy, pz - cz
+                        d5 = abx * cpx + aby * cpy + abz * cpz
+                        d6 = acx * cpx + acy * cpy + acz * cpz
+                        vc = d1 * d4 - d3 * d2
+                        vb = d5 * d2 - d1 * d6
+                        va = d3 * d6 - d5 * d4
+                        if d3 >= 0.0 and d4 <= d3:
+                            qx, qy, qz = bx, by, bz
+                        elif d6 >= 0.0 and d5 <= d6:
+                            qx, qy, qz = cx, cy, cz
+                        elif vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+                            v = d1 / (d1 - d3)
+                            qx, qy, qz = ax + v * abx, ay + v * aby, az + v * abz
+                        elif vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+                            w = d2 / (d2 - d6)
+                            qx, qy, qz = ax + w * acx, ay + w * acy, az + w * acz
+                        elif va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+                            w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+                            qx, qy, qz = bx + w * (cx - bx), by + w * (cy - by), bz + w * (cz - bz)
+                        else:
+                            den = va + vb + vc
+                            if den <= 0.0:  # a zero-area face no edge's region took: a corner
+                                qx, qy, qz = ax, ay, az
+                            else:
+                                v = vb / den
+                                w = vc / den
+                                qx = ax + abx * v + acx * w
+                                qy = ay + aby * v + acy * w
+                                qz = az + abz * v + acz * w
+                    dx, dy, dz = px - qx, py - qy, pz - qz
+                    if dx * dx + dy * dy + dz * dz < near2:
+                        mask[flat] = True

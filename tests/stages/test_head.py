@@ -228,6 +228,67 @@ def test_median_filter_and_shepard_do_not_depend_on_how_rows_are_shared(monkeypa
     np.testing.assert_array_equal(s1, s3)
 
 
+def _centres_near(points, triangles, voxel_size, lo, hi):
+    """Every voxel centre of the box [lo, hi] (indices), its exact distance to the mesh
+    (libigl) and its winding number."""
+    import igl
+
+    axes = [np.arange(a, b + 1) for a, b in zip(lo, hi)]
+    ijk = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    c = ijk * voxel_size
+    d = np.sqrt(igl.point_mesh_squared_distance(c, points.astype(np.float64), triangles.astype(np.int64))[0])
+    w = igl.winding_number(points.astype(np.float64), triangles.astype(np.int64), c)
+    return ijk, d, w
+
+
+@pytest.mark.parametrize("closed", [True, False])
+def test_hair_voxels_are_the_centres_within_half_a_diagonal_and_inside(closed, monkeypatch):
+    # against every centre of the box, by libigl's exact distance (and its winding number
+    # for the inside): a sphere off the grid's axes, and an open cap of it; the rows shared
+    # between any number of threads give the same voxels
+    from usdhair.stages import flowfield
+
+    pts, tris = sphere(23.0, subdivisions=3, centre=(1.3, -0.7, 2.1))
+    if not closed:
+        keep = pts[tris].mean(axis=1)[:, 2] > 8.0
+        tris = tris[keep]
+    vs = 3.0
+    near = 0.5 * np.sqrt(3.0) * vs
+    vox = flowfield.hair_voxels(pts, tris, voxel_size=vs, closed=closed)
+    assert len(vox) and np.array_equal(vox, np.unique(vox, axis=0))  # sorted, no repeats
+    ijk, d, w = _centres_near(pts, tris, vs, vox.min(axis=0) - 2, vox.max(axis=0) + 2)
+    clear = np.abs(d - near) > 1e-9  # (no centre sits on the bound to rounding)
+    want = (d < near) | ((w > 0.5) if closed else False)
+    got = np.zeros(len(ijk), dtype=bool)
+    lo = ijk.min(axis=0)
+    dims = ijk.max(axis=0) - lo + 1
+    flat = lambda a: ((a[:, 0] - lo[0]) * dims[1] + (a[:, 1] - lo[1])) * dims[2] + (a[:, 2] - lo[2])
+    got[flat(vox)] = True
+    assert clear.all()
+    np.testing.assert_array_equal(got, want)
+    if closed:  # the inside is there, not only the shell
+        assert (want & (d > 2 * near)).sum() > 500
+    for k in (3, 7):
+        monkeypatch.setattr(flowfield, "core_slices", lambda n, least=2048, k=k: [
+            slice(int(a), int(b)) for a, b in zip(np.linspace(0, n, k + 1)[:-1].astype(int),
+                                                  np.linspace(0, n, k + 1)[1:].astype(int))])
+        np.testing.assert_array_equal(flowfield.hair_voxels(pts, tris, voxel_size=vs, closed=closed), vox)
+
+
+def test_hair_voxels_of_one_triangle_and_of_none():
+    from usdhair.stages.flowfield import hair_voxels
+
+    pts = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [0.0, 10.0, 0.0], [500.0, 500.0, 500.0]])
+    tri = np.array([[0, 1, 2]])
+    vox = hair_voxels(pts, tri, voxel_size=3.0, closed=False)
+    # an unused point far off neither widens the grid nor adds voxels; the triangle lies in
+    # the plane z = 0 through the centres of layer k = 0: layers ±1 are 3 mm off, beyond 2.6 mm
+    assert set(vox[:, 2]) == {0}
+    ijk, d, _ = _centres_near(pts[:3], tri, 3.0, (-3, -3, -1), (6, 6, 1))
+    np.testing.assert_array_equal(vox, ijk[d < 0.5 * np.sqrt(3.0) * 3.0])  # both in (i, j, k) order
+    assert hair_voxels(pts, np.zeros((0, 3), dtype=np.int64), voxel_size=3.0, closed=True).shape == (0, 3)
+
+
 def test_trilinear_sampling_is_exact_on_a_linear_field_and_the_same_sums_compiled():
     # a linear function is reproduced exactly by trilinear interpolation; the compiled scalar
     # path (kernels.trilinear_flat) gives the NumPy path's sums bit for bit, and NaN (or the

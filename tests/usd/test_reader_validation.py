@@ -12,9 +12,9 @@ from pxr import Gf, Usd, UsdGeom, Vt
 
 from usdhair.cli import main
 from usdhair.errors import InputError, MeshError, StageError, UsdhairError
-from usdhair.usd.reader import read_shot
+from usdhair.usd.reader import _folded_share, read_shot
 
-from ..stagekit import make_shot
+from ..stagekit import make_shot, sphere
 
 
 @pytest.fixture
@@ -198,3 +198,14 @@ def test_noise_larger_than_the_edges_is_refused(stage_path, prim):
     _edit(stage_path, fn)
     _raises(stage_path, MeshError, prim, r"folds back on itself")
 
+
+
+def test_the_surface_tests_of_a_large_mesh_read_a_sample_that_agrees_with_the_whole():
+    # a sphere whose upper half is noise larger than its edges: the share of folded edges
+    # read on one edge in 7 (both faces of each) is that of all of them, within 0.02; the
+    # unfolded sphere reads 0 either way
+    pts, tris = sphere(50.0, subdivisions=5)
+    assert _folded_share(pts, tris) == _folded_share(pts, tris, 7) == 0.0
+    noisy = pts + np.where(pts[:, 2:] > 0, np.random.default_rng(4).normal(0.0, 3.0, pts.shape), 0.0)
+    whole, sample = _folded_share(noisy, tris), _folded_share(noisy, tris, 7)
+    assert 0.1 < whole < 0.4 and abs(sample - whole) < 0.02

@@ -1,7 +1,8 @@
 """§3.7 Hair-flow vector field from the guides.
 
-1. The hair mesh is voxelised with OpenVDB at ``voxel_size`` (3 mm): voxels inside a closed
-   sculpt or crossing its surface (an open shell gives only the latter).
+1. The hair mesh is voxelised at ``voxel_size`` (3 mm): voxels inside a closed sculpt or
+   crossing its surface (an open shell gives only the latter), by exact distances
+   (:func:`hair_voxels`); the field is written as an OpenVDB grid.
 2. Voxels that contain guide points take the direction of the guide point nearest their
    centre (Eq. 1; the guide's chord over two points each side, so that a groove's small
    wiggles, which the guides keep, do not turn the voxels).
@@ -30,12 +31,12 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy import fft
+from scipy import fft, ndimage
 from scipy.spatial import cKDTree
 
 from .. import kernels, vdb
 from ..curves import chord_tangents
-from ..geometry import core_slices, on_cores, query_workers
+from ..geometry import _kernel_input, core_slices, on_cores, query_workers
 from ..limits import MemoryBudget
 from ..params import FlowfieldParams
 
@@ -88,14 +89,43 @@ class FlowField:
 
 
 def hair_voxels(points: np.ndarray, triangles: np.ndarray, *, voxel_size: float, closed: bool) -> np.ndarray:
-    """(V, 3) int indices of the voxels of the hair: inside a closed sculpt or on its surface."""
-    # A band of 1.5 voxels covers every voxel within half a diagonal (0.87 voxel) of the surface.
-    grid = vdb.level_set_from_mesh(points, triangles, voxel_size=voxel_size, half_width=1.5, name="hair")
-    dense, lo = vdb.grid_to_dense(grid)
-    # A voxel crosses the surface when the distance at its centre is within half its diagonal.
+    """(V, 3) int indices (sorted, centres at ``index * voxel_size``) of the voxels of the hair:
+    those whose centre lies within half a voxel's diagonal of the surface (every voxel the
+    surface passes through), and for a closed sculpt those inside it.
+
+    The distances are exact: each triangle tests the centres near it, in compiled loops on
+    both cores (0.03 s for the 200k bench). An OpenVDB level set of the sculpt took 0.46 s
+    there to build a band of distances that only this test read, and its distances near the
+    surface ran about 1 % short (it had 12–22 voxels more, of 20,000–34,000, on the 200k
+    bench and two zoo sculpts).
+    Inside a closed sculpt are the voxels that the outside cannot reach without crossing the
+    surface's voxels (a flood fill through face neighbours): a step between two neighbouring
+    centres that crosses the surface crosses it inside one of their two cubes, whose centre is
+    then within half a diagonal of it.
+    """
+    pts = _kernel_input(points, np.float64)
+    tris = _kernel_input(triangles, np.int64)
+    if not len(tris):
+        return np.zeros((0, 3), dtype=np.int64)
     near = 0.5 * np.sqrt(3.0) * voxel_size
-    mask = (dense < near) if closed else (np.abs(dense) < near)
-    return np.argwhere(mask) + lo
+    referenced = np.zeros(len(pts), dtype=bool)
+    referenced[tris.ravel()] = True
+    used = pts[referenced]
+    # one voxel of empty margin round the band, so that the outside is connected round it
+    lo = np.floor((used.min(axis=0) - near) / voxel_size).astype(np.int64) - 1
+    hi = np.ceil((used.max(axis=0) + near) / voxel_size).astype(np.int64) + 1
+    dims = hi - lo + 1
+    mask = np.zeros(int(np.prod(dims)), dtype=bool)
+    origin = lo * float(voxel_size)
+
+    def rows(part: slice) -> None:
+        kernels.mark_near_voxels(pts, tris[part], origin, float(voxel_size), dims, near, mask)
+    parts = core_slices(len(tris), least=20000)
+    on_cores(rows, parts, len(parts))
+    grid = mask.reshape(tuple(int(d) for d in dims))
+    if closed:
+        grid = ndimage.binary_fill_holes(grid)
+    return np.argwhere(grid) + lo
 
 
 def known_directions(index: np.ndarray, voxel_size: float, guides: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:

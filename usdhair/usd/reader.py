@@ -441,16 +441,27 @@ def _read_mesh(prim: Usd.Prim, tc: Usd.TimeCode, mm_per_unit: float) -> tuple[Tr
 MAX_EDGE_SHARE = 0.15
 
 
+#: the surface tests below read every ``k``-th triangle and edge of a mesh this large or
+#: larger, k chosen to leave about this many: their figures are shares and a median, and the
+#: limits are far from any sculpt's (a sculpt's share folded is under 2 % against the 25 %
+#: limit), while reading all of a 200k sculpt's took 0.3 s of its 0.55 s read
+CHECK_SAMPLE = 60000
+
+
 def _check_edges(name: str, world_mm: np.ndarray, tris: np.ndarray) -> None:
-    e = world_mm[tris[:, [1, 2, 0]]] - world_mm[tris]
+    step = max(1, len(tris) // CHECK_SAMPLE)
+    some = tris[::step]
+    e = world_mm[some[:, [1, 2, 0]]] - world_mm[some]
     edge = float(np.median(np.linalg.norm(e, axis=2)))
-    used = world_mm[np.unique(tris)]
+    referenced = np.zeros(len(world_mm), dtype=bool)
+    referenced[tris.ravel()] = True
+    used = world_mm[referenced]
     diag = float(np.linalg.norm(used.max(axis=0) - used.min(axis=0)))
     if len(tris) >= 50 and edge > MAX_EDGE_SHARE * diag:
         raise MeshError(f"{name}: its median edge is {edge:.3g} mm, {100 * edge / diag:.0f} % of its "
                         f"{diag:.3g} mm size: the points do not make a surface (scrambled or noise-damaged "
                         f"points?); fix the points attribute")
-    folded = _folded_share(world_mm, tris)
+    folded = _folded_share(world_mm, tris, step)
     if len(tris) >= 50 and folded > MAX_FOLDED_SHARE:
         raise MeshError(f"{name}: the surface folds back on itself (neighbouring faces more than 120° apart) "
                         f"at {100 * folded:.0f} % of its edges: noise-damaged or scrambled points?; fix the "
@@ -463,18 +474,29 @@ def _check_edges(name: str, world_mm: np.ndarray, tris: np.ndarray) -> None:
 MAX_FOLDED_SHARE = 0.25
 
 
-def _folded_share(points: np.ndarray, tris: np.ndarray) -> float:
-    """Share of the edges shared by two faces whose normals are more than 120° apart."""
-    n = np.cross(points[tris[:, 1]] - points[tris[:, 0]], points[tris[:, 2]] - points[tris[:, 0]])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+def _folded_share(points: np.ndarray, tris: np.ndarray, step: int = 1) -> float:
+    """Share of the edges shared by two faces whose normals are more than 120° apart; with
+    ``step`` > 1, of the edges whose lower vertex index is a multiple of it (about one edge in
+    ``step``, each with both its faces)."""
     e = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
     face = np.tile(np.arange(len(tris)), 3)
-    key = np.minimum(e[:, 0], e[:, 1]) * len(points) + np.maximum(e[:, 0], e[:, 1])
+    low = np.minimum(e[:, 0], e[:, 1])
+    if step > 1:
+        pick = low % step == 0
+        e, face, low = e[pick], face[pick], low[pick]
+    key = low * len(points) + np.maximum(e[:, 0], e[:, 1])
     order = np.argsort(key, kind="stable")
     k = key[order]
     pair = k[1:] == k[:-1]
     a, b = face[order][:-1][pair], face[order][1:][pair]
-    return float(np.mean(np.einsum("ij,ij->i", n[a], n[b]) < -0.5)) if len(a) else 0.0
+    if not len(a):
+        return 0.0
+
+    def unit_normals(f: np.ndarray) -> np.ndarray:
+        t = tris[f]
+        n = np.cross(points[t[:, 1]] - points[t[:, 0]], points[t[:, 2]] - points[t[:, 0]])
+        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    return float(np.mean(np.einsum("ij,ij->i", unit_normals(a), unit_normals(b)) < -0.5))
 
 
 def _subset(prim: Usd.Prim, name: str) -> UsdGeom.Subset | None:
