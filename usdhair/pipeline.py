@@ -189,7 +189,8 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     with timer.stage("flowfield"):
         if len(guides):
             curves = list(guides.curves)
-            vox = hair_voxels(prep.points, prep.triangles, voxel_size=p.flowfield.voxel_size, closed=prep.closed)
+            vox = hair_voxels(prep.points, prep.triangles, voxel_size=p.flowfield.voxel_size, closed=prep.closed,
+                              budget=budget)
             flow = flow_field(prep.points, prep.triangles, curves, p.flowfield, closed=prep.closed,
                               budget=budget, lines=lines, voxels=vox)
             # Traced through the sculpt's own directions, guides ran worse (tuning seeds: their

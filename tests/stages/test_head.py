@@ -289,6 +289,20 @@ def test_hair_voxels_of_one_triangle_and_of_none():
     assert hair_voxels(pts, np.zeros((0, 3), dtype=np.int64), voxel_size=3.0, closed=True).shape == (0, 3)
 
 
+def test_hair_voxels_check_the_memory_budget_before_the_mask():
+    # a sculpt read in the wrong units (a head-sized sphere 1000 times too large) meets the
+    # budget's error, which says what to fix, not NumPy's; at its size it passes
+    from usdhair.errors import InputError
+    from usdhair.limits import MemoryBudget
+    from usdhair.stages.flowfield import hair_voxels
+
+    pts, tris = sphere(100.0, subdivisions=2)
+    with pytest.raises(InputError, match=r"the hair's voxels .* at 3 mm.*check the sculpt's units"):
+        hair_voxels(pts * 1000.0, tris, voxel_size=3.0, closed=True, budget=MemoryBudget(64.0))
+    small = hair_voxels(pts, tris, voxel_size=3.0, closed=True, budget=MemoryBudget(64.0))
+    np.testing.assert_array_equal(small, hair_voxels(pts, tris, voxel_size=3.0, closed=True))
+
+
 def test_trilinear_sampling_is_exact_on_a_linear_field_and_the_same_sums_compiled():
     # a linear function is reproduced exactly by trilinear interpolation; the compiled scalar
     # path (kernels.trilinear_flat) gives the NumPy path's sums bit for bit, and NaN (or the

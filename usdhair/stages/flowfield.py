@@ -88,7 +88,8 @@ class FlowField:
                                    name=name)
 
 
-def hair_voxels(points: np.ndarray, triangles: np.ndarray, *, voxel_size: float, closed: bool) -> np.ndarray:
+def hair_voxels(points: np.ndarray, triangles: np.ndarray, *, voxel_size: float, closed: bool,
+                budget: MemoryBudget | None = None) -> np.ndarray:
     """(V, 3) int indices (sorted, centres at ``index * voxel_size``) of the voxels of the hair:
     those whose centre lies within half a voxel's diagonal of the surface (every voxel the
     surface passes through), and for a closed sculpt those inside it.
@@ -101,7 +102,8 @@ def hair_voxels(points: np.ndarray, triangles: np.ndarray, *, voxel_size: float,
     Inside a closed sculpt are the voxels that the outside cannot reach without crossing the
     surface's voxels (a flood fill through face neighbours): a step between two neighbouring
     centres that crosses the surface crosses it inside one of their two cubes, whose centre is
-    then within half a diagonal of it.
+    then within half a diagonal of it. ``budget``: checked before the dense mask over the
+    sculpt's box is allocated (a byte a voxel, and the flood fill's as much again).
     """
     pts = _kernel_input(points, np.float64)
     tris = _kernel_input(triangles, np.int64)
@@ -115,6 +117,10 @@ def hair_voxels(points: np.ndarray, triangles: np.ndarray, *, voxel_size: float,
     lo = np.floor((used.min(axis=0) - near) / voxel_size).astype(np.int64) - 1
     hi = np.ceil((used.max(axis=0) + near) / voxel_size).astype(np.int64) + 1
     dims = hi - lo + 1
+    if budget is not None:
+        budget.check(f"the hair's voxels ({' x '.join(str(int(d)) for d in dims)} at {voxel_size:g} mm)",
+                     float(np.prod(dims.astype(np.float64))) * 2.0,
+                     "check the sculpt's units or raise flowfield.voxel_size")
     mask = np.zeros(int(np.prod(dims)), dtype=bool)
     origin = lo * float(voxel_size)
 

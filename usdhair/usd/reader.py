@@ -441,10 +441,10 @@ def _read_mesh(prim: Usd.Prim, tc: Usd.TimeCode, mm_per_unit: float) -> tuple[Tr
 MAX_EDGE_SHARE = 0.15
 
 
-#: the surface tests below read every ``k``-th triangle and edge of a mesh this large or
-#: larger, k chosen to leave about this many: their figures are shares and a median, and the
-#: limits are far from any sculpt's (a sculpt's share folded is under 2 % against the 25 %
-#: limit), while reading all of a 200k sculpt's took 0.3 s of its 0.55 s read
+#: the surface tests below read every ``k``-th triangle and edge of a mesh of twice this many
+#: triangles or more, k chosen to leave this many to twice as many: their figures are shares
+#: and a median, and the limits are far from any sculpt's (a sculpt's share folded is under
+#: 2 % against the 25 % limit), while reading all of a 200k sculpt's took 0.3 s of its 0.55 s
 CHECK_SAMPLE = 60000
 
 
