@@ -54,7 +54,7 @@ def capped_cell(cell: float, span: np.ndarray, max_cells: float) -> float:
     return cell if cells <= max_cells else cell * float(np.cbrt(cells / max_cells)) * 1.01
 
 
-def _kernel_input(a, dtype) -> np.ndarray:
+def kernel_input(a, dtype) -> np.ndarray:
     """``a`` as a C-contiguous, writable array of ``dtype`` (copied only where needed): the
     compiled loops' signatures take no read-only array, and arrays from USD or a cache may
     be read-only."""
@@ -118,7 +118,7 @@ class GridNeighbours:
         ``workers`` > 1 (or -1, every core) shares the rows between threads."""
         from . import kernels
 
-        q = _kernel_input(np.atleast_2d(x), np.float64)
+        q = kernel_input(np.atleast_2d(x), np.float64)
         d = np.empty((len(q), k))
         j = np.empty((len(q), k), dtype=np.int64)
 
@@ -135,8 +135,8 @@ class GridNeighbours:
         for the order of equal distances, as :meth:`query`), without the (P, k, 3) gather."""
         from . import kernels
 
-        q = _kernel_input(np.atleast_2d(x), np.float64)
-        v = _kernel_input(values, np.float64)
+        q = kernel_input(np.atleast_2d(x), np.float64)
+        v = kernel_input(values, np.float64)
         out = np.empty((len(q), 3))
         kernels.grid_knn_sum(self._sorted, self.order, self.cell_start, self.lo, self.cell, self.dims, q, int(k), v,
                              out)
@@ -314,7 +314,7 @@ def blue_noise(points: np.ndarray, spacing: float, *, seed: int = 0, priority: n
     """
     from . import kernels
 
-    pts = _kernel_input(points, np.float64).reshape(-1, 3)
+    pts = kernel_input(points, np.float64).reshape(-1, 3)
     n = len(pts)
     if n == 0:
         return np.zeros(0, dtype=np.int64)

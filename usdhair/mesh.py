@@ -71,6 +71,14 @@ class TriangleMesh:
         return np.asarray(face_mask, dtype=bool)[self.tri_face]
 
 
+def referenced_points(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """The rows of ``points`` (N, 3) that ``triangles`` (M, 3) use, in their order (a stray
+    vertex no face uses must not size a grid or a bound)."""
+    used = np.zeros(len(points), dtype=bool)
+    used[np.asarray(triangles).ravel()] = True
+    return points[used]
+
+
 def triangulate(counts: np.ndarray, indices: np.ndarray, point_count: int, *,
                 left_handed: bool = False, name: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
     """Fan-triangulate polygons given as USD ``faceVertexCounts`` / ``faceVertexIndices``.

@@ -203,6 +203,14 @@ def test_close_holes_keeps_orientation():
     assert holes == 1 and m.is_watertight and m.is_winding_consistent and m.volume > 0
 
 
+def _in_slices(k):
+    """A stand-in for ``core_slices``: ``range(n)`` in ``k`` contiguous slices, whatever the size."""
+    def slices(n, least=2048):
+        edges = np.linspace(0, n, k + 1).astype(int)
+        return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+    return slices
+
+
 def test_median_filter_and_shepard_do_not_depend_on_how_rows_are_shared(monkeypatch):
     # the cores share the candidates (and Shepard's targets): any split gives the same field,
     # bit for bit, as one pass
@@ -216,9 +224,7 @@ def test_median_filter_and_shepard_do_not_depend_on_how_rows_are_shared(monkeypa
     tgt = rng.normal(size=(5000, 3)) * 20
 
     def run(k):
-        monkeypatch.setattr(flowfield, "core_slices", lambda n, least=2048: [
-            slice(int(a), int(b)) for a, b in zip(np.linspace(0, n, k + 1)[:-1].astype(int),
-                                                  np.linspace(0, n, k + 1)[1:].astype(int))])
+        monkeypatch.setattr(flowfield, "core_slices", _in_slices(k))
         return (median_filter(idx, dirs, voxel_size=1.0, radius=2.5, angle=18.0),
                 shepard(tgt, src, val))
     (one, n1), s1 = run(1)
@@ -269,9 +275,7 @@ def test_hair_voxels_are_the_centres_within_half_a_diagonal_and_inside(closed, m
     if closed:  # the inside is there, not only the shell
         assert (want & (d > 2 * near)).sum() > 500
     for k in (3, 7):
-        monkeypatch.setattr(flowfield, "core_slices", lambda n, least=2048, k=k: [
-            slice(int(a), int(b)) for a, b in zip(np.linspace(0, n, k + 1)[:-1].astype(int),
-                                                  np.linspace(0, n, k + 1)[1:].astype(int))])
+        monkeypatch.setattr(flowfield, "core_slices", _in_slices(k))
         np.testing.assert_array_equal(flowfield.hair_voxels(pts, tris, voxel_size=vs, closed=closed), vox)
 
 

@@ -31,13 +31,14 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy import fft, ndimage
+from scipy import fft
 from scipy.spatial import cKDTree
 
 from .. import kernels, vdb
 from ..curves import chord_tangents
-from ..geometry import _kernel_input, core_slices, on_cores, query_workers
+from ..geometry import core_slices, kernel_input, on_cores, query_workers
 from ..limits import MemoryBudget
+from ..mesh import referenced_points
 from ..params import FlowfieldParams
 
 
@@ -105,14 +106,12 @@ def hair_voxels(points: np.ndarray, triangles: np.ndarray, *, voxel_size: float,
     then within half a diagonal of it. ``budget``: checked before the dense mask over the
     sculpt's box is allocated (a byte a voxel, and the flood fill's as much again).
     """
-    pts = _kernel_input(points, np.float64)
-    tris = _kernel_input(triangles, np.int64)
+    pts = kernel_input(points, np.float64)
+    tris = kernel_input(triangles, np.int64)
     if not len(tris):
         return np.zeros((0, 3), dtype=np.int64)
     near = 0.5 * np.sqrt(3.0) * voxel_size
-    referenced = np.zeros(len(pts), dtype=bool)
-    referenced[tris.ravel()] = True
-    used = pts[referenced]
+    used = referenced_points(pts, tris)
     # one voxel of empty margin round the band, so that the outside is connected round it
     lo = np.floor((used.min(axis=0) - near) / voxel_size).astype(np.int64) - 1
     hi = np.ceil((used.max(axis=0) + near) / voxel_size).astype(np.int64) + 1
@@ -130,6 +129,8 @@ def hair_voxels(points: np.ndarray, triangles: np.ndarray, *, voxel_size: float,
     on_cores(rows, parts, len(parts))
     grid = mask.reshape(tuple(int(d) for d in dims))
     if closed:
+        from scipy import ndimage  # here: its import (0.07 s) is for closed sculpts only
+
         grid = ndimage.binary_fill_holes(grid)
     return np.argwhere(grid) + lo
 

@@ -25,7 +25,7 @@ import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom
 
 from ..errors import MeshError, StageError
-from ..mesh import TriangleMesh, triangulate
+from ..mesh import TriangleMesh, referenced_points, triangulate
 from .schemas import HAIR_SCULPT_API
 
 log = logging.getLogger(__name__)
@@ -453,9 +453,7 @@ def _check_edges(name: str, world_mm: np.ndarray, tris: np.ndarray) -> None:
     some = tris[::step]
     e = world_mm[some[:, [1, 2, 0]]] - world_mm[some]
     edge = float(np.median(np.linalg.norm(e, axis=2)))
-    referenced = np.zeros(len(world_mm), dtype=bool)
-    referenced[tris.ravel()] = True
-    used = world_mm[referenced]
+    used = referenced_points(world_mm, tris)
     diag = float(np.linalg.norm(used.max(axis=0) - used.min(axis=0)))
     if len(tris) >= 50 and edge > MAX_EDGE_SHARE * diag:
         raise MeshError(f"{name}: its median edge is {edge:.3g} mm, {100 * edge / diag:.0f} % of its "
@@ -491,12 +489,14 @@ def _folded_share(points: np.ndarray, tris: np.ndarray, step: int = 1) -> float:
     a, b = face[order][:-1][pair], face[order][1:][pair]
     if not len(a):
         return 0.0
-
-    def unit_normals(f: np.ndarray) -> np.ndarray:
-        t = tris[f]
-        n = np.cross(points[t[:, 1]] - points[t[:, 0]], points[t[:, 2]] - points[t[:, 0]])
-        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    return float(np.mean(np.einsum("ij,ij->i", unit_normals(a), unit_normals(b)) < -0.5))
+    # the unit normal of each face read, once (a face is in up to three pairs)
+    read = np.zeros(len(tris), dtype=bool)
+    read[a] = read[b] = True
+    t = tris[read]
+    n = np.zeros((len(tris), 3))
+    n[read] = np.cross(points[t[:, 1]] - points[t[:, 0]], points[t[:, 2]] - points[t[:, 0]])
+    n[read] /= np.maximum(np.linalg.norm(n[read], axis=1, keepdims=True), 1e-300)
+    return float(np.mean(np.einsum("ij,ij->i", n[a], n[b]) < -0.5))
 
 
 def _subset(prim: Usd.Prim, name: str) -> UsdGeom.Subset | None:
