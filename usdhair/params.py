@@ -144,6 +144,8 @@ class GuidesParams:
     groove_step, groove_gap : the ``groove`` strategy's step along a valley, and the longest
         stretch where the groove fades that a trace bridges (mm; see
         :mod:`usdhair.stages.grooves`).
+    groove_min_length : a ``groove`` trace that ran in its valley for less than this (mm) is
+        dropped (a seed on a noisy crest runs out of valley at once).
     """
 
     strategy: str = "groove"
@@ -155,10 +157,11 @@ class GuidesParams:
     extend: float = 20.0
     groove_step: float = 0.75
     groove_gap: float = 20.0
+    groove_min_length: float = 15.0
 
     def __post_init__(self) -> None:
         _choice("guides", "strategy", self.strategy, ("shortest", "skeleton", "auto", "groove"))
-        _positive("guides", self, "groove_step", "groove_gap")
+        _positive("guides", self, "groove_step", "groove_gap", "groove_min_length")
         _require(2 <= self.spline_order <= 6, "guides", "spline_order", "must be 2..6", self.spline_order)
         _require(math.isfinite(self.smoothing) and self.smoothing >= 0, "guides", "smoothing",
                  "must be >= 0 (mm)", self.smoothing)

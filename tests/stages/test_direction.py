@@ -171,6 +171,59 @@ def test_flow_neighbours_side_by_side_agree(with_neighbours):
         assert last[0][0] == 60.0 and summary["overruled_evidence"] == 0
 
 
+def test_two_neighbours_on_weak_opposite_evidence_settle_together():
+    # two strands side by side along x, 5 mm apart, each with weak evidence from the scalp and
+    # the two opposed (+0.35: root at x = 0; -0.3: root at x = 60), coupled more strongly than
+    # either: updated both at once, each took the other's orientation at every step and they
+    # ended opposed. The orientation that raises the energy most is the weaker one following
+    # the surer: both rooted at x = 0, a state no single flip improves.
+    from usdhair.stages.direction import AGREEMENT, neighbour_graph
+
+    def scalp(q):
+        q = np.atleast_2d(q)
+        return np.where(q[:, 2] < 2.5, 0.35 * 20.0 / 60.0 * q[:, 0], 0.1 * (60.0 - q[:, 0]))
+    guides = record([line([0, 0, z], [60, 0, z], n=31) for z in (0.0, 5.0)])
+    out, summary = orient_guides(guides, G, DirectionParams(method="flow"), scalp_distance=scalp)
+    assert [c[0][0] for c in out.curves] == [0.0, 0.0]
+    assert summary["overruled_evidence"] == 1 and summary["reversed"] == 0
+    score = np.array([0.35, -0.3])
+    W = neighbour_graph(guides).toarray()
+    assert W[0, 1] * AGREEMENT > 0.35  # the coupling outweighs either guide's evidence
+    x = np.ones(2)
+    field = score + AGREEMENT * W @ x
+    assert np.all(x * field > 0)  # no single flip raises the energy
+
+
+@pytest.mark.parametrize("seed", [*range(20), 27, 123])
+def test_agreement_ends_at_a_state_no_single_flip_improves(seed):
+    # a row of strands 4 mm apart with random weak evidence and two strong opposed ones: the
+    # orientations found are a local maximum of score·x + (λ/2) xᵀWx, and never lower than
+    # the evidence alone (updated all at once, seeds 14, 16 and 19 ended off one)
+    from usdhair.stages.direction import AGREEMENT, _agree, neighbour_graph
+
+    rng = np.random.default_rng(seed)
+    guides = record([line([0, 0, 4.0 * k], [60, 0, 4.0 * k], n=31) for k in range(12)])
+    score = rng.uniform(-0.6, 0.6, 12)
+    score[[2, 9]] = [2.5, -2.5]
+    x = np.where(_agree(guides, score), 1.0, -1.0)
+    W = neighbour_graph(guides).toarray()
+    field = score + AGREEMENT * W @ x
+    assert np.all(x * field >= 0)
+
+    def energy(v):
+        return score @ v + 0.5 * AGREEMENT * v @ W @ v
+    assert energy(x) >= energy(np.where(score >= 0, 1.0, -1.0))
+    # never below where updating every guide at once settles, when it does (single flips from
+    # the evidence alone end lower on seeds 27 and 123: 25.4 against 31.0, 23.0 against 29.6)
+    y = np.where(score >= 0, 1.0, -1.0)
+    for _ in range(30):
+        new = np.where(score + AGREEMENT * W @ y >= 0, 1.0, -1.0)
+        if np.array_equal(new, y):
+            assert energy(x) >= energy(y) - 1e-9
+            break
+        y = new
+
+
 def test_empty_input():
     out, summary = orient_guides(Guides(), G, DirectionParams())
     assert len(out) == 0 and summary["reversed"] == 0

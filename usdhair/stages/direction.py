@@ -32,7 +32,7 @@ side by side are made to agree (the hair flows as a whole):
   tail's top stands farther out than its tip when the tail leans back to the neck).
 
 The orientations then maximise Σ evidence·x + λ Σ agreement (an Ising energy over the
-side-by-side neighbour graph, solved by iterated conditional modes from the evidence alone).
+side-by-side neighbour graph, solved to a state no single flip improves: see :func:`_agree`).
 """
 
 from __future__ import annotations
@@ -189,17 +189,52 @@ def neighbour_graph(guides: Guides, step: float = 4.0) -> sparse.csr_matrix:
 
 
 def _agree(guides: Guides, score: np.ndarray, iterations: int = 30) -> np.ndarray:
-    """Orientations (True: keep) maximising evidence plus agreement between neighbours
-    (iterated conditional modes from the evidence alone)."""
-    W = neighbour_graph(guides)
-    x = np.where(score >= 0, 1.0, -1.0)
+    """Orientations (True: keep) at a local maximum of evidence plus agreement between
+    neighbours, E(x) = score·x + (λ/2) xᵀWx, the higher of two: iterated conditional modes
+    from the evidence (every guide updated at once), then single flips; and single flips from
+    the evidence alone. A single flip is the one that raises E most, made while any raises it
+    (each raises it, so they end, at a state no single flip improves).
+
+    Updating every guide at once can end in a cycle of two states, and the state after the
+    last step was kept: on zoo990 with a 12 mm ``guides.groove_gap`` and a 15 mm
+    ``guides.groove_min_length``, four guides of 86 took each other's old orientation at every
+    step and were left reversed (240 mm of guides). Single flips from the evidence alone end at
+    a lower maximum on some sculpts than the updates at once (zoo134, a ponytail: E 467.5
+    against 473.4; 3.8 % of its written guides' points reversed against 0.13 %), so both are
+    climbed and the higher kept (on a tie, the first).
+    """
+    W = neighbour_graph(guides).tocsr()
+    start = np.where(score >= 0, 1.0, -1.0)
+    x = start
     for _ in range(iterations):
-        field = score + AGREEMENT * (W @ x)
-        new = np.where(field >= 0, 1.0, -1.0)
+        new = np.where(score + AGREEMENT * (W @ x) >= 0, 1.0, -1.0)
         if np.array_equal(new, x):
             break
         x = new
-    return x > 0
+    best, best_e = None, -np.inf
+    for x0 in (x, start):
+        y = _climb(W, score, x0)
+        e = float(score @ y + 0.5 * AGREEMENT * (y @ (W @ y)))
+        if e > best_e + 1e-9:
+            best, best_e = y, e
+    return best > 0
+
+
+def _climb(W: sparse.csr_matrix, score: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """Single flips from orientations ``x0`` (±1), the one that raises E most first, while one
+    raises it (see :func:`_agree`)."""
+    x = x0.copy()
+    field = score + AGREEMENT * (W @ x)
+    for _ in range(10 * len(x) + 10):  # a bound only: each flip raises E
+        # flipping guide i changes E by -2 x_i field_i
+        gain = -2.0 * x * field
+        i = int(np.argmax(gain))
+        if gain[i] <= 1e-12:
+            break
+        x[i] = -x[i]
+        lo, hi = W.indptr[i], W.indptr[i + 1]
+        field[W.indices[lo:hi]] += 2.0 * AGREEMENT * W.data[lo:hi] * x[i]
+    return x
 
 
 @dataclass(frozen=True, eq=False)
