@@ -123,8 +123,7 @@ def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, 
                          "after_width_filter": groups.count}
     with timer.stage("guides"):
         raw = generate_guides(prep.points, prep.triangles, groups, p.guides, curvature=curv,
-                              threshold=p.curvature.threshold, min_length=p.guides.groove_min_length,
-                              parting_points=sculpt.parting_points)
+                              threshold=p.curvature.threshold, parting_points=sculpt.parting_points)
         raw, extended = extend_along_grooves(raw, prep.points, prep.triangles, curv.measure(p.curvature.measure),
                                              along, outer=curv.outer, threshold=p.curvature.threshold,
                                              length=p.guides.extend, parting_points=sculpt.parting_points,

@@ -28,7 +28,7 @@ DOWN = lambda q: np.tile([0.0, 0.0, -1.0], (len(q), 1))  # noqa: E731
 def grooved():
     pts, tris = wavy(LAM, AMP, step=0.5, half=HALF)
     curv = vertex_curvature(pts, tris, CURV, outward=UP)
-    guides = groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold, min_length=15.0)
+    guides = groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold)
     return pts, tris, curv, guides
 
 
@@ -76,26 +76,26 @@ def test_every_valley_is_covered_once(grooved):
 def test_seen_from_the_other_side_the_crests_are_the_grooves():
     pts, tris = wavy(LAM, AMP, step=0.5, half=HALF)
     curv = vertex_curvature(pts, tris[:, ::-1], CURV, outward=DOWN)
-    guides = groove_guides(pts, tris[:, ::-1], curv, GuidesParams(), threshold=CURV.threshold, min_length=15.0)
+    guides = groove_guides(pts, tris[:, ::-1], curv, GuidesParams(), threshold=CURV.threshold)
     assert len(guides) >= 4
     for c in guides.curves:
         assert np.abs(np.abs(valley_offset(c[:, 0])) - LAM / 2).max() < 0.5  # the former crests
     # and a surface turned towards the head (no outer vertex) has no groove to trace
     inner = vertex_curvature(pts, tris, CURV, outward=DOWN)
     assert not inner.outer.any()
-    assert len(groove_guides(pts, tris, inner, GuidesParams(), threshold=CURV.threshold, min_length=15.0)) == 0
+    assert len(groove_guides(pts, tris, inner, GuidesParams(), threshold=CURV.threshold)) == 0
 
 
 def test_no_grooves_no_guides_and_min_length(grooved):
     pts, tris, curv, guides = grooved
     flat, ftris = wavy(LAM, 0.0, step=0.5, half=(10.0, 10.0))
     fc = vertex_curvature(flat, ftris, CURV, outward=UP)
-    assert len(groove_guides(flat, ftris, fc, GuidesParams(), threshold=CURV.threshold, min_length=15.0)) == 0
-    # min_length is what a trace must have run in a valley: none is 100 mm long here
-    assert len(groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold, min_length=100.0)) == 0
+    assert len(groove_guides(flat, ftris, fc, GuidesParams(), threshold=CURV.threshold)) == 0
+    # groove_min_length is what a trace must have run in a valley: none is 100 mm long here
+    assert len(groove_guides(pts, tris, curv, GuidesParams(groove_min_length=100.0), threshold=CURV.threshold)) == 0
     # generate_guides runs the strategy by name
     again = generate_guides(pts, tris, None, GuidesParams(strategy="groove"), curvature=curv,
-                            threshold=CURV.threshold, min_length=15.0)
+                            threshold=CURV.threshold)
     assert len(again) == len(guides)
     for a, b in zip(again.curves, guides.curves):
         np.testing.assert_allclose(a, b)
@@ -115,7 +115,7 @@ def test_grooves_round_a_cylinder():
     def radial(p):
         return np.column_stack([p[:, :2], np.zeros(len(p))]) / np.linalg.norm(p[:, :2], axis=1)[:, None]
     curv = vertex_curvature(pts, tris, CURV, outward=radial)
-    guides = groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold, min_length=15.0)
+    guides = groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold)
     spacing = 2 * np.pi / n
     valleys = set()
     for c in guides.curves:
@@ -162,7 +162,7 @@ def test_inputs_are_not_mutated():
     pts, tris = wavy(LAM, AMP, step=0.5, half=(1.5 * LAM, 15.0))
     curv = vertex_curvature(pts, tris, CURV, outward=UP)
     before = [a.copy() for a in (pts, tris, curv.k_min, curv.points, curv.normals, curv.outer)]
-    guides = groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold, min_length=15.0)
+    guides = groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold)
     assert len(guides) >= 1
     for a, b in zip((pts, tris, curv.k_min, curv.points, curv.normals, curv.outer), before):
         np.testing.assert_array_equal(a, b)
@@ -172,7 +172,7 @@ def test_the_partings_crease_is_not_traced(grooved):
     pts, tris, curv, _ = grooved
     # a parting painted along the valley x = 0: its crease must not become a guide
     parting = np.stack([np.zeros(61), np.linspace(-30.0, 30.0, 61), np.full(61, -AMP)], 1)
-    guides = groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold, min_length=15.0,
+    guides = groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold,
                            parting_points=parting)
     assert len(guides) > 0
     for c in guides.curves:
@@ -252,7 +252,7 @@ def test_traces_stay_in_narrow_curly_grooves_of_uneven_depth():
     q = grid_quads(*X.shape)
     tris = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
     curv = vertex_curvature(pts, tris, CURV, outward=UP)
-    guides = groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold, min_length=15.0)
+    guides = groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold)
     p = np.concatenate(guides.curves)
     p = p[np.abs(p[:, 1]) < half[1] - 2.0]
     off = np.abs(valley_offset(p[:, 0] - curl * np.sin(2 * np.pi * p[:, 1] / period), lam))

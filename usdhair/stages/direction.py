@@ -203,7 +203,7 @@ def _agree(guides: Guides, score: np.ndarray, iterations: int = 30) -> np.ndarra
     against 473.4; 3.8 % of its written guides' points reversed against 0.13 %), so both are
     climbed and the higher kept (on a tie, the first).
     """
-    W = neighbour_graph(guides).tocsr()
+    W = neighbour_graph(guides)
     start = np.where(score >= 0, 1.0, -1.0)
     x = start
     for _ in range(iterations):

@@ -303,12 +303,12 @@ def _seed_cells(points: np.ndarray) -> np.ndarray:
 
 
 def groove_guides(points: np.ndarray, triangles: np.ndarray, curv: Curvature, params: GuidesParams, *,
-                  threshold: float, min_length: float, parting_points: np.ndarray | None = None) -> Guides:
+                  threshold: float, parting_points: np.ndarray | None = None) -> Guides:
     """Guides along the sculpt's groove valleys (see the module docstring).
 
     points, triangles : the prepared sculpt; curv : its curvature (at a geometric scale, with
     the outer mask); threshold : the curvature across below which the surface is a groove
-    (mm⁻¹, negative); min_length : shorter traces are dropped (mm); parting_points : the
+    (mm⁻¹, negative); parting_points : the
     painted parting (mm), whose crease is not traced.
     """
     q = SurfaceQuery(curv, parting_points)
@@ -344,9 +344,9 @@ def groove_guides(points: np.ndarray, triangles: np.ndarray, curv: Curvature, pa
         added = 0
         for k in range(m):
             path = np.concatenate([halves[k + m][::-1], halves[k][1:]])
-            # a trace counts when it ran in a valley for ``min_length`` (a seed on a noisy crest
+            # a trace counts when it ran in a valley for ``groove_min_length`` (a seed on a noisy crest
             # runs out of valley at once)
-            if len(path) >= 2 and in_valley[k] + in_valley[k + m] >= min_length:
+            if len(path) >= 2 and in_valley[k] + in_valley[k + m] >= params.groove_min_length:
                 curves.append(path)
                 taken.add(path, len(curves) - 1)
                 added += 1

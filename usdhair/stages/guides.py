@@ -250,8 +250,7 @@ STRATEGIES: dict[str, Strategy] = {"shortest": shortest_path_guides, "skeleton":
 
 
 def generate_guides(points: np.ndarray, triangles: np.ndarray, groups: Groups, params: GuidesParams, *,
-                    curvature=None, threshold: float | None = None, min_length: float = 15.0,
-                    parting_points: np.ndarray | None = None) -> Guides:
+                    curvature=None, threshold: float | None = None, parting_points: np.ndarray | None = None) -> Guides:
     """Run the named strategy (see :data:`STRATEGIES`); ``auto`` runs the paper's two and keeps
     the one that made the most guides (the paper's rule); on a tie, the one whose guides are
     longer in total (they cover more of the strands). ``groove`` (beyond the paper) traces the
@@ -260,8 +259,7 @@ def generate_guides(points: np.ndarray, triangles: np.ndarray, groups: Groups, p
     if params.strategy == "groove":
         from .grooves import groove_guides
 
-        return groove_guides(points, triangles, curvature, params, threshold=threshold, min_length=min_length,
-                             parting_points=parting_points)
+        return groove_guides(points, triangles, curvature, params, threshold=threshold, parting_points=parting_points)
     if params.strategy != "auto":
         return as_guides(STRATEGIES[params.strategy](points, triangles, groups, params), params.strategy)
 

@@ -493,9 +493,9 @@ def _folded_share(points: np.ndarray, tris: np.ndarray, step: int = 1) -> float:
     read = np.zeros(len(tris), dtype=bool)
     read[a] = read[b] = True
     t = tris[read]
+    nr = np.cross(points[t[:, 1]] - points[t[:, 0]], points[t[:, 2]] - points[t[:, 0]])
     n = np.zeros((len(tris), 3))
-    n[read] = np.cross(points[t[:, 1]] - points[t[:, 0]], points[t[:, 2]] - points[t[:, 0]])
-    n[read] /= np.maximum(np.linalg.norm(n[read], axis=1, keepdims=True), 1e-300)
+    n[read] = nr / np.maximum(np.linalg.norm(nr, axis=1, keepdims=True), 1e-300)
     return float(np.mean(np.einsum("ij,ij->i", n[a], n[b]) < -0.5))
 
 
