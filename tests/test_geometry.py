@@ -21,6 +21,7 @@ from scipy.spatial.distance import cdist, pdist
 from usdhair.geometry import MeshProximity, blue_noise, close_holes
 
 from .conftest import SAMPLES
+from .stagekit import grid_quads
 
 
 def _zoo_heads():
@@ -263,6 +264,57 @@ def test_inside_agrees_with_the_sign_of_the_distance(name, shared_data):
     np.testing.assert_array_equal(inside[clear], sd[clear] < 0)
     # on a closed mesh the winding number is about 1 inside and 0 outside
     assert np.all(np.abs(w[clear] - (sd[clear] < 0)) < 0.05)
+
+
+def test_the_tree_finds_the_nearest_triangle_exactly_anywhere():
+    """Against every triangle tried in turn (the kernel's own closest point): on a crumpled mesh
+    with slivers, zero-area faces and a few triangles far larger than the rest, from points on
+    it, near it and far from it (1 m off), the distance is the least of all, bit for bit;
+    equally near triangles (a grid's vertices) give the lowest index; the rows shared between
+    the cores give the bits of one row at a time."""
+    from usdhair import kernels
+
+    rng = np.random.default_rng(11)
+    V = rng.normal(0.0, 30.0, (150, 3))
+    F = rng.integers(0, 150, (300, 3))
+    F[:20, 1] = F[:20, 0]                                   # zero-area faces
+    V = np.concatenate([V, [[-500.0, -500, 0], [500, -500, 0], [0, 500, 0]]])
+    F = np.concatenate([F, [[150, 151, 152]] * 3])          # a huge triangle, three times over
+    gx, gy = np.meshgrid(np.arange(6.0), np.arange(6.0), indexing="ij")
+    G = np.stack([gx.ravel() + 200.0, gy.ravel(), np.full(36, 50.0)], 1)
+    q = grid_quads(6, 6) + len(V)
+    V = np.concatenate([V, G])
+    F = np.concatenate([F, q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+    P = np.concatenate([V[rng.integers(0, len(V), 100)], rng.normal(0.0, 40.0, (250, 3)),
+                        rng.normal(0.0, 1000.0, (40, 3)), G])
+    prox = MeshProximity(V, F)
+    closest, dist, tri = prox.query(P)
+    best = np.full(len(P), np.inf)
+    first = np.full(len(P), -1)
+    for f, (a, b, c) in enumerate(V[F]):
+        for i, p in enumerate(P):
+            x = np.array(kernels.closest_on_triangle(*p, *a, *b, *c))
+            d2 = float(np.sum((p - x) ** 2))
+            if d2 < best[i]:
+                best[i], first[i] = d2, f
+    np.testing.assert_array_equal(dist, np.sqrt(best))
+    np.testing.assert_array_equal(tri, first)
+    np.testing.assert_allclose(np.linalg.norm(P - closest, axis=1), dist, rtol=0, atol=1e-9)
+    on_grid = slice(len(P) - len(G), len(P))
+    assert np.all(dist[on_grid] == 0.0)
+    # each grid vertex is a corner of up to six triangles: the first of them
+    incident = np.array([np.flatnonzero((F == len(V) - len(G) + k).any(axis=1)).min() for k in range(len(G))])
+    np.testing.assert_array_equal(tri[on_grid], incident)
+    for i in range(0, len(P), 23):
+        c1, d1, t1 = prox.query(P[i:i + 1])
+        assert d1[0] == dist[i] and t1[0] == tri[i] and np.array_equal(c1[0], closest[i])
+    from usdhair.geometry import CLOSEST_ROWS_PER_CORE, core_slices
+
+    twice = np.concatenate([P, P[::-1]])
+    assert len(core_slices(len(twice), least=CLOSEST_ROWS_PER_CORE)) == min(2, len(core_slices(10 ** 6)))
+    c2, d2, t2 = prox.query(twice)
+    assert np.array_equal(d2, np.r_[dist, dist[::-1]]) and np.array_equal(t2, np.r_[tri, tri[::-1]])
+    assert np.array_equal(c2, np.concatenate([closest, closest[::-1]]))
 
 
 def test_empty_queries():

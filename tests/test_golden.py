@@ -3,7 +3,7 @@ default strategy, one for ``guides.strategy=shortest``. What is compared, and ho
 in :mod:`tests.golden`; here: the goldens match, the comparison fails on real differences
 (edits of the golden, another strategy's output) and passes on differences below its
 tolerances, and whether a perturbation far below them (1e-4 mm on the sculpt's points) leaves
-the output within them (not yet: an expected failure)."""
+the output within them."""
 
 from __future__ import annotations
 
@@ -218,15 +218,13 @@ def test_known_different_variant_fails_the_default_golden(shortest_run):
     assert any("primvars:usdhair:strategy" in d for d in diffs), diffs
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "not stable: 1e-4 mm of noise on the sculpt moves 3 or 4 of the 74 guides, all traced by coverage "
-    "completion through the flow field, by up to 2.4 mm (the shortest strategy's: 2 of 76, traced, by up to "
-    "1 mm); the groove guides stay within tolerance, and so does the scalp connection since S points to the "
-    "exact closest scalp point (towards the nearest subdivided vertex, a root equally far from two moved "
-    "3.3 mm with the CPU's rounding)"))
 def test_golden_is_stable_under_tiny_noise(tmp_path):
     """Noise of 1e-4 mm on every hair point (5000 times below the tolerance) leaves the output
-    within the golden's tolerances."""
+    within the golden's tolerances. It did not while libigl's tree answered the closest-point
+    queries: of equally near triangles (round a vertex, along an edge) it named the one it met
+    first, which the noise could change, and 3 or 4 of the 74 guides, traced by coverage
+    completion, moved by up to 2.4 mm. The tree here names the lowest index among equal
+    distances (the triangles round a vertex give its distance alike)."""
     src = tmp_path / f"{NAME}.usda"
     shutil.copy(SAMPLES / f"{NAME}.usda", src)
     stage = Usd.Stage.Open(str(src))

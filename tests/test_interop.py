@@ -112,9 +112,13 @@ def _mixed_planar_head(left_handed: bool) -> TriangleMesh:
 
 
 def _roots_inside_faces(head: TriangleMesh, n: int, seed: int = 0):
-    """Random points strictly inside random faces, lifted 0.5 mm off the plane, and their faces."""
+    """Random points strictly inside random faces, lifted 0.5 mm off the plane, and their faces
+    (drawn from the triangles of non-zero area: the hexagon's fan has one whose corners are
+    collinear, on the edge it shares with the pentagon, where either face is as near)."""
     rng = np.random.default_rng(seed)
-    tri_ids = rng.integers(0, len(head.triangles), n)
+    tri = head.points[head.triangles]
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    tri_ids = rng.choice(np.flatnonzero(area > 1e-9), n)
     w = rng.dirichlet([2.0, 2.0, 2.0], n)
     on = np.einsum("nk,nkd->nd", w, head.points[head.triangles[tri_ids]])
     return on + [0.0, 0.0, 0.5], on, head.tri_face[tri_ids]

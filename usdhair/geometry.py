@@ -1,14 +1,16 @@
 """Mesh geometry the stages need: exact closest points and inside tests on triangle meshes,
 hole closing, uniform sampling of a surface region.
 
-Closest points are libigl's AABB tree (exact point-triangle distances, the tree built once
-per mesh); inside tests are generalized winding numbers (libigl's fast winding number), which
-are exact for closed meshes and degrade gracefully on open ones.
+Closest points are exact point-triangle distances through a bounding-box tree built once per
+mesh (compiled, :func:`usdhair.kernels.bvh_closest`); inside tests are generalized winding
+numbers (libigl's fast winding number), which are exact for closed meshes and degrade
+gracefully on open ones.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 
 import numpy as np
 
@@ -16,6 +18,8 @@ import numpy as np
 #: points from which a k-d tree query is worth every core (below some thousands the threads
 #: cost more than they save: 10 points take 0.04 ms on one, 0.3 ms on two)
 PARALLEL_QUERY = 8192
+#: closest-point queries are shared between the cores from this many points a core
+CLOSEST_ROWS_PER_CORE = 256
 
 
 def query_workers(n: int) -> int:
@@ -26,25 +30,61 @@ def query_workers(n: int) -> int:
 def core_slices(n: int, least: int = 2048) -> list[slice]:
     """``range(n)`` in contiguous slices, one per available core (each at least ``least``
     long, so that a small job is not split)."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    k = max(1, min(cores, n // least))
+    k = max(1, min(_cores(), n // least))
     edges = np.linspace(0, n, k + 1).astype(int)
     return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
 def on_cores(job, items, workers: int) -> None:
-    """``job(item)`` for every item, on ``workers`` threads (in this thread when one)."""
-    if workers > 1:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            list(pool.map(job, items))
-    else:
+    """``job(item)`` for every item, on ``workers`` threads (in this thread when one): the
+    first item in this thread, the others on a pool of threads kept for the process (a pool
+    made and joined per call cost 0.2 ms, and the groove tracer and the closest-point queries
+    call this some thousand times a run). A job that itself calls this from a pool thread
+    runs its items in that thread: a pool thread never waits on the pool."""
+    items = list(items)
+    if workers <= 1 or len(items) <= 1 or getattr(_IN_POOL, "flag", False):
         for item in items:
             job(item)
+        return
+    futures = [_pool().submit(_pooled, job, item) for item in items[1:]]
+    try:
+        job(items[0])
+    finally:
+        for f in futures:
+            f.result()
+
+
+_IN_POOL = threading.local()
+_POOL: list = []
+_POOL_LOCK = threading.Lock()
+
+
+# a child forked from this process has the pool's record but not its threads
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_POOL.clear)
+
+
+def _pooled(job, item) -> None:
+    _IN_POOL.flag = True
+    job(item)
+
+
+def _pool():
+    """The process's pool of threads (one fewer than the cores this process may use)."""
+    if not _POOL:
+        with _POOL_LOCK:
+            if not _POOL:
+                from concurrent.futures import ThreadPoolExecutor
+
+                _POOL.append(ThreadPoolExecutor(max_workers=max(1, _cores() - 1), thread_name_prefix="usdhair"))
+    return _POOL[0]
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def capped_cell(cell: float, span: np.ndarray, max_cells: float) -> float:
@@ -146,37 +186,71 @@ class GridNeighbours:
 class MeshProximity:
     """Exact closest-point queries on a triangle mesh (solver object: build once, query often).
 
+    The queries run through a bounding-box tree over the triangles in Morton order
+    (:func:`usdhair.kernels.bvh_closest`, compiled, the rows shared between the cores):
+    libigl's AABB tree answered them on one core under the GIL, about 8 µs a point on the
+    200k bench's sculpt, and completion, containment and the head's outward directions ask
+    hundreds of thousands. The winding number is libigl's.
+
     Parameters
     ----------
     points : (N, 3) mm.
     triangles : (M, 3).
     """
 
-    def __init__(self, points: np.ndarray, triangles: np.ndarray) -> None:
-        import igl
+    #: triangles per leaf of the tree
+    LEAF = 4
 
-        self.points = np.ascontiguousarray(points, dtype=np.float64)
-        self.triangles = np.ascontiguousarray(triangles, dtype=np.int64)
-        self._tree = igl.AABB()
-        if len(self.triangles):
-            self._tree.init(self.points, self.triangles)
-        tri = self.points[self.triangles]
-        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    def __init__(self, points: np.ndarray, triangles: np.ndarray) -> None:
+        self.points = kernel_input(points, np.float64)
+        self.triangles = kernel_input(triangles, np.int64)
+        p, t = self.points, self.triangles
+        n = np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]])
         self.face_normals = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+        self._build()
         self._winding = None
 
+    def _build(self) -> None:
+        """The tree: a complete binary tree over LEAF-triangle leaves, each node's triangles
+        split at the median of their boxes' centres along the longest axis
+        (:func:`usdhair.kernels.bvh_order`), the boxes bottom-up (:func:`~usdhair.kernels.bvh_boxes`)."""
+        from . import kernels
+
+        m = len(self.triangles)
+        leaves = max(1, 1 << int(np.ceil(np.log2(max(1.0, m / self.LEAF)))))
+        slots = np.full(leaves * self.LEAF, -1, dtype=np.int64)
+        if m:
+            centres = np.empty((m, 3))
+            kernels.triangle_centres(self.points, self.triangles, centres)
+            order = np.arange(m, dtype=np.int64)
+            kernels.bvh_order(centres, leaves * self.LEAF, self.LEAF, order)
+            slots[:m] = order
+        self._box_lo, self._box_hi = np.full((2 * leaves, 3), np.inf), np.full((2 * leaves, 3), -np.inf)
+        self._corners = np.empty((len(slots), 9))
+        kernels.bvh_boxes(self.points, self.triangles, slots, self.LEAF, self._corners, self._box_lo, self._box_hi)
+        self._slots = slots
+
     def query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Closest points, their distances and the triangle they lie on.
+        """Closest points, their distances and the triangle they lie on (the lowest index
+        among triangles equally near; see :func:`usdhair.kernels.bvh_closest`).
 
         Returns
         -------
         closest : (P, 3) mm; distance : (P,) mm; triangle : (P,) int.
         """
-        p = np.ascontiguousarray(np.atleast_2d(np.asarray(points, dtype=np.float64)))
+        from . import kernels
+
+        p = kernel_input(np.atleast_2d(np.asarray(points, dtype=np.float64)), np.float64)
         if len(p) == 0 or len(self.triangles) == 0:
             return np.zeros((len(p), 3)), np.full(len(p), np.inf), np.zeros(len(p), dtype=np.int64)
-        sq, tri, closest = self._tree.squared_distance(self.points, self.triangles, p)
-        return np.asarray(closest), np.sqrt(np.maximum(np.asarray(sq), 0.0)), np.asarray(tri, dtype=np.int64)
+        closest, sq, tri = np.empty((len(p), 3)), np.empty(len(p)), np.empty(len(p), dtype=np.int64)
+
+        def rows(part: slice) -> None:
+            kernels.bvh_closest(self._corners, self._slots, self._box_lo, self._box_hi, self.LEAF, p[part],
+                                closest[part], sq[part], tri[part])
+        parts = core_slices(len(p), least=CLOSEST_ROWS_PER_CORE)
+        on_cores(rows, parts, len(parts))
+        return closest, np.sqrt(sq), tri
 
     def winding(self, points: np.ndarray) -> np.ndarray:
         """(P,) generalized winding numbers (about 1 inside a closed mesh, 0 outside)."""

@@ -426,6 +426,51 @@ def accumulate_shape(tris: np.ndarray, abc: np.ndarray, u: np.ndarray, v: np.nda
             scratch[x, 9] = 0.0
 
 
+@_compiled("UniTuple(f8, 3)(f8, f8, f8, f8, f8, f8, f8, f8, f8, f8, f8, f8)")
+def closest_on_triangle(px: float, py: float, pz: float, ax: float, ay: float, az: float, bx: float, by: float,
+                        bz: float, cx: float, cy: float, cz: float) -> tuple:  # pragma: no cover - compiled
+    """The point of triangle (a, b, c) closest to p (Ericson, Real-Time Collision Detection,
+    5.1.5, by its Voronoi regions); a zero-area triangle no edge's region takes gives a. No
+    division by zero on any triangle."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    apx, apy, apz = px - ax, py - ay, pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
+    if d1 <= 0.0 and d2 <= 0.0:
+        return ax, ay, az
+    bpx, bpy, bpz = px - bx, py - by, pz - bz
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
+    cpx, cpy, cpz = px - cx, py - cy, pz - cz
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
+    vc = d1 * d4 - d3 * d2
+    vb = d5 * d2 - d1 * d6
+    va = d3 * d6 - d5 * d4
+    if d3 >= 0.0 and d4 <= d3:
+        return bx, by, bz
+    if d6 >= 0.0 and d5 <= d6:
+        return cx, cy, cz
+    # (an edge of zero length meets these tests with 0 / 0: its one point, the end)
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        v = d1 / (d1 - d3) if d1 != d3 else 0.0
+        return ax + v * abx, ay + v * aby, az + v * abz
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        w = d2 / (d2 - d6) if d2 != d6 else 0.0
+        return ax + w * acx, ay + w * acy, az + w * acz
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        e = (d4 - d3) + (d5 - d6)
+        w = (d4 - d3) / e if e != 0.0 else 0.0
+        return bx + w * (cx - bx), by + w * (cy - by), bz + w * (cz - bz)
+    den = va + vb + vc
+    if den <= 0.0:
+        return ax, ay, az
+    v = vb / den
+    w = vc / den
+    return ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w
+
+
 @_compiled("void(f8[:, ::1], i8[:, ::1], f8[::1], f8, i8[::1], f8, b1[::1])")
 def mark_near_voxels(points: np.ndarray, tris: np.ndarray, lo: np.ndarray, cell: float, dims: np.ndarray,
                      near: float, mask: np.ndarray) -> None:  # pragma: no cover - compiled
@@ -449,8 +494,6 @@ def mark_near_voxels(points: np.ndarray, tris: np.ndarray, lo: np.ndarray, cell:
         j1 = min(int(np.floor((max(ay, by, cy) + near - lo[1]) / cell)), ny - 1)
         k0 = max(int(np.ceil((min(az, bz, cz) - near - lo[2]) / cell)), 0)
         k1 = min(int(np.floor((max(az, bz, cz) + near - lo[2]) / cell)), nz - 1)
-        abx, aby, abz = bx - ax, by - ay, bz - az
-        acx, acy, acz = cx - ax, cy - ay, cz - az
         for i in range(i0, i1 + 1):
             px = lo[0] + cell * i
             for j in range(j0, j1 + 1):
@@ -460,46 +503,650 @@ def mark_near_voxels(points: np.ndarray, tris: np.ndarray, lo: np.ndarray, cell:
                     if mask[flat]:
                         continue
                     pz = lo[2] + cell * k
-                    # the closest point of the triangle to p (Ericson, Real-Time Collision
-                    # Detection, 5.1.5), by its Voronoi regions
-                    apx, apy, apz = px - ax, py - ay, pz - az
-                    d1 = abx * apx + aby * apy + abz * apz
-                    d2 = acx * apx + acy * apy + acz * apz
-                    if d1 <= 0.0 and d2 <= 0.0:
-                        qx, qy, qz = ax, ay, az
-                    else:
-                        bpx, bpy, bpz = px - bx, py - by, pz - bz
-                        d3 = abx * bpx + aby * bpy + abz * bpz
-                        d4 = acx * bpx + acy * bpy + acz * bpz
-                        cpx, cpy, cpz = px - cx, py - cy, pz - cz
-                        d5 = abx * cpx + aby * cpy + abz * cpz
-                        d6 = acx * cpx + acy * cpy + acz * cpz
-                        vc = d1 * d4 - d3 * d2
-                        vb = d5 * d2 - d1 * d6
-                        va = d3 * d6 - d5 * d4
-                        if d3 >= 0.0 and d4 <= d3:
-                            qx, qy, qz = bx, by, bz
-                        elif d6 >= 0.0 and d5 <= d6:
-                            qx, qy, qz = cx, cy, cz
-                        elif vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-                            v = d1 / (d1 - d3)
-                            qx, qy, qz = ax + v * abx, ay + v * aby, az + v * abz
-                        elif vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-                            w = d2 / (d2 - d6)
-                            qx, qy, qz = ax + w * acx, ay + w * acy, az + w * acz
-                        elif va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-                            w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-                            qx, qy, qz = bx + w * (cx - bx), by + w * (cy - by), bz + w * (cz - bz)
-                        else:
-                            den = va + vb + vc
-                            if den <= 0.0:  # a zero-area face no edge's region took: a corner
-                                qx, qy, qz = ax, ay, az
-                            else:
-                                v = vb / den
-                                w = vc / den
-                                qx = ax + abx * v + acx * w
-                                qy = ay + aby * v + acy * w
-                                qz = az + abz * v + acz * w
+                    qx, qy, qz = closest_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz)
                     dx, dy, dz = px - qx, py - qy, pz - qz
                     if dx * dx + dy * dy + dz * dz < near2:
                         mask[flat] = True
+
+
+@_compiled("f8(f8[::1], f8[::1], i8, f8, f8, f8[::1])")
+def valley_offset(s: np.ndarray, z: np.ndarray, window: int, tilt_depth: float, move: float,
+                  level: np.ndarray) -> float:  # pragma: no cover - compiled
+    """The offset (mm) to the bottom of the valley on one profile across a groove.
+
+    s : (S,) sample positions along the segment across (mm, ascending, evenly spaced);
+    z : (S,) the surface's height there; window : how many samples either side of the lowest
+    the parabola is fitted through; level : (S,) scratch. The lowest sample, where that is an
+    end of the segment and taking the line through the two ends out leaves a dip deeper than
+    ``tilt_depth`` the lowest of what is left; then the vertex of the least-squares parabola
+    through the ``2 window + 1`` samples about it (indices clamped at the ends, as
+    :func:`numpy.clip` gives them), at most ``window`` samples' spacing from it, the whole
+    move at most ``move``. See :meth:`usdhair.stages.grooves.SurfaceQuery.steps`.
+    """
+    m = s.shape[0]
+    v = z
+    i = 0
+    for c in range(1, m):
+        if v[c] < v[i]:
+            i = c
+    if i == 0 or i == m - 1:
+        lowest = np.inf
+        for c in range(m):
+            u = (s[c] - s[0]) / (s[m - 1] - s[0])
+            level[c] = z[c] - (z[0] + (z[m - 1] - z[0]) * u)
+            lowest = min(lowest, level[c])
+        if lowest < -tilt_depth:
+            v = level
+            i = 0
+            for c in range(1, m):
+                if v[c] < v[i]:
+                    i = c
+    # z = a s² + b s + c about the lowest sample, by the normal equations (a 3 x 3 solve
+    # with partial pivoting)
+    a00 = a01 = a02 = a11 = a12 = a22 = 0.0
+    r0 = r1 = r2 = 0.0
+    for c in range(-window, window + 1):
+        kk = min(max(i + c, 0), m - 1)
+        ss = s[kk] - s[i]
+        s2 = ss * ss
+        zz = v[kk]
+        a00 += s2 * s2
+        a01 += s2 * ss
+        a02 += s2
+        a11 += ss * ss
+        a12 += ss
+        a22 += 1.0
+        r0 += s2 * zz
+        r1 += ss * zz
+        r2 += zz
+    A = np.empty((3, 4))
+    A[0, 0], A[0, 1], A[0, 2], A[0, 3] = a00 + 1e-9, a01, a02, r0
+    A[1, 0], A[1, 1], A[1, 2], A[1, 3] = a01, a11 + 1e-9, a12, r1
+    A[2, 0], A[2, 1], A[2, 2], A[2, 3] = a02, a12, a22 + 1e-9, r2
+    for col in range(3):
+        piv = col
+        for r in range(col + 1, 3):
+            if abs(A[r, col]) > abs(A[piv, col]):
+                piv = r
+        if piv != col:
+            for c in range(4):
+                A[col, c], A[piv, c] = A[piv, c], A[col, c]
+        for r in range(col + 1, 3):
+            f = A[r, col] / A[col, col]
+            for c in range(col, 4):
+                A[r, c] -= f * A[col, c]
+    cc = A[2, 3] / A[2, 2]
+    bb = (A[1, 3] - A[1, 2] * cc) / A[1, 1]
+    aa = (A[0, 3] - A[0, 1] * bb - A[0, 2] * cc) / A[0, 0]
+    vertex = -bb / (2.0 * max(aa, 1e-6)) if aa > 1e-6 else 0.0
+    span = window * (s[1] - s[0])
+    off = s[i] + min(max(vertex, -span), span)
+    return min(max(off, -move), move)
+
+
+@_compiled("void(f8[::1], f8[:, ::1], i8, f8, f8, f8[::1])")
+def valley_offsets(s: np.ndarray, z: np.ndarray, window: int, tilt_depth: float, move: float,
+                   out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """:func:`valley_offset` of each row of ``z`` (P, S) into ``out`` (P,)."""
+    level = np.empty(s.shape[0])
+    for r in range(z.shape[0]):
+        out[r] = valley_offset(s, z[r], window, tilt_depth, move, level)
+
+
+#: the arguments that describe a sculpt to the groove tracer's compiled step (see
+#: :func:`groove_steps`), in order, as one signature fragment
+_SURFACE = ("f8[:, ::1], i8[::1], i8[::1], f8[::1], f8, i8[::1], "
+            "f8[:, ::1], i8[::1], i8[::1], f8[::1], f8, i8[::1], f8[:, ::1], i8, "
+            "f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1], b1[::1], f8[::1], i8, f8[::1]")
+#: the step's scratch: one point (1, 3), neighbours' distances and indices (1, K), K at least
+#: 8 and the base's count, the profile and its level (S,)
+_SCRATCH = "f8[:, ::1], f8[:, ::1], i8[:, ::1], f8[::1], f8[::1]"
+
+
+@_compiled("Tuple((f8[:, ::1], f8[:, ::1], i8[:, ::1], f8[::1], f8[::1]))(i8, i8)")
+def step_scratch(kb: int, samples: int) -> tuple:  # pragma: no cover - compiled
+    """:func:`groove_step`'s scratch (``_SCRATCH``) for ``kb`` base neighbours and ``samples``
+    samples across."""
+    k = max(kb, 8)
+    return (np.empty((1, 3)), np.empty((1, k)), np.empty((1, k), dtype=np.int64), np.empty(samples),
+            np.empty(samples))
+
+
+@_compiled("b1(" + _SURFACE + ", f8[:, ::1], f8[:, ::1], f8[::1], i8, f8[:, ::1], f8[:, ::1], " + _SCRATCH + ")")
+def groove_step(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.ndarray, vcell: float,
+                vdims: np.ndarray, bs: np.ndarray, border: np.ndarray, bstart: np.ndarray, blo: np.ndarray,
+                bcell: float, bdims: np.ndarray, bnormals: np.ndarray, kb: int, p: np.ndarray, normals: np.ndarray,
+                kmin: np.ndarray, along: np.ndarray, usable: np.ndarray, s: np.ndarray, window: int, prm: np.ndarray,
+                x: np.ndarray, t: np.ndarray, gap: np.ndarray, r: int, y: np.ndarray, new_t: np.ndarray,
+                one: np.ndarray, dk: np.ndarray, jk: np.ndarray, z: np.ndarray,
+                level: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """One step of the groove trace in row ``r`` of ``x``, ``t``, ``gap``: writes row ``r`` of
+    ``y`` and ``new_t``, updates ``gap[r]``, and returns whether the point is in a valley;
+    ``stop``'s tests are :func:`groove_stops`'. See :meth:`usdhair.stages.grooves.SurfaceQuery.steps`.
+
+    vs .. vdims : :class:`~usdhair.geometry.GridNeighbours` of the surface's vertices ``p``;
+    bs .. bdims : of the base normals' subsample, ``bnormals`` its normals, ``kb`` how many
+    are summed; s, window : the samples across and the parabola's half-width in samples;
+    prm : step, threshold, max_gap, the least cosine of a turn, the farthest projection, the
+    snap's tilt depth and largest move, the merge radius, the merge's neighbours.
+    """
+    n = p.shape[0]
+    step, threshold, tilt, move = prm[0], prm[1], prm[5], prm[6]
+    m = s.shape[0]
+    tx, ty, tz = t[r, 0], t[r, 1], t[r, 2]
+    one[0, 0] = x[r, 0] + step * tx
+    one[0, 1] = x[r, 1] + step * ty
+    one[0, 2] = x[r, 2] + step * tz
+    # onto the tangent plane of the nearest vertex
+    grid_knn(vs, vorder, vstart, vlo, vcell, vdims, one, 1, dk, jk)
+    j = jk[0, 0]
+    moved = dk[0, 0]
+    nx, ny, nz = normals[j, 0], normals[j, 1], normals[j, 2]
+    h = (one[0, 0] - p[j, 0]) * nx + (one[0, 1] - p[j, 1]) * ny + (one[0, 2] - p[j, 2]) * nz
+    px = one[0, 0] - h * nx
+    py = one[0, 1] - h * ny
+    pz = one[0, 2] - h * nz
+    # the base normal: the subsample's normals summed over a groove's width
+    one[0, 0], one[0, 1], one[0, 2] = px, py, pz
+    grid_knn(bs, border, bstart, blo, bcell, bdims, one, kb, dk, jk)
+    sx = sy = sz = 0.0
+    for c in range(kb):
+        i = jk[0, c]
+        if i < bnormals.shape[0]:
+            sx += bnormals[i, 0]
+            sy += bnormals[i, 1]
+            sz += bnormals[i, 2]
+    ln = max(np.sqrt(sx * sx + sy * sy + sz * sz), 1e-12)
+    mx, my, mz = sx / ln, sy / ln, sz / ln
+    # the direction in the base plane, and across it
+    dt = tx * mx + ty * my + tz * mz
+    ux, uy, uz = tx - dt * mx, ty - dt * my, tz - dt * mz
+    ln = max(np.sqrt(ux * ux + uy * uy + uz * uz), 1e-12)
+    ux, uy, uz = ux / ln, uy / ln, uz / ln
+    bx = my * uz - mz * uy
+    by = mz * ux - mx * uz
+    bz = mx * uy - my * ux
+    # the curvature across, inverse-distance weighted over the 4 nearest vertices
+    grid_knn(vs, vorder, vstart, vlo, vcell, vdims, one, 4, dk, jk)
+    ws = wk = 0.0
+    for c in range(4):
+        if jk[0, c] < n:
+            w = 1.0 / max(dk[0, c], 1e-3)
+            ws += w
+            wk += w * kmin[jk[0, c]]
+    valley = wk / ws < threshold
+    off = 0.0
+    if valley:
+        # the height over the base plane along the segment across
+        for c in range(m):
+            one[0, 0] = px + s[c] * bx
+            one[0, 1] = py + s[c] * by
+            one[0, 2] = pz + s[c] * bz
+            grid_knn(vs, vorder, vstart, vlo, vcell, vdims, one, 8, dk, jk)
+            ws = wz = 0.0
+            for e in range(8):
+                i = jk[0, e]
+                if i < n:
+                    w = 1.0 / max(dk[0, e], 1e-3)
+                    ws += w
+                    wz += w * ((p[i, 0] - px) * mx + (p[i, 1] - py) * my + (p[i, 2] - pz) * mz)
+            z[c] = wz / ws
+        off = valley_offset(s, z, window, tilt, move, level)
+    qx, qy, qz = px + off * bx, py + off * by, pz + off * bz
+    y[r, 0], y[r, 1], y[r, 2] = qx, qy, qz
+    # the sculpt's strand direction, turned the way the trace goes
+    ax, ay, az = along[j, 0], along[j, 1], along[j, 2]
+    sg = ax * ux + ay * uy + az * uz
+    sg = 1.0 if sg > 0.0 else (-1.0 if sg < 0.0 else 0.0)
+    ax, ay, az = ax * sg, ay * sg, az * sg
+    ex, ey, ez = qx - x[r, 0], qy - x[r, 1], qz - x[r, 2]
+    ln = max(np.sqrt(ex * ex + ey * ey + ez * ez), 1e-12)
+    ex, ey, ez = ex / ln, ey / ln, ez / ln
+    if valley:
+        fx = 0.2 * ux + 0.65 * ax + 0.15 * ex
+        fy = 0.2 * uy + 0.65 * ay + 0.15 * ey
+        fz = 0.2 * uz + 0.65 * az + 0.15 * ez
+    else:
+        fx, fy, fz = ux, uy, uz
+    ln = max(np.sqrt(fx * fx + fy * fy + fz * fz), 1e-12)
+    new_t[r, 0], new_t[r, 1], new_t[r, 2] = fx / ln, fy / ln, fz / ln
+    gap[r] = 0.0 if valley else gap[r] + step
+    # the stop tests need the nearest vertex and the distance projected: kept in the scratch
+    dk[0, 0] = moved
+    jk[0, 0] = j
+    return valley
+
+
+@_compiled("b1(b1[::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1], i8, f8, i8)")
+def groove_stops(usable: np.ndarray, prm: np.ndarray, t: np.ndarray, new_t: np.ndarray, gap: np.ndarray, r: int,
+                 moved: float, j: int) -> bool:  # pragma: no cover - compiled
+    """Whether the trace in row ``r`` ends at its step (:func:`groove_step`; ``moved`` and
+    ``j`` the projection's distance and vertex): projected farther than ``prm[4]``, on a
+    vertex that may not be traced, bridged farther than ``prm[2]``, or turned by more than
+    ``acos(prm[3])``."""
+    turn = new_t[r, 0] * t[r, 0] + new_t[r, 1] * t[r, 1] + new_t[r, 2] * t[r, 2]
+    return moved > prm[4] or not usable[j] or gap[r] > prm[2] or turn < prm[3]
+
+
+@_compiled("void(" + _SURFACE + ", f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], b1[::1], b1[::1])")
+def groove_steps(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.ndarray, vcell: float,
+                 vdims: np.ndarray, bs: np.ndarray, border: np.ndarray, bstart: np.ndarray, blo: np.ndarray,
+                 bcell: float, bdims: np.ndarray, bnormals: np.ndarray, kb: int, p: np.ndarray, normals: np.ndarray,
+                 kmin: np.ndarray, along: np.ndarray, usable: np.ndarray, s: np.ndarray, window: int, prm: np.ndarray,
+                 x: np.ndarray, t: np.ndarray, gap: np.ndarray, y: np.ndarray, new_t: np.ndarray,
+                 in_valley: np.ndarray, stop: np.ndarray) -> None:  # pragma: no cover - compiled
+    """:func:`groove_step` and :func:`groove_stops` for every row of ``x``, ``t``, ``gap``
+    (``gap`` updated in place; ``y``, ``new_t``, ``in_valley``, ``stop`` written)."""
+    one, dk, jk, z, level = step_scratch(kb, s.shape[0])
+    for r in range(x.shape[0]):
+        in_valley[r] = groove_step(vs, vorder, vstart, vlo, vcell, vdims, bs, border, bstart, blo, bcell, bdims,
+                                   bnormals, kb, p, normals, kmin, along, usable, s, window, prm, x, t, gap, r, y,
+                                   new_t, one, dk, jk, z, level)
+        stop[r] = groove_stops(usable, prm, t, new_t, gap, r, dk[0, 0], jk[0, 0])
+
+
+@_compiled("void(f8[:, ::1], i8[::1], f8[:, ::1], f8[:, ::1], i8, f8[:, ::1], f8[:, ::1], f8[::1], i8[::1])")
+def bvh_closest(corners: np.ndarray, leaves: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray, leaf_size: int,
+                queries: np.ndarray, closest: np.ndarray, dist2: np.ndarray,
+                tri: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The nearest triangle of a mesh to each query, exactly, through a bounding-box tree.
+
+    The tree is complete and implicit: node 1 the root, node ``i``'s children ``2i`` and
+    ``2i + 1``; its ``L`` leaves (a power of two) are nodes ``L .. 2L - 1``, leaf ``k`` holding
+    the slots ``k * leaf_size .. (k + 1) * leaf_size - 1``; slot ``e`` is triangle ``leaves[e]``
+    (-1: none), its corners ``corners[e]`` (a x, y, z, b x, y, z, c x, y, z: a leaf's triangles
+    are read from one run of memory); box_lo, box_hi : (2L, 3) each node's box (empty: +inf,
+    -inf). queries : (Q, 3). closest : (Q, 3), dist2 : (Q,) squared distance (the squared sum
+    over x, y, z of the query less Ericson's closest point), tri : (Q,), written; among equal
+    distances the lowest triangle index (a box is passed over only when it lies strictly
+    farther than the best). Nearer children are searched first, so the best distance falls
+    fast and most boxes are passed over.
+    """
+    n_leaves = box_lo.shape[0] // 2
+    stack = np.empty(128, dtype=np.int64)
+    stack_d = np.empty(128)
+    for q in range(queries.shape[0]):
+        x = queries[q, 0]
+        y = queries[q, 1]
+        z = queries[q, 2]
+        best = np.inf
+        bt = -1
+        bx = by = bz = 0.0
+        sp = 0
+        stack[0] = 1
+        stack_d[0] = 0.0
+        sp = 1
+        while sp > 0:
+            sp -= 1
+            node = stack[sp]
+            if stack_d[sp] > best:
+                continue
+            if node >= n_leaves:
+                first = (node - n_leaves) * leaf_size
+                for e in range(first, first + leaf_size):
+                    f = leaves[e]
+                    if f < 0:
+                        break
+                    cx, cy, cz = closest_on_triangle(x, y, z, corners[e, 0], corners[e, 1], corners[e, 2],
+                                                     corners[e, 3], corners[e, 4], corners[e, 5], corners[e, 6],
+                                                     corners[e, 7], corners[e, 8])
+                    dx, dy, dz = x - cx, y - cy, z - cz
+                    d = dx * dx + dy * dy + dz * dz
+                    if d < best or (d == best and f < bt):
+                        best, bt, bx, by, bz = d, f, cx, cy, cz
+                continue
+            # the children's squared distances to their boxes; the nearer is pushed last
+            dl = 0.0
+            dr = 0.0
+            for ax in range(3):
+                v = queries[q, ax]
+                u = max(max(box_lo[2 * node, ax] - v, v - box_hi[2 * node, ax]), 0.0)
+                dl += u * u
+                u = max(max(box_lo[2 * node + 1, ax] - v, v - box_hi[2 * node + 1, ax]), 0.0)
+                dr += u * u
+            near, far, dn, df = (2 * node, 2 * node + 1, dl, dr) if dl <= dr else (2 * node + 1, 2 * node, dr, dl)
+            if df <= best and df < np.inf:
+                stack[sp] = far
+                stack_d[sp] = df
+                sp += 1
+            if dn <= best and dn < np.inf:
+                stack[sp] = near
+                stack_d[sp] = dn
+                sp += 1
+        closest[q, 0], closest[q, 1], closest[q, 2] = bx, by, bz
+        dist2[q] = best
+        tri[q] = bt
+
+
+@_compiled("void(f8[:, ::1], i8, i8, i8[::1])")
+def bvh_order(centres: np.ndarray, leaf_slots: int, leaf: int, order: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Order triangles for :func:`bvh_closest`'s complete tree: top-down, each node's range of
+    slots split at its middle, the triangles of its first half those of the lower centres
+    along the longest axis of the range's centres (a median split, by selection).
+
+    centres : (M, 3) the triangles' box centres; leaf_slots : the leaves' slots in all (a
+    power of two times ``leaf``, at least M); leaf : the slots of a leaf; order : (M,) the triangles,
+    permuted in place (slot ``e`` < M holds ``order[e]``; slots from M on are empty).
+    """
+    m = order.shape[0]
+    stack_lo = np.empty(128, dtype=np.int64)
+    stack_hi = np.empty(128, dtype=np.int64)
+    stack_lo[0] = 0
+    stack_hi[0] = leaf_slots
+    sp = 1
+    while sp > 0:
+        sp -= 1
+        s0 = stack_lo[sp]
+        s1 = stack_hi[sp]
+        e1 = min(s1, m)
+        if e1 - s0 <= 1 or s1 - s0 <= leaf:
+            continue
+        mid = s0 + (s1 - s0) // 2
+        if mid < e1:
+            # the longest axis of the range's centres
+            lo0 = lo1 = lo2 = np.inf
+            hi0 = hi1 = hi2 = -np.inf
+            for e in range(s0, e1):
+                c = order[e]
+                lo0 = min(lo0, centres[c, 0])
+                hi0 = max(hi0, centres[c, 0])
+                lo1 = min(lo1, centres[c, 1])
+                hi1 = max(hi1, centres[c, 1])
+                lo2 = min(lo2, centres[c, 2])
+                hi2 = max(hi2, centres[c, 2])
+            ax = 0
+            if hi1 - lo1 > hi0 - lo0:
+                ax = 1
+            if hi2 - lo2 > max(hi0 - lo0, hi1 - lo1):
+                ax = 2
+            # select: order[s0:mid] the lowest along ax (Hoare partitions, median of three)
+            a = s0
+            b = e1 - 1
+            while a < b:
+                x0 = centres[order[a], ax]
+                x1 = centres[order[(a + b) // 2], ax]
+                x2 = centres[order[b], ax]
+                piv = max(min(x0, x1), min(max(x0, x1), x2))
+                i = a
+                j = b
+                while i <= j:
+                    while centres[order[i], ax] < piv:
+                        i += 1
+                    while centres[order[j], ax] > piv:
+                        j -= 1
+                    if i <= j:
+                        order[i], order[j] = order[j], order[i]
+                        i += 1
+                        j -= 1
+                if mid <= j:
+                    b = j
+                elif mid >= i:
+                    a = i
+                else:
+                    break
+        stack_lo[sp] = s0
+        stack_hi[sp] = mid
+        sp += 1
+        stack_lo[sp] = mid
+        stack_hi[sp] = s1
+        sp += 1
+
+
+# --------------------------------------------------------------------------- point hashes
+# Points in cubic cells of a fixed edge, the occupied cells in an open-addressing table
+# (linear probing): ``keys`` (H,) the cells' packed coordinates (-1: a free slot), ``head``
+# (H,) each cell's last point, ``nxt`` (P,) the point before it in its cell (-1: none). A cell
+# is found in about one probe, however large the box the points span.
+
+@_compiled("i8(f8, f8, f8, f8)")
+def cell_key(x: float, y: float, z: float, cell: float) -> int:  # pragma: no cover - compiled
+    """The packed coordinates of the cell holding (x, y, z) (21 bits an axis, about ±1e6
+    cells from the origin)."""
+    i = int(np.floor(x / cell)) + 1048576
+    j = int(np.floor(y / cell)) + 1048576
+    k = int(np.floor(z / cell)) + 1048576
+    return (i << 42) | (j << 21) | k
+
+
+@_compiled("i8(i8[::1], i8)")
+def cell_slot(keys: np.ndarray, key: int) -> int:  # pragma: no cover - compiled
+    """The slot of ``key`` in ``keys`` (a power of two long), or the free slot where it would go."""
+    mask = keys.shape[0] - 1
+    h = key ^ (key >> 29)
+    h = h * 0x7FEB352D
+    h = (h ^ (h >> 32)) & mask
+    while keys[h] != -1 and keys[h] != key:
+        h = (h + 1) & mask
+    return h
+
+
+@_compiled("void(f8[:, ::1], f8, i8[::1], i8[::1], i8[::1], i8, i8)")
+def hash_points(points: np.ndarray, cell: float, keys: np.ndarray, head: np.ndarray, nxt: np.ndarray, first: int,
+                last: int) -> None:  # pragma: no cover - compiled
+    """Enter points ``first .. last - 1`` of ``points`` into a point hash of edge ``cell``
+    (``keys`` at most half full after it)."""
+    for e in range(first, last):
+        key = cell_key(points[e, 0], points[e, 1], points[e, 2], cell)
+        h = cell_slot(keys, key)
+        if keys[h] == -1:
+            keys[h] = key
+            head[h] = -1
+        nxt[e] = head[h]
+        head[h] = e
+
+
+@_compiled("void(f8[:, ::1], f8, i8[::1], i8[::1], i8[::1], f8, f8, f8, f8, f8[::1], i8[::1])")
+def hash_nearest(points: np.ndarray, cell: float, keys: np.ndarray, head: np.ndarray, nxt: np.ndarray, x: float,
+                 y: float, z: float, radius: float, dist2: np.ndarray,
+                 index: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The k (``len(dist2)``) points of a point hash nearest to (x, y, z) and nearer than
+    ``radius`` (at most ``cell``): ``dist2`` their squared distances ascending (+inf past the
+    last found), ``index`` their rows of ``points`` (-1 there); equal distances in the order
+    met."""
+    k = dist2.shape[0]
+    for c in range(k):
+        dist2[c] = np.inf
+        index[c] = -1
+    r2 = radius * radius
+    ci = int(np.floor(x / cell))
+    cj = int(np.floor(y / cell))
+    ck = int(np.floor(z / cell))
+    for i in range(ci - 1, ci + 2):
+        for j in range(cj - 1, cj + 2):
+            for l in range(ck - 1, ck + 2):
+                key = ((i + 1048576) << 42) | ((j + 1048576) << 21) | (l + 1048576)
+                h = cell_slot(keys, key)
+                if keys[h] == -1:
+                    continue
+                e = head[h]
+                while e >= 0:
+                    dx = x - points[e, 0]
+                    dy = y - points[e, 1]
+                    dz = z - points[e, 2]
+                    d = dx * dx + dy * dy + dz * dz
+                    if d < r2 and d < dist2[k - 1]:
+                        c = k - 1
+                        while c > 0 and dist2[c - 1] > d:
+                            dist2[c] = dist2[c - 1]
+                            index[c] = index[c - 1]
+                            c -= 1
+                        dist2[c] = d
+                        index[c] = e
+                    e = nxt[e]
+
+
+@_compiled("Tuple((f8[:, ::1], i8[::1], f8[::1]))(" + _SURFACE + ", f8[:, ::1], f8[:, ::1], i8[::1], i8, "
+           "f8[:, ::1], i8[::1], i8[::1], i8[::1])")
+def trace_round(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.ndarray, vcell: float,
+                vdims: np.ndarray, bs: np.ndarray, border: np.ndarray, bstart: np.ndarray, blo: np.ndarray,
+                bcell: float, bdims: np.ndarray, bnormals: np.ndarray, kb: int, p: np.ndarray, normals: np.ndarray,
+                kmin: np.ndarray, along: np.ndarray, usable: np.ndarray, s: np.ndarray, window: int, prm: np.ndarray,
+                seeds: np.ndarray, t0: np.ndarray, ids: np.ndarray, max_steps: int, taken: np.ndarray,
+                tkeys: np.ndarray, thead: np.ndarray, tnxt: np.ndarray) -> tuple:  # pragma: no cover - compiled
+    """One round of groove traces, all at once, step by step (see
+    :func:`usdhair.stages.grooves.trace_valleys`, which documents it; the arguments to ``prm``
+    are :func:`groove_step`'s, ``prm[7]`` the merge radius, ``prm[8]`` how many of the round's
+    nearest points a merge looks at).
+
+    seeds, t0 : (n, 3) starts and unit directions; ids : (n,) each trace's seed (the two
+    halves of one seed share it); taken, tkeys, thead, tnxt : the traces of the rounds before,
+    a point hash of edge ``prm[7]``. Returns every trace's kept points one after the other
+    (P, 3), their counts (n,), and the length each ran in a valley (n,) mm.
+    """
+    n = seeds.shape[0]
+    step, merge = prm[0], prm[7]
+    near_k = int(prm[8])
+    x = seeds.copy()
+    t = t0.copy()
+    gap = np.zeros(n)
+    cap = 64
+    paths = np.zeros((n, cap, 3))
+    L = np.ones(n, dtype=np.int64)
+    last_good = np.ones(n, dtype=np.int64)
+    valley_steps = np.zeros(n, dtype=np.int64)
+    active = np.ones(n, dtype=np.bool_)
+    for r in range(n):
+        paths[r, 0, 0], paths[r, 0, 1], paths[r, 0, 2] = seeds[r, 0], seeds[r, 1], seeds[r, 2]
+    # the round's points so far (in a point hash) and whose they are
+    pcap = max(1024, 8 * n)
+    rpts = np.empty((pcap, 3))
+    rown = np.empty(pcap, dtype=np.int64)
+    rnxt = np.empty(pcap, dtype=np.int64)
+    H = 1
+    while H < 2 * pcap:
+        H *= 2
+    rkeys = np.full(H, -1, dtype=np.int64)
+    rhead = np.full(H, -1, dtype=np.int64)
+    count = 0
+    for r in range(n):
+        rpts[count] = seeds[r]
+        rown[count] = r
+        count += 1
+    hash_points(rpts, merge, rkeys, rhead, rnxt, 0, count)
+    y = np.empty((n, 3))
+    new_t = np.empty((n, 3))
+    in_valley = np.zeros(n, dtype=np.bool_)
+    stop = np.zeros(n, dtype=np.bool_)
+    one, dk, jk, z, level = step_scratch(kb, s.shape[0])
+    bd = np.empty(near_k)
+    be = np.empty(near_k, dtype=np.int64)
+    b1d = np.empty(1)
+    b1e = np.empty(1, dtype=np.int64)
+    for it in range(max_steps):
+        any_active = False
+        for r in range(n):
+            if not active[r]:
+                continue
+            any_active = True
+            in_valley[r] = groove_step(vs, vorder, vstart, vlo, vcell, vdims, bs, border, bstart, blo, bcell, bdims,
+                                       bnormals, kb, p, normals, kmin, along, usable, s, window, prm, x, t, gap, r,
+                                       y, new_t, one, dk, jk, z, level)
+            stop[r] = groove_stops(usable, prm, t, new_t, gap, r, dk[0, 0], jk[0, 0])
+        if not any_active:
+            break
+        # merges, against the points before this step's: a valley of the rounds before, or
+        # among the round's nearest points one of another seed's traces (grooves meet in a Y)
+        grown = 0
+        for r in range(n):
+            if not active[r]:
+                continue
+            merged = False
+            if not stop[r]:
+                hash_nearest(taken, merge, tkeys, thead, tnxt, y[r, 0], y[r, 1], y[r, 2], merge, b1d, b1e)
+                merged = b1e[0] >= 0
+                if not merged and it > 3:
+                    hash_nearest(rpts, merge, rkeys, rhead, rnxt, y[r, 0], y[r, 1], y[r, 2], merge, bd, be)
+                    for c in range(near_k):
+                        o = rown[be[c]] if be[c] >= 0 else -1
+                        if o >= 0 and o != r and ids[o] != ids[r]:
+                            merged = True
+                            break
+            if merged:
+                stop[r] = True
+            # the traces going on, and those that reach another valley, take this step's point
+            if not stop[r] or merged:
+                if L[r] >= cap:
+                    grown_paths = np.zeros((n, 2 * cap, 3))
+                    grown_paths[:, :cap] = paths
+                    paths = grown_paths
+                    cap *= 2
+                paths[r, L[r]] = y[r]
+                L[r] += 1
+                if count == pcap:
+                    pcap *= 2
+                    a = np.empty((pcap, 3))
+                    a[:count] = rpts[:count]
+                    rpts = a
+                    b = np.empty(pcap, dtype=np.int64)
+                    b[:count] = rown[:count]
+                    rown = b
+                    rnxt = np.empty(pcap, dtype=np.int64)
+                    while H < 2 * pcap:
+                        H *= 2
+                    rkeys = np.full(H, -1, dtype=np.int64)
+                    rhead = np.full(H, -1, dtype=np.int64)
+                    # the points before this step's (these are entered after the step)
+                    hash_points(rpts, merge, rkeys, rhead, rnxt, 0, count - grown)
+                rpts[count] = y[r]
+                rown[count] = r
+                count += 1
+                grown += 1
+            if (not stop[r] and in_valley[r]) or merged:
+                last_good[r] = L[r]
+            if not stop[r]:
+                if in_valley[r]:
+                    valley_steps[r] += 1
+                x[r] = y[r]
+                t[r] = new_t[r]
+        # this step's points join the round's (after every trace has been tested)
+        hash_points(rpts, merge, rkeys, rhead, rnxt, count - grown, count)
+        for r in range(n):
+            if active[r] and stop[r]:
+                active[r] = False
+    total = 0
+    for r in range(n):
+        total += max(last_good[r], 1)
+    out = np.empty((total, 3))
+    counts = np.empty(n, dtype=np.int64)
+    e = 0
+    for r in range(n):
+        c = max(last_good[r], 1)
+        counts[r] = c
+        for q in range(c):
+            out[e] = paths[r, q]
+            e += 1
+    return out, counts, valley_steps * step
+
+
+@_compiled("void(f8[:, ::1], i8[:, ::1], f8[:, ::1])")
+def triangle_centres(points: np.ndarray, tris: np.ndarray, centres: np.ndarray) -> None:  # pragma: no cover - compiled
+    """centres : (M, 3), written: the centre of each triangle's bounding box."""
+    for f in range(tris.shape[0]):
+        for ax in range(3):
+            a = points[tris[f, 0], ax]
+            b = points[tris[f, 1], ax]
+            c = points[tris[f, 2], ax]
+            centres[f, ax] = 0.5 * (min(a, b, c) + max(a, b, c))
+
+
+@_compiled("void(f8[:, ::1], i8[:, ::1], i8[::1], i8, f8[:, ::1], f8[:, ::1], f8[:, ::1])")
+def bvh_boxes(points: np.ndarray, tris: np.ndarray, slots: np.ndarray, leaf: int, corners: np.ndarray,
+              box_lo: np.ndarray, box_hi: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The rest of :func:`bvh_closest`'s tree once :func:`bvh_order` has filled ``slots``: each
+    slot's corners (zeros where empty), the leaves' boxes, then every parent's (box_lo, box_hi
+    (2L, 3) all +inf / -inf on entry: empty boxes stay so)."""
+    leaves = box_lo.shape[0] // 2
+    for e in range(slots.shape[0]):
+        f = slots[e]
+        node = leaves + e // leaf
+        for c in range(3):
+            for ax in range(3):
+                v = points[tris[f, c], ax] if f >= 0 else 0.0
+                corners[e, 3 * c + ax] = v
+                if f >= 0:
+                    box_lo[node, ax] = min(box_lo[node, ax], v)
+                    box_hi[node, ax] = max(box_hi[node, ax], v)
+    for node in range(leaves - 1, 0, -1):
+        for ax in range(3):
+            box_lo[node, ax] = min(box_lo[2 * node, ax], box_lo[2 * node + 1, ax])
+            box_hi[node, ax] = max(box_hi[2 * node, ax], box_hi[2 * node + 1, ax])

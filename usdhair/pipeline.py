@@ -244,12 +244,13 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     return guides.replace(rootOnScalp=(rd <= p.scalp.attach_distance).astype(np.int64), rootDistance=rd), written
 
 
-def bind(guides: Guides, shot, sculpt: Sculpt, timer: _Timer) -> Guides:
+def bind(guides: Guides, shot, sculpt: Sculpt, timer: _Timer, sdf) -> Guides:
     """What groom tools read on each guide: the skin binding, surface UVs, the parting side."""
     from .interop import parting_side, skin_binding
 
     with timer.stage("binding"):
-        skin = skin_binding(guides.roots, shot.head, shot.head_st)
+        # the head's distance field keeps the head as authored (its own triangles, in order)
+        skin = skin_binding(guides.roots, shot.head, shot.head_st, proximity=sdf.authored)
         attrs = {"skinprim": skin.face, "skinprimuv": skin.uv}
         if skin.st is not None:
             attrs["surface_uv_coordinate"] = skin.st
@@ -321,7 +322,7 @@ def _run(shot, p: PipelineParams, *, progress: Progress | None, budget: MemoryBu
     if not len(guides):
         raise ProcessingError((summary.get("curvature_guides") or "no guides survived fitting to the head")
                               + "; tracing from the scalp through the flow field found no guide either")
-    guides = bind(guides, shot, sculpt, timer)
+    guides = bind(guides, shot, sculpt, timer, sdf)
     strands = grow(guides, shot, sculpt, prep, sdf, scalp, flow, p, timer, summary) if p.strands.count > 0 else None
     summary["largest_allocation"] = {"what": budget.largest[0], "mib": round(budget.largest[1], 1)}
     grids = {"flow": flow.to_grid("flow"), "headSdf": sdf.grid}

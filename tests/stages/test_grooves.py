@@ -196,21 +196,20 @@ def test_the_parting_keeps_exactly_the_vertices_within_its_clearance(grooved):
     assert not q.usable[0] and (~q.usable).sum() > 100 and q.usable.sum() > 100
 
 
-class _Profile:
-    """A stand-in for :class:`~usdhair.stages.grooves.SurfaceQuery` whose surface height over
-    any plane is ``profile(s)``, s the signed distance along x from the plane's origin."""
+def _snap(profile) -> float:
+    """The compiled step's offset to the valley's bottom on a profile ``profile(s)`` across
+    (s mm from the trace's point)."""
+    from usdhair import kernels
+    from usdhair.stages.grooves import _SNAP_S, _SNAP_W, SNAP_MOVE, TILT_DEPTH
 
-    def __init__(self, profile):
-        self.profile = profile
-
-    def height(self, x, origin, normal):
-        return self.profile(x[:, 0] - origin[:, 0])
+    out = np.empty(1)
+    kernels.valley_offsets(_SNAP_S, np.ascontiguousarray(profile(_SNAP_S)[None, :], dtype=np.float64), _SNAP_W,
+                           TILT_DEPTH, SNAP_MOVE, out)
+    return float(out[0])
 
 
 def test_the_snap_finds_a_valley_on_a_tilted_base():
-    from usdhair.stages.grooves import SNAP_HALF, SNAP_MOVE, TILT_DEPTH, _snap
-
-    x, n, b = np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0]])
+    from usdhair.stages.grooves import SNAP_HALF, SNAP_MOVE, TILT_DEPTH
 
     def valley(s, s0=1.0, width=2.0, depth=0.8):
         u = np.clip(np.abs(s - s0) / width, 0.0, 1.0)
@@ -218,23 +217,207 @@ def test_the_snap_finds_a_valley_on_a_tilted_base():
 
     # the base plane tilted more than the walls rise: the lowest sample of the profile is its
     # far left end (-1.2 mm against the bottom's -0.4), the valley's bottom is 1 mm to the right
-    tilted = _Profile(lambda s: valley(s) + 0.4 * s)
-    assert tilted.profile(np.array([-SNAP_HALF])) < tilted.profile(np.array([1.0]))
-    assert _snap(tilted, x, n, b)[0] == pytest.approx(SNAP_MOVE)     # towards the bottom, not downhill
+    tilted = lambda s: valley(s) + 0.4 * s  # noqa: E731
+    assert tilted(np.array([-SNAP_HALF])) < tilted(np.array([1.0]))
+    assert _snap(tilted) == pytest.approx(SNAP_MOVE)     # towards the bottom, not downhill
     # with the bottom within one move, the snap lands on the valley's own bottom: the tilt (a
     # line) is all that was taken out
-    near = _Profile(lambda s: valley(s, s0=0.3) + 0.4 * s)
-    assert _snap(near, x, n, b)[0] == pytest.approx(0.3, abs=0.02)
+    assert _snap(lambda s: valley(s, s0=0.3) + 0.4 * s) == pytest.approx(0.3, abs=0.02)
     # a tilt over a dip shallower than TILT_DEPTH (a noisy sculpt's flat part) is read as it
     # is: the trace goes down the slope
-    noise = _Profile(lambda s: valley(s, depth=0.5 * TILT_DEPTH) + 0.4 * s)
-    assert _snap(noise, x, n, b)[0] == pytest.approx(-SNAP_MOVE)
+    assert _snap(lambda s: valley(s, depth=0.5 * TILT_DEPTH) + 0.4 * s) == pytest.approx(-SNAP_MOVE)
     # a profile whose lowest sample lies inside is read as it is: a wide valley's wall (its
     # bottom 2 mm away, past a move) sends the trace down it; taking the line through the
     # segment's ends out of this parabola would have put its vertex at the middle, no move
-    wall = _Profile(lambda s: 0.1 * (s - 2.0) ** 2)
-    assert _snap(wall, x, n, b)[0] == pytest.approx(SNAP_MOVE)
-    assert _snap(_Profile(lambda s: 0.1 * (s + 2.0) ** 2), x, n, b)[0] == pytest.approx(-SNAP_MOVE)
+    assert _snap(lambda s: 0.1 * (s - 2.0) ** 2) == pytest.approx(SNAP_MOVE)
+    assert _snap(lambda s: 0.1 * (s + 2.0) ** 2) == pytest.approx(-SNAP_MOVE)
+    # a parabola's vertex within the move is found exactly (the least-squares fit of an exact
+    # parabola), on either side of the lowest sample and between samples
+    for s0 in (-0.37, -0.1, 0.0, 0.2, 0.43):
+        assert _snap(lambda s: 0.3 * (s - s0) ** 2 - 1.0) == pytest.approx(s0, abs=1e-9)
+
+
+def _numpy_steps(q, x, t, gap, *, step, threshold, max_gap):
+    """The step as NumPy computed it before it was compiled (a4e59c2 and before): the oracle
+    of :meth:`SurfaceQuery.steps`."""
+    from usdhair.stages.grooves import (BASE_NEIGHBOURS, MAX_TURN_COS, SNAP_HALF, SNAP_MOVE, SNAP_SAMPLES,
+                                        TILT_DEPTH)
+
+    def height(p, origin, normal, k=8):
+        d, j = q.grid.query(p, k=k)
+        w = 1.0 / np.maximum(d, 1e-3)
+        z = np.einsum("pkj,pj->pk", q.p[j] - origin[:, None, :], normal)
+        return (w * z).sum(axis=1) / w.sum(axis=1)
+
+    def snap(y, n, b):
+        s = np.linspace(-SNAP_HALF, SNAP_HALF, SNAP_SAMPLES)
+        pts = y[:, None, :] + s[None, :, None] * b[:, None, :]
+        z = height(pts.reshape(-1, 3), np.repeat(y, len(s), axis=0), np.repeat(n, len(s), axis=0)).reshape(len(y), -1)
+        i = np.argmin(z, axis=1)
+        tilted = np.flatnonzero((i == 0) | (i == len(s) - 1))
+        if len(tilted):
+            u = (s - s[0]) / (s[-1] - s[0])
+            zt = z[tilted]
+            level = zt - (zt[:, :1] + (zt[:, -1:] - zt[:, :1]) * u[None, :])
+            valley = level.min(axis=1) < -TILT_DEPTH
+            z[tilted[valley]] = level[valley]
+            i[tilted[valley]] = np.argmin(level[valley], axis=1)
+        w = int(round(0.75 / (s[1] - s[0])))
+        k = np.clip(i[:, None] + np.arange(-w, w + 1)[None, :], 0, len(s) - 1)
+        ss = s[k] - s[i][:, None]
+        zz = np.take_along_axis(z, k, axis=1)
+        S = np.stack([ss ** 2, ss, np.ones_like(ss)], axis=2)
+        abc = np.linalg.solve(np.einsum("pki,pkj->pij", S, S) + 1e-9 * np.eye(3),
+                              np.einsum("pki,pk->pi", S, zz)[..., None])[..., 0]
+        vertex = np.where(abc[:, 0] > 1e-6, -abc[:, 1] / (2 * np.maximum(abc[:, 0], 1e-6)), 0.0)
+        return np.clip(s[i] + np.clip(vertex, -0.75, 0.75), -SNAP_MOVE, SNAP_MOVE)
+
+    unit = lambda v: v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)  # noqa: E731
+    y, j, moved = q.project(x + step * t)
+    nrm = unit(q._sub_grid.neighbour_sums(y, min(BASE_NEIGHBOURS, len(q._sub_n)), q._sub_n))
+    tt = unit(t - np.einsum("ij,ij->i", t, nrm)[:, None] * nrm)
+    b = np.cross(nrm, tt)
+    d4, j4 = q.grid.query(y, k=4)
+    w4 = 1.0 / np.maximum(d4, 1e-3)
+    in_valley = (w4 * q.k[j4]).sum(axis=1) / w4.sum(axis=1) < threshold
+    off = np.zeros(len(y))
+    if in_valley.any():
+        off[in_valley] = snap(y[in_valley], nrm[in_valley], b[in_valley])
+    y = y + off[:, None] * b
+    a = q.along[j] * np.sign(np.einsum("ij,ij->i", q.along[j], tt))[:, None]
+    move = unit(y - x)
+    new_t = unit(np.where(in_valley[:, None], 0.2 * tt + 0.65 * a + 0.15 * move, tt))
+    gap = np.where(in_valley, 0.0, gap + step)
+    stop = (moved > 3.0) | ~q.usable[j] | (gap > max_gap) | (np.einsum("ij,ij->i", new_t, t) < MAX_TURN_COS)
+    return y, new_t, in_valley, stop, gap
+
+
+def test_the_compiled_step_is_the_numpy_step(grooved):
+    """Every output of :meth:`SurfaceQuery.steps` (compiled, its rows shared between the
+    cores) against the NumPy step it replaced, from points on, over and beside the grooves
+    (some in valleys, some on crests, some past the mesh's edge), in every direction."""
+    from usdhair.stages.grooves import SurfaceQuery
+
+    pts, _, curv, _ = grooved
+    q = SurfaceQuery(curv)
+    rng = np.random.default_rng(7)
+    x = pts[rng.integers(0, len(pts), 600)] + rng.normal(0.0, 0.4, (600, 3))
+    x[:40, 1] = HALF[1] + rng.uniform(-1.0, 4.0, 40)        # at and past the mesh's end
+    t = rng.normal(size=(600, 3))
+    t[300:, 1] *= 8.0                                     # half of them mostly along the valleys
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    gap = rng.uniform(0.0, 25.0, 600)
+    kw = dict(step=0.5, threshold=CURV.threshold, max_gap=20.0)
+    got = q.steps(x, t, gap, **kw)
+    want = _numpy_steps(q, x, t, gap, **kw)
+    for g, w in zip(got, want):
+        if g.dtype == bool:
+            np.testing.assert_array_equal(g, w)
+        else:
+            np.testing.assert_allclose(g, w, rtol=0, atol=1e-9)
+    iv, stop = want[2], want[3]
+    # the cases the comparison is meant to cover all occur
+    assert 50 < iv.sum() < 550 and 10 < stop.sum() < 590 and (stop & iv).any() and (~stop & ~iv).any()
+    # one row at a time (no second core) gives the same bits
+    one = [q.steps(x[i:i + 1], t[i:i + 1], gap[i:i + 1], **kw) for i in range(0, 600, 37)]
+    for k, out in enumerate(got):
+        np.testing.assert_array_equal(np.concatenate([o[k] for o in one]), out[::37])
+
+
+def _python_trace_valleys(q, seeds, t0, *, threshold, step, max_gap, max_length, taken_points, ids):
+    """The tracer's loop as NumPy and k-d trees ran it before it was compiled (a4e59c2 and
+    before, the round's points in one tree): the oracle of :func:`trace_valleys`."""
+    from scipy.spatial import cKDTree
+
+    from usdhair.stages.grooves import MERGE
+
+    n = len(seeds)
+    x = seeds.copy()
+    t = t0 / np.maximum(np.linalg.norm(t0, axis=1, keepdims=True), 1e-12)
+    paths = [[p] for p in seeds]
+    last_good = np.ones(n, dtype=np.int64)
+    valley_steps = np.zeros(n, dtype=np.int64)
+    gap = np.zeros(n)
+    active = np.ones(n, dtype=bool)
+    taken = cKDTree(taken_points) if len(taken_points) else None
+    round_p, round_o = [seeds], [np.arange(n)]
+    for it in range(int(max_length / step)):
+        idx = np.flatnonzero(active)
+        if len(idx) == 0:
+            break
+        y, new_t, in_valley, stop, gap[idx] = q.steps(x[idx], t[idx], gap[idx], step=step, threshold=threshold,
+                                                      max_gap=max_gap)
+        merged = np.zeros(len(idx), dtype=bool)
+        if taken is not None:
+            merged = np.isfinite(taken.query(y, distance_upper_bound=MERGE)[0]) & ~stop
+        if it > 3:
+            pts, own_all = np.concatenate(round_p), np.concatenate(round_o)
+            d, i = cKDTree(pts).query(y, k=4, distance_upper_bound=MERGE)
+            own = np.where(np.isfinite(d), own_all[np.minimum(i, len(own_all) - 1)], -1)
+            other = np.isfinite(d) & (own != idx[:, None]) & (ids[own] != ids[idx][:, None])
+            merged |= other.any(axis=1) & ~stop
+        stop |= merged
+        grow = ~stop | merged
+        for k in np.flatnonzero(grow):
+            paths[idx[k]].append(y[k])
+        round_p.append(y[grow])
+        round_o.append(idx[grow])
+        good = idx[(~stop & in_valley) | merged]
+        last_good[good] = [len(paths[g]) for g in good]
+        valley_steps[idx[~stop & in_valley]] += 1
+        x[idx[~stop]] = y[~stop]
+        t[idx[~stop]] = new_t[~stop]
+        active[idx[stop]] = False
+    return [np.array(paths[k][:max(last_good[k], 1)]) for k in range(n)], valley_steps * step
+
+
+@pytest.mark.parametrize("surface", ["grooved", "curly"])
+def test_the_compiled_round_is_the_numpy_round(surface, grooved):
+    """:func:`trace_valleys` (one compiled loop over the steps, point hashes for the merges)
+    against the NumPy loop it replaced, on a round with traces that merge into a valley of a
+    round before, into each other (seeds on one valley, and across), run out of valley, leave
+    the mesh and turn: the same points within 1e-9 mm, the same valley lengths."""
+    from usdhair.stages.grooves import SurfaceQuery, _Taken, trace_valleys
+
+    if surface == "grooved":
+        pts, _, curv, _ = grooved
+    else:
+        lam, curl, period = 6.0, 5.0, 25.0
+        gx, gy = np.arange(-15.0, 15.01, 0.5), np.arange(-50.0, 50.01, 0.5)
+        X, Y = np.meshgrid(gx, gy, indexing="ij")
+        phase = (X - curl * np.sin(2 * np.pi * Y / period)).ravel()
+        pts = np.stack([X.ravel(), Y.ravel(), -0.8 * np.cos(2 * np.pi * phase / lam)], 1)
+        qd = grid_quads(*X.shape)
+        curv = vertex_curvature(pts, np.concatenate([qd[:, [0, 1, 2]], qd[:, [0, 2, 3]]]), CURV, outward=UP)
+    q = SurfaceQuery(curv)
+    rng = np.random.default_rng(5)
+    seeds = curv.points[rng.choice(np.flatnonzero(curv.k_min < CURV.threshold), 10, replace=False)]
+    seeds = np.concatenate([seeds, seeds[:4] + [0.0, 7.0, 0.0]])          # pairs on one valley
+    d = q.along[np.argmin(np.linalg.norm(curv.points[None] - seeds[:, None], axis=2), axis=1)]
+    d[::5] = rng.normal(size=(len(d[::5]), 3))                            # some across the grooves
+    both, dirs = np.concatenate([seeds, seeds]), np.concatenate([d, -d])
+    ids = np.tile(np.arange(len(seeds)), 2)
+    # a valley traced in a round before, along x = 0
+    prior = np.stack([np.zeros(81), np.linspace(-20.0, 20.0, 81), np.full(81, -0.6)], 1)
+    taken = _Taken()
+    taken.add(prior, 0)
+    taken.rebuild()
+    kw = dict(threshold=CURV.threshold, step=0.75, max_gap=20.0, max_length=600.0)
+    got, got_len = trace_valleys(q, both, dirs, taken=taken, ids=ids, **kw)
+    want, want_len = _python_trace_valleys(q, both, dirs, taken_points=prior, ids=ids, **kw)
+    assert [len(g) for g in got] == [len(w) for w in want]
+    np.testing.assert_allclose(np.concatenate(got), np.concatenate(want), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(got_len, want_len)
+    # the round had long traces, short ones, and merges
+    lengths = np.array([len(w) for w in want])
+    assert (lengths > 20).sum() >= 4 and (want_len < 5.0).sum() >= 2
+    assert len(np.unique(lengths)) > 6
+
+    def merged_into(k):
+        end = want[k][-1]
+        others = [w for j, w in enumerate(want) if ids[j] != ids[k]] + [prior]
+        return min(np.linalg.norm(o - end, axis=1).min() for o in others) < 1.2
+    assert sum(merged_into(k) for k in range(len(want))) >= 3
 
 
 def test_traces_stay_in_narrow_curly_grooves_of_uneven_depth():

@@ -29,16 +29,17 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..geometry import GridNeighbours, blue_noise, query_workers
+from ..geometry import GridNeighbours, blue_noise, core_slices, kernel_input, on_cores, query_workers
 from ..guides import Guides
 from ..params import GuidesParams
 from .curvature import Curvature
 
 #: across-groove search: half-length (mm) and samples of the segment the valley bottom is
-#: looked for on, and the largest move towards it per step (mm)
-SNAP_HALF, SNAP_SAMPLES, SNAP_MOVE = 3.0, 25, 0.5
+#: looked for on, the largest move towards it per step (mm), and the half-width (mm) of the
+#: parabola fitted about its lowest sample
+SNAP_HALF, SNAP_SAMPLES, SNAP_MOVE, SNAP_WINDOW = 3.0, 25, 0.5, 0.75
 #: a profile across that shows no valley is read again with its tilt taken out where that
-#: leaves a valley at least this deep (mm; see :func:`_snap`)
+#: leaves a valley at least this deep (mm; see :meth:`SurfaceQuery.steps`)
 TILT_DEPTH = 0.15
 #: seeds of one round are at least this far apart (mm); none within ``TAKEN`` mm of a traced
 #: valley, and a trace stops when it comes within ``MERGE`` mm of one
@@ -51,6 +52,8 @@ BASE_SPACING, BASE_NEIGHBOURS = 1.0, 64
 #: no groove is traced this close to a painted parting (mm): its crease is a valley too
 PARTING_CLEAR = 5.0
 MAX_TURN_COS = np.cos(np.radians(50.0))
+#: the traces' steps are shared between the cores from this many rows per core
+STEP_ROWS_PER_CORE = 32
 
 
 class SurfaceQuery:
@@ -73,10 +76,9 @@ class SurfaceQuery:
             # bounded); beyond the bound the distance is inf, and the test the same
             d, _ = cKDTree(parting_points).query(self.p, distance_upper_bound=2.0 * PARTING_CLEAR)
             self.usable &= d > PARTING_CLEAR
-        self.tree = cKDTree(self.p)
-        # the 4 or 8 nearest vertices of thousands of points per step, near the surface: a
-        # grid's rings find them twice as fast as the k-d tree (the same neighbours but for the
-        # order of equal distances), which stays faster for the one nearest
+        # the 1, 4 or 8 nearest vertices of thousands of points per step, near the surface, in
+        # the compiled step: a grid's rings (the k-d tree's neighbours but for the order of
+        # equal distances), which a compiled loop can search
         self.grid = GridNeighbours(self.p, per_cell=3.0)
         # the base's normals: the surface's normals averaged over a groove's width, so that the
         # plane a valley's bottom is looked for against is not tilted by the groove's walls
@@ -87,92 +89,112 @@ class SurfaceQuery:
         self._sub_grid = GridNeighbours(self.p[sub], per_cell=BASE_NEIGHBOURS / 4)
         self._sub_n = self.n[sub]
 
-    def base_normal(self, x: np.ndarray) -> np.ndarray:
-        n = self._sub_grid.neighbour_sums(x, min(BASE_NEIGHBOURS, len(self._sub_n)), self._sub_n)
-        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-
     def project(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Points on the surface near ``x`` (projected on the tangent plane of the nearest
         vertex), that vertex, and the distance moved."""
-        d, j = self.tree.query(x, workers=query_workers(len(x)))
+        d, j = self.grid.query(x, workers=query_workers(len(x)))
         n = self.n[j]
         y = x - np.einsum("ij,ij->i", x - self.p[j], n)[:, None] * n
         return y, j, d
 
-    def height(self, x: np.ndarray, origin: np.ndarray, normal: np.ndarray, k: int = 8) -> np.ndarray:
-        """Height of the surface over the plane (``origin``, ``normal``) at points ``x``: the
-        inverse-distance average of the nearest vertices' heights."""
-        d, j = self.grid.query(x, k=k, workers=query_workers(len(x)))
-        w = 1.0 / np.maximum(d, 1e-3)
-        z = np.einsum("pkj,pj->pk", self.p[j] - origin[:, None, :], normal)
-        return (w * z).sum(axis=1) / w.sum(axis=1)
+    def steps(self, x: np.ndarray, t: np.ndarray, gap: np.ndarray, *, step: float, threshold: float,
+              max_gap: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One step of each trace at ``x`` (A, 3) going along ``t`` (A, 3, unit), ``gap`` (A,)
+        mm bridged so far.
 
-    def concavity(self, x: np.ndarray, k: int = 4) -> np.ndarray:
-        d, j = self.grid.query(x, k=k, workers=query_workers(len(x)))
-        w = 1.0 / np.maximum(d, 1e-3)
-        return (w * self.k[j]).sum(axis=1) / w.sum(axis=1)
+        ``step`` mm along ``t``, onto the tangent plane of the nearest vertex; there the base
+        normal (the normals of the 1 mm subsample's 64 nearest points summed, so that the
+        plane a valley's bottom is looked for against is not tilted by the groove's walls),
+        the direction in the base plane, and the curvature across (the 4 nearest vertices'
+        ``k_min``, inverse-distance weighted). In a valley (below ``threshold``) the point moves
+        across to its bottom: the height over the base plane (the 8 nearest vertices'
+        heights, inverse-distance weighted) on ``SNAP_SAMPLES`` points of a segment
+        ``±SNAP_HALF`` mm across, read by :func:`usdhair.kernels.valley_offset`. A profile whose
+        lowest sample is an end of the segment shows no valley: the base plane is tilted more
+        than the valley's walls rise (on a curly or narrow groove the base normal's disc takes
+        in more of one wall and crest than of the other: at a quarter of the truth's groove
+        points of two curly zoo sculpts the profile read so, and a trace slid down the tilt,
+        across the crest into the next groove). There the tilt, the line through the two
+        ends, is taken out and the valley looked for in what is left, where that leaves one
+        ``TILT_DEPTH`` deep (on a noisy sculpt's flat parts what is left is the noise's). A
+        profile whose lowest sample lies inside is read as it is: taking the line out of a
+        parabola would move its vertex to the middle, and a trace on a wide valley's wall
+        would no longer go down it. The bottom is refined by a least-squares parabola through
+        the samples within ±``SNAP_WINDOW`` mm of the lowest (a noisy sculpt's bottom is
+        rough); the move is at most ``SNAP_MOVE`` mm. The new direction: in a valley mostly
+        the sculpt's strand direction (its bottom is noisy), turned by the way the trace went
+        and the last move; elsewhere the way it went.
+
+        Returns
+        -------
+        y : (A, 3) the new points (mm); new_t : (A, 3) unit directions; in_valley : (A,) bool;
+        stop : (A,) bool, the trace ends here (projected more than 3 mm, on a face that may
+        not be traced, bridged more than ``max_gap`` mm, or turned more than 50°); gap : (A,)
+        mm bridged after the step.
+        """
+        from .. import kernels
+
+        x, t = kernel_input(x, np.float64), kernel_input(t, np.float64)
+        gap = np.array(gap, dtype=np.float64)
+        y, new_t = np.empty_like(x), np.empty_like(x)
+        in_valley, stop = np.empty(len(x), dtype=bool), np.empty(len(x), dtype=bool)
+        self._prm = _step_parameters(step, threshold, max_gap)
+
+        def rows(part: slice) -> None:
+            kernels.groove_steps(*self._surface(), x[part], t[part], gap[part], y[part], new_t[part], in_valley[part],
+                                 stop[part])
+        # a row costs some 30 grid queries: worth a second core from a few dozen rows
+        parts = core_slices(len(x), least=STEP_ROWS_PER_CORE)
+        on_cores(rows, parts, len(parts))
+        return y, new_t, in_valley, stop, gap
 
 
-def _snap(q: SurfaceQuery, x: np.ndarray, n: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Offsets (mm along ``b``) to the bottom of the valley across each point: the lowest
-    sample of the height on a segment across (of its tilt-free part where the base plane is
-    tilted more than the valley's walls rise), refined by a least-squares parabola through
-    the samples within ±0.75 mm of it (a noisy sculpt's bottom is rough), at most
-    ``SNAP_MOVE`` mm."""
-    s = np.linspace(-SNAP_HALF, SNAP_HALF, SNAP_SAMPLES)
-    pts = x[:, None, :] + s[None, :, None] * b[:, None, :]
-    z = q.height(pts.reshape(-1, 3), np.repeat(x, len(s), axis=0), np.repeat(n, len(s), axis=0)).reshape(len(x), -1)
-    # a profile whose lowest sample is an end of the segment shows no valley: the base plane
-    # is tilted more than the valley's walls rise (on a curly or narrow groove the base
-    # normal's disc takes in more of one wall and crest than of the other: at a quarter of the
-    # truth's groove points of two curly zoo sculpts the profile read so, and a trace slid
-    # down the tilt, across the crest into the next groove). There the tilt, the line through
-    # the two ends, is taken out and the valley looked for in what is left, where that leaves
-    # one TILT_DEPTH deep (on a noisy sculpt's flat parts what is left is the noise's). A
-    # profile whose lowest sample lies inside is read as it is: taking the line out of a
-    # parabola would move its vertex to the middle, and a trace on a wide valley's wall would
-    # no longer go down it.
-    i = np.argmin(z, axis=1)
-    tilted = np.flatnonzero((i == 0) | (i == len(s) - 1))
-    if len(tilted):
-        u = (s - s[0]) / (s[-1] - s[0])
-        zt = z[tilted]
-        level = zt - (zt[:, :1] + (zt[:, -1:] - zt[:, :1]) * u[None, :])
-        valley = level.min(axis=1) < -TILT_DEPTH
-        z[tilted[valley]] = level[valley]
-        i[tilted[valley]] = np.argmin(level[valley], axis=1)
-    ds = s[1] - s[0]
-    w = int(round(0.75 / ds))
-    k = np.clip(i[:, None] + np.arange(-w, w + 1)[None, :], 0, len(s) - 1)
-    ss = s[k] - s[i][:, None]
-    zz = np.take_along_axis(z, k, axis=1)
-    # z = a s² + b s + c about the lowest sample; the vertex at -b / 2a when it is a minimum
-    S = np.stack([ss ** 2, ss, np.ones_like(ss)], axis=2)
-    AtA = np.einsum("pki,pkj->pij", S, S) + 1e-9 * np.eye(3)
-    Atz = np.einsum("pki,pk->pi", S, zz)
-    abc = np.linalg.solve(AtA, Atz[..., None])[..., 0]
-    vertex = np.where(abc[:, 0] > 1e-6, -abc[:, 1] / (2 * np.maximum(abc[:, 0], 1e-6)), 0.0)
-    off = s[i] + np.clip(vertex, -0.75, 0.75)
-    return np.clip(off, -SNAP_MOVE, SNAP_MOVE)
+    def _surface(self) -> tuple:
+        """The compiled step's description of the sculpt (``kernels._SURFACE``)."""
+        v, b = self.grid, self._sub_grid
+        return (v._sorted, v.order, v.cell_start, v.lo, v.cell, v.dims, b._sorted, b.order, b.cell_start, b.lo,
+                b.cell, b.dims, self._sub_n, min(BASE_NEIGHBOURS, len(self._sub_n)), self.p, self.n, self.k,
+                self.along, self.usable, _SNAP_S, _SNAP_W, self._prm)
+
+
+def _step_parameters(step: float, threshold: float, max_gap: float) -> np.ndarray:
+    """``prm`` of :func:`usdhair.kernels.groove_step`."""
+    return np.array([step, threshold, max_gap, MAX_TURN_COS, 3.0, TILT_DEPTH, SNAP_MOVE, MERGE, 4.0])
+
+
+#: the samples across a groove, and how many either side of the lowest the parabola takes
+_SNAP_S = np.linspace(-SNAP_HALF, SNAP_HALF, SNAP_SAMPLES)
+_SNAP_W = int(round(SNAP_WINDOW / (_SNAP_S[1] - _SNAP_S[0])))
 
 
 class _Taken:
-    """Points of traced valleys of the rounds before (a tree rebuilt per round)."""
+    """Points of traced valleys of the rounds before: a k-d tree (for the seeds' clearance) and
+    a point hash of MERGE mm cells (for the compiled tracer's merges), rebuilt per round."""
 
     def __init__(self) -> None:
         self.chunks: list[np.ndarray] = []
         self.owner: list[np.ndarray] = []
         self.tree: cKDTree | None = None
         self.own = np.zeros(0, dtype=np.int64)
+        self.points = np.zeros((0, 3))
+        self.hash = (np.full(1, -1, dtype=np.int64), np.full(1, -1, dtype=np.int64), np.zeros(0, dtype=np.int64))
 
     def add(self, pts: np.ndarray, owner: int) -> None:
         self.chunks.append(pts)
         self.owner.append(np.full(len(pts), owner))
 
     def rebuild(self) -> None:
+        from .. import kernels
+
         if self.chunks:
-            self.tree = cKDTree(np.concatenate(self.chunks))
+            self.points = np.ascontiguousarray(np.concatenate(self.chunks), dtype=np.float64)
+            self.tree = cKDTree(self.points)
             self.own = np.concatenate(self.owner)
+            size = 1 << int(np.ceil(np.log2(max(2 * len(self.points), 2))))
+            keys, head = np.full(size, -1, dtype=np.int64), np.full(size, -1, dtype=np.int64)
+            nxt = np.empty(len(self.points), dtype=np.int64)
+            kernels.hash_points(self.points, MERGE, keys, head, nxt, 0, len(self.points))
+            self.hash = (keys, head, nxt)
 
     def near(self, x: np.ndarray, radius: float, exclude: np.ndarray | None = None) -> np.ndarray:
         if self.tree is None:
@@ -184,112 +206,30 @@ class _Taken:
         return hit
 
 
-class _RoundPoints:
-    """The points of one round's traces so far, each with its trace, for nearest queries.
-
-    A k-d tree of all of them rebuilt at every step cost a third of the tracing (its size
-    grows with the round); here the points up to the last rebuild sit in one tree and the
-    newer ones in a small tree beside it, rebuilt each step, and a query takes the nearest
-    of both (the same neighbours as one tree of all the points).
-    """
-
-    def __init__(self, pts: np.ndarray, owner: np.ndarray) -> None:
-        self._old_p, self._old_o = pts, owner
-        self._old = cKDTree(pts)
-        self._new_p: list[np.ndarray] = []
-        self._new_o: list[np.ndarray] = []
-        self._new: tuple[cKDTree, np.ndarray] | None = None
-
-    def add(self, pts: np.ndarray, owner: np.ndarray) -> None:
-        self._new_p.append(pts)
-        self._new_o.append(owner)
-        p, o = np.concatenate(self._new_p), np.concatenate(self._new_o)
-        if len(p) > max(1024, len(self._old_p) // 8):  # amortised: O(P log P) in all
-            self._old_p, self._old_o = np.concatenate([self._old_p, p]), np.concatenate([self._old_o, o])
-            self._old = cKDTree(self._old_p)
-            self._new_p, self._new_o, self._new = [], [], None
-        elif len(p):
-            self._new = (cKDTree(p), o)
-
-    def nearest(self, x: np.ndarray, k: int, bound: float) -> tuple[np.ndarray, np.ndarray]:
-        """(len(x), k) distances (inf where fewer than k lie within ``bound``) and traces
-        (-1 there) of the k nearest points closer than ``bound``."""
-        d, i = self._old.query(x, k=k, distance_upper_bound=bound)
-        o = np.where(np.isfinite(d), self._old_o[np.minimum(i, len(self._old_o) - 1)], -1)
-        if self._new is not None:
-            tree, own = self._new
-            d2, i2 = tree.query(x, k=k, distance_upper_bound=bound)
-            o2 = np.where(np.isfinite(d2), own[np.minimum(i2, len(own) - 1)], -1)
-            d, o = np.hstack([d, d2]), np.hstack([o, o2])
-            first = np.argsort(d, axis=1, kind="stable")[:, :k]
-            d, o = np.take_along_axis(d, first, axis=1), np.take_along_axis(o, first, axis=1)
-        return d, o
-
-
 def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, threshold: float, step: float,
                   max_gap: float, max_length: float, taken: _Taken, ids: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     """Trace from each seed along ±``t0`` (all at once); returns each trace's points, seed
-    first, and the length of each that ran in a valley (mm)."""
-    n = len(seeds)
-    x = seeds.copy()
-    t = t0 / np.maximum(np.linalg.norm(t0, axis=1, keepdims=True), 1e-12)
-    # every trace's points, row k trace k, its first L[k] columns used (grown by doubling)
-    paths = np.zeros((n, 64, 3))
-    paths[:, 0] = seeds
-    L = np.ones(n, dtype=np.int64)
-    last_good = np.ones(n, dtype=np.int64)
-    valley_steps = np.zeros(n, dtype=np.int64)
-    gap = np.zeros(n)
-    active = np.ones(n, dtype=bool)
-    # the other traces of this round, where they have been
-    round_pts = _RoundPoints(seeds, np.arange(n))
-    for it in range(int(max_length / step)):
-        idx = np.flatnonzero(active)
-        if len(idx) == 0:
-            break
-        y, j, moved = q.project(x[idx] + step * t[idx])
-        nrm = q.base_normal(y)
-        tt = t[idx] - np.einsum("ij,ij->i", t[idx], nrm)[:, None] * nrm
-        tt /= np.maximum(np.linalg.norm(tt, axis=1, keepdims=True), 1e-12)
-        b = np.cross(nrm, tt)
-        in_valley = q.concavity(y) < threshold
-        # only a trace in a valley snaps to its bottom (the rest would be thrown away)
-        off = np.zeros(len(y))
-        if in_valley.any():
-            off[in_valley] = _snap(q, y[in_valley], nrm[in_valley], b[in_valley])
-        y = y + off[:, None] * b
-        a = q.along[j] * np.sign(np.einsum("ij,ij->i", q.along[j], tt))[:, None]
-        move = y - x[idx]
-        move /= np.maximum(np.linalg.norm(move, axis=1, keepdims=True), 1e-12)
-        # the valley's direction: mostly the way the trace went (its bottom is noisy), turned by
-        # the sculpt's strand direction and the last move
-        new_t = np.where(in_valley[:, None], 0.2 * tt + 0.65 * a + 0.15 * move, tt)
-        new_t /= np.maximum(np.linalg.norm(new_t, axis=1, keepdims=True), 1e-12)
-        gap[idx] = np.where(in_valley, 0.0, gap[idx] + step)
-        stop = (moved > 3.0) | ~q.usable[j] | (gap[idx] > max_gap)
-        stop |= np.einsum("ij,ij->i", new_t, t[idx]) < MAX_TURN_COS
-        merged = taken.near(y, MERGE) & ~stop
-        if it > 3:
-            d, own = round_pts.nearest(y, 4, MERGE)
-            other = np.isfinite(d) & (own != idx[:, None]) & (ids[own] != ids[idx][:, None])
-            merged |= other.any(axis=1) & ~stop
-        stop |= merged
-        # the traces going on, and those that reach another valley (grooves meet in a Y),
-        # take this step's point
-        grow = ~stop | merged
-        if L.max() >= paths.shape[1]:
-            paths = np.concatenate([paths, np.zeros_like(paths)], axis=1)
-        g = idx[grow]
-        paths[g, L[g]] = y[grow]
-        L[g] += 1
-        round_pts.add(y[grow], g)
-        good = idx[(~stop & in_valley) | merged]
-        last_good[good] = L[good]
-        valley_steps[idx[~stop & in_valley]] += 1
-        x[idx[~stop]] = y[~stop]
-        t[idx[~stop]] = new_t[~stop]
-        active[idx[stop]] = False
-    return [paths[k, :max(last_good[k], 1)].copy() for k in range(n)], valley_steps * step
+    first, and the length of each that ran in a valley (mm).
+
+    Each step is :meth:`SurfaceQuery.steps`'. A trace ends where that says so, or where it
+    merges: its new point lies within ``MERGE`` mm of a valley traced in a round before
+    (``taken``), or, from the fifth step on, one of the 4 nearest points of this round's
+    traces within ``MERGE`` mm belongs to another seed's (the tests made before this step's
+    points join them); a merging trace takes its point (grooves meet in a Y). A trace keeps
+    its points up to the last one in a valley or merged. Compiled as one loop over the steps
+    (:func:`usdhair.kernels.trace_round`): per step, NumPy over the active traces and two k-d
+    tree queries cost about 0.5 ms, some thousand steps a sculpt.
+    """
+    from .. import kernels
+
+    seeds = kernel_input(seeds, np.float64)
+    t = kernel_input(t0 / np.maximum(np.linalg.norm(t0, axis=1, keepdims=True), 1e-12), np.float64)
+    q._prm = _step_parameters(step, threshold, max_gap)
+    if not len(seeds):
+        return [], np.zeros(0)
+    pts, counts, valley = kernels.trace_round(*q._surface(), seeds, t, kernel_input(ids, np.int64),
+                                              int(max_length / step), taken.points, *taken.hash)
+    return np.split(pts, np.cumsum(counts)[:-1]), valley
 
 
 def _seed_cells(points: np.ndarray) -> np.ndarray:
