@@ -483,3 +483,39 @@ def test_grid_neighbour_sums_are_the_gathered_sums_bit_for_bit(k):
     few = GridNeighbours(pts[:5])
     _, j5 = few.query(x[:3], 5)
     np.testing.assert_array_equal(few.neighbour_sums(x[:3], 8, vals[:5]), vals[:5][j5].sum(axis=1))
+
+
+def test_on_cores_runs_every_item_once_even_when_jobs_nest():
+    """Every item runs once, the first in the calling thread; a job that shares its own work
+    from a pool thread runs it there (with as many pool threads as jobs, waiting on the pool
+    from inside it would never end); an error in any item reaches the caller after all ran."""
+    import threading
+
+    from usdhair.geometry import on_cores
+
+    caller = threading.get_ident()
+    seen, where = [], {}
+    lock = threading.Lock()
+
+    def inner(item):
+        with lock:
+            seen.append(item)
+
+    def outer(item):
+        where[item] = threading.get_ident()
+        on_cores(inner, [(item, k) for k in range(4)], 4)
+
+    for _ in range(20):
+        seen.clear()
+        on_cores(outer, range(8), 8)
+        assert sorted(seen) == [(i, k) for i in range(8) for k in range(4)]
+        assert where[0] == caller
+    done = []
+
+    def failing(item):
+        done.append(item)
+        if item == 3:
+            raise ValueError("item 3")
+    with pytest.raises(ValueError, match="item 3"):
+        on_cores(failing, range(6), 6)
+    assert sorted(done) == list(range(6))

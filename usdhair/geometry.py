@@ -50,8 +50,11 @@ def on_cores(job, items, workers: int) -> None:
     try:
         job(items[0])
     finally:
-        for f in futures:
-            f.result()
+        # every item ends before this returns or raises (the first error then)
+        errors = [f.exception() for f in futures]
+    for e in errors:
+        if e is not None:
+            raise e
 
 
 _IN_POOL = threading.local()
@@ -186,8 +189,9 @@ class GridNeighbours:
 class MeshProximity:
     """Exact closest-point queries on a triangle mesh (solver object: build once, query often).
 
-    The queries run through a bounding-box tree over the triangles in Morton order
-    (:func:`usdhair.kernels.bvh_closest`, compiled, the rows shared between the cores):
+    The queries run through a bounding-box tree over the triangles (median splits, see
+    :meth:`_build`; :func:`usdhair.kernels.bvh_closest`, compiled, the rows shared between the
+    cores):
     libigl's AABB tree answered them on one core under the GIL, about 8 µs a point on the
     200k bench's sculpt, and completion, containment and the head's outward directions ask
     hundreds of thousands. The winding number is libigl's.
