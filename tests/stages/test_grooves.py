@@ -371,16 +371,20 @@ def _python_trace_valleys(q, seeds, t0, *, threshold, step, max_gap, max_length,
     return [np.array(paths[k][:max(last_good[k], 1)]) for k in range(n)], valley_steps * step
 
 
-@pytest.mark.parametrize("surface", ["grooved", "curly"])
+@pytest.mark.parametrize("surface", ["grooved", "curly", "long"])
 def test_the_compiled_round_is_the_numpy_round(surface, grooved):
     """:func:`trace_valleys` (one compiled loop over the steps, point hashes for the merges)
     against the NumPy loop it replaced, on a round with traces that merge into a valley of a
     round before, into each other (seeds on one valley, and across), run out of valley, leave
-    the mesh and turn: the same points within 1e-9 mm, the same valley lengths."""
+    the mesh and turn: the same points within 1e-9 mm, the same valley lengths. On 300 mm
+    grooves the round's points outgrow their first hash and the traces their first rows."""
     from usdhair.stages.grooves import SurfaceQuery, _Taken, trace_valleys
 
     if surface == "grooved":
         pts, _, curv, _ = grooved
+    elif surface == "long":
+        pts, tris = wavy(LAM, AMP, step=0.5, half=(2.5 * LAM, 150.0))
+        curv = vertex_curvature(pts, tris, CURV, outward=UP)
     else:
         lam, curl, period = 6.0, 5.0, 25.0
         gx, gy = np.arange(-15.0, 15.01, 0.5), np.arange(-50.0, 50.01, 0.5)
@@ -412,6 +416,8 @@ def test_the_compiled_round_is_the_numpy_round(surface, grooved):
     lengths = np.array([len(w) for w in want])
     assert (lengths > 20).sum() >= 4 and (want_len < 5.0).sum() >= 2
     assert len(np.unique(lengths)) > 6
+    if surface == "long":
+        assert lengths.max() > 128 and lengths.sum() > 1024    # the rows doubled twice, the hash once
 
     def merged_into(k):
         end = want[k][-1]
