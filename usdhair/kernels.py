@@ -584,15 +584,6 @@ def valley_offset(s: np.ndarray, z: np.ndarray, window: int, tilt_depth: float, 
     return min(max(off, -move), move)
 
 
-@_compiled("void(f8[::1], f8[:, ::1], i8, f8, f8, f8[::1])")
-def valley_offsets(s: np.ndarray, z: np.ndarray, window: int, tilt_depth: float, move: float,
-                   out: np.ndarray) -> None:  # pragma: no cover - compiled
-    """:func:`valley_offset` of each row of ``z`` (P, S) into ``out`` (P,)."""
-    level = np.empty(s.shape[0])
-    for r in range(z.shape[0]):
-        out[r] = valley_offset(s, z[r], window, tilt_depth, move, level)
-
-
 #: the arguments that describe a sculpt to the groove tracer's compiled step (see
 #: :func:`groove_steps`), in order, as one signature fragment
 _SURFACE = ("f8[:, ::1], i8[::1], i8[::1], f8[::1], f8, i8[::1], "
@@ -612,17 +603,20 @@ def step_scratch(kb: int, samples: int) -> tuple:  # pragma: no cover - compiled
             np.empty(samples))
 
 
-@_compiled("b1(" + _SURFACE + ", f8[:, ::1], f8[:, ::1], f8[::1], i8, f8[:, ::1], f8[:, ::1], " + _SCRATCH + ")")
+@_compiled("UniTuple(b1, 2)(" + _SURFACE + ", f8[:, ::1], f8[:, ::1], f8[::1], i8, f8[:, ::1], f8[:, ::1], "
+           + _SCRATCH + ")")
 def groove_step(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.ndarray, vcell: float,
                 vdims: np.ndarray, bs: np.ndarray, border: np.ndarray, bstart: np.ndarray, blo: np.ndarray,
                 bcell: float, bdims: np.ndarray, bnormals: np.ndarray, kb: int, p: np.ndarray, normals: np.ndarray,
                 kmin: np.ndarray, along: np.ndarray, usable: np.ndarray, s: np.ndarray, window: int, prm: np.ndarray,
                 x: np.ndarray, t: np.ndarray, gap: np.ndarray, r: int, y: np.ndarray, new_t: np.ndarray,
                 one: np.ndarray, dk: np.ndarray, jk: np.ndarray, z: np.ndarray,
-                level: np.ndarray) -> bool:  # pragma: no cover - compiled
+                level: np.ndarray) -> tuple:  # pragma: no cover - compiled
     """One step of the groove trace in row ``r`` of ``x``, ``t``, ``gap``: writes row ``r`` of
-    ``y`` and ``new_t``, updates ``gap[r]``, and returns whether the point is in a valley;
-    ``stop``'s tests are :func:`groove_stops`'. See :meth:`usdhair.stages.grooves.SurfaceQuery.steps`.
+    ``y`` and ``new_t``, updates ``gap[r]``, and returns whether the point is in a valley and
+    whether the trace ends there (projected farther than ``prm[4]``, on a vertex that may not
+    be traced, bridged farther than ``prm[2]``, or turned by more than ``acos(prm[3])``). See
+    :meth:`usdhair.stages.grooves.SurfaceQuery.steps`.
 
     vs .. vdims : :class:`~usdhair.geometry.GridNeighbours` of the surface's vertices ``p``;
     bs .. bdims : of the base normals' subsample, ``bnormals`` its normals, ``kb`` how many
@@ -711,21 +705,8 @@ def groove_step(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.
     ln = max(np.sqrt(fx * fx + fy * fy + fz * fz), 1e-12)
     new_t[r, 0], new_t[r, 1], new_t[r, 2] = fx / ln, fy / ln, fz / ln
     gap[r] = 0.0 if valley else gap[r] + step
-    # the stop tests need the nearest vertex and the distance projected: kept in the scratch
-    dk[0, 0] = moved
-    jk[0, 0] = j
-    return valley
-
-
-@_compiled("b1(b1[::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1], i8, f8, i8)")
-def groove_stops(usable: np.ndarray, prm: np.ndarray, t: np.ndarray, new_t: np.ndarray, gap: np.ndarray, r: int,
-                 moved: float, j: int) -> bool:  # pragma: no cover - compiled
-    """Whether the trace in row ``r`` ends at its step (:func:`groove_step`; ``moved`` and
-    ``j`` the projection's distance and vertex): projected farther than ``prm[4]``, on a
-    vertex that may not be traced, bridged farther than ``prm[2]``, or turned by more than
-    ``acos(prm[3])``."""
-    turn = new_t[r, 0] * t[r, 0] + new_t[r, 1] * t[r, 1] + new_t[r, 2] * t[r, 2]
-    return moved > prm[4] or not usable[j] or gap[r] > prm[2] or turn < prm[3]
+    turn = new_t[r, 0] * tx + new_t[r, 1] * ty + new_t[r, 2] * tz
+    return valley, moved > prm[4] or not usable[j] or gap[r] > prm[2] or turn < prm[3]
 
 
 @_compiled("void(" + _SURFACE + ", f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], b1[::1], b1[::1])")
@@ -735,14 +716,13 @@ def groove_steps(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np
                  kmin: np.ndarray, along: np.ndarray, usable: np.ndarray, s: np.ndarray, window: int, prm: np.ndarray,
                  x: np.ndarray, t: np.ndarray, gap: np.ndarray, y: np.ndarray, new_t: np.ndarray,
                  in_valley: np.ndarray, stop: np.ndarray) -> None:  # pragma: no cover - compiled
-    """:func:`groove_step` and :func:`groove_stops` for every row of ``x``, ``t``, ``gap``
+    """:func:`groove_step` for every row of ``x``, ``t``, ``gap``
     (``gap`` updated in place; ``y``, ``new_t``, ``in_valley``, ``stop`` written)."""
     one, dk, jk, z, level = step_scratch(kb, s.shape[0])
     for r in range(x.shape[0]):
-        in_valley[r] = groove_step(vs, vorder, vstart, vlo, vcell, vdims, bs, border, bstart, blo, bcell, bdims,
-                                   bnormals, kb, p, normals, kmin, along, usable, s, window, prm, x, t, gap, r, y,
-                                   new_t, one, dk, jk, z, level)
-        stop[r] = groove_stops(usable, prm, t, new_t, gap, r, dk[0, 0], jk[0, 0])
+        in_valley[r], stop[r] = groove_step(vs, vorder, vstart, vlo, vcell, vdims, bs, border, bstart, blo, bcell,
+                                            bdims, bnormals, kb, p, normals, kmin, along, usable, s, window, prm, x,
+                                            t, gap, r, y, new_t, one, dk, jk, z, level)
 
 
 @_compiled("void(f8[:, ::1], i8[::1], f8[:, ::1], f8[:, ::1], i8, f8[:, ::1], f8[:, ::1], f8[::1], i8[::1])")
@@ -1038,10 +1018,9 @@ def trace_round(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.
             if not active[r]:
                 continue
             any_active = True
-            in_valley[r] = groove_step(vs, vorder, vstart, vlo, vcell, vdims, bs, border, bstart, blo, bcell, bdims,
-                                       bnormals, kb, p, normals, kmin, along, usable, s, window, prm, x, t, gap, r,
-                                       y, new_t, one, dk, jk, z, level)
-            stop[r] = groove_stops(usable, prm, t, new_t, gap, r, dk[0, 0], jk[0, 0])
+            in_valley[r], stop[r] = groove_step(vs, vorder, vstart, vlo, vcell, vdims, bs, border, bstart, blo,
+                                                bcell, bdims, bnormals, kb, p, normals, kmin, along, usable, s,
+                                                window, prm, x, t, gap, r, y, new_t, one, dk, jk, z, level)
         if not any_active:
             break
         # merges, against the points before this step's: a valley of the rounds before, or

@@ -202,10 +202,8 @@ def _snap(profile) -> float:
     from usdhair import kernels
     from usdhair.stages.grooves import _SNAP_S, _SNAP_W, SNAP_MOVE, TILT_DEPTH
 
-    out = np.empty(1)
-    kernels.valley_offsets(_SNAP_S, np.ascontiguousarray(profile(_SNAP_S)[None, :], dtype=np.float64), _SNAP_W,
-                           TILT_DEPTH, SNAP_MOVE, out)
-    return float(out[0])
+    z = np.ascontiguousarray(profile(_SNAP_S), dtype=np.float64)
+    return float(kernels.valley_offset(_SNAP_S, z, _SNAP_W, TILT_DEPTH, SNAP_MOVE, np.empty(len(z))))
 
 
 def test_the_snap_finds_a_valley_on_a_tilted_base():
@@ -293,9 +291,9 @@ def _numpy_steps(q, x, t, gap, *, step, threshold, max_gap):
 
 
 def test_the_compiled_step_is_the_numpy_step(grooved):
-    """Every output of :meth:`SurfaceQuery.steps` (compiled, its rows shared between the
-    cores) against the NumPy step it replaced, from points on, over and beside the grooves
-    (some in valleys, some on crests, some past the mesh's edge), in every direction."""
+    """Every output of :meth:`SurfaceQuery.steps` (compiled) against the NumPy step it
+    replaced, from points on, over and beside the grooves (some in valleys, some on crests,
+    some past the mesh's edge), in every direction."""
     from usdhair.stages.grooves import SurfaceQuery
 
     pts, _, curv, _ = grooved
@@ -318,7 +316,7 @@ def test_the_compiled_step_is_the_numpy_step(grooved):
     iv, stop = want[2], want[3]
     # the cases the comparison is meant to cover all occur
     assert 50 < iv.sum() < 550 and 10 < stop.sum() < 590 and (stop & iv).any() and (~stop & ~iv).any()
-    # one row at a time (no second core) gives the same bits
+    # one row at a time gives the same bits (a row's step does not depend on the others)
     one = [q.steps(x[i:i + 1], t[i:i + 1], gap[i:i + 1], **kw) for i in range(0, 600, 37)]
     for k, out in enumerate(got):
         np.testing.assert_array_equal(np.concatenate([o[k] for o in one]), out[::37])
@@ -404,7 +402,7 @@ def test_the_compiled_round_is_the_numpy_round(surface, grooved):
     # a valley traced in a round before, along x = 0
     prior = np.stack([np.zeros(81), np.linspace(-20.0, 20.0, 81), np.full(81, -0.6)], 1)
     taken = _Taken()
-    taken.add(prior, 0)
+    taken.add(prior)
     taken.rebuild()
     kw = dict(threshold=CURV.threshold, step=0.75, max_gap=20.0, max_length=600.0)
     got, got_len = trace_valleys(q, both, dirs, taken=taken, ids=ids, **kw)

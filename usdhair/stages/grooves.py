@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..geometry import GridNeighbours, blue_noise, core_slices, kernel_input, on_cores, query_workers
+from ..geometry import GridNeighbours, blue_noise, kernel_input, query_workers
 from ..guides import Guides
 from ..params import GuidesParams
 from .curvature import Curvature
@@ -52,8 +52,6 @@ BASE_SPACING, BASE_NEIGHBOURS = 1.0, 64
 #: no groove is traced this close to a painted parting (mm): its crease is a valley too
 PARTING_CLEAR = 5.0
 MAX_TURN_COS = np.cos(np.radians(50.0))
-#: the traces' steps are shared between the cores from this many rows per core
-STEP_ROWS_PER_CORE = 32
 
 
 class SurfaceQuery:
@@ -138,28 +136,16 @@ class SurfaceQuery:
         gap = np.array(gap, dtype=np.float64)
         y, new_t = np.empty_like(x), np.empty_like(x)
         in_valley, stop = np.empty(len(x), dtype=bool), np.empty(len(x), dtype=bool)
-        self._prm = _step_parameters(step, threshold, max_gap)
-
-        def rows(part: slice) -> None:
-            kernels.groove_steps(*self._surface(), x[part], t[part], gap[part], y[part], new_t[part], in_valley[part],
-                                 stop[part])
-        # a row costs some 30 grid queries: worth a second core from a few dozen rows
-        parts = core_slices(len(x), least=STEP_ROWS_PER_CORE)
-        on_cores(rows, parts, len(parts))
+        kernels.groove_steps(*self._surface(step, threshold, max_gap), x, t, gap, y, new_t, in_valley, stop)
         return y, new_t, in_valley, stop, gap
 
-
-    def _surface(self) -> tuple:
-        """The compiled step's description of the sculpt (``kernels._SURFACE``)."""
+    def _surface(self, step: float, threshold: float, max_gap: float) -> tuple:
+        """The compiled step's description of the sculpt and its parameters (``kernels._SURFACE``)."""
         v, b = self.grid, self._sub_grid
+        prm = np.array([step, threshold, max_gap, MAX_TURN_COS, 3.0, TILT_DEPTH, SNAP_MOVE, MERGE, 4.0])
         return (v._sorted, v.order, v.cell_start, v.lo, v.cell, v.dims, b._sorted, b.order, b.cell_start, b.lo,
                 b.cell, b.dims, self._sub_n, min(BASE_NEIGHBOURS, len(self._sub_n)), self.p, self.n, self.k,
-                self.along, self.usable, _SNAP_S, _SNAP_W, self._prm)
-
-
-def _step_parameters(step: float, threshold: float, max_gap: float) -> np.ndarray:
-    """``prm`` of :func:`usdhair.kernels.groove_step`."""
-    return np.array([step, threshold, max_gap, MAX_TURN_COS, 3.0, TILT_DEPTH, SNAP_MOVE, MERGE, 4.0])
+                self.along, self.usable, _SNAP_S, _SNAP_W, prm)
 
 
 #: the samples across a groove, and how many either side of the lowest the parabola takes
@@ -173,15 +159,12 @@ class _Taken:
 
     def __init__(self) -> None:
         self.chunks: list[np.ndarray] = []
-        self.owner: list[np.ndarray] = []
         self.tree: cKDTree | None = None
-        self.own = np.zeros(0, dtype=np.int64)
         self.points = np.zeros((0, 3))
         self.hash = (np.full(1, -1, dtype=np.int64), np.full(1, -1, dtype=np.int64), np.zeros(0, dtype=np.int64))
 
-    def add(self, pts: np.ndarray, owner: int) -> None:
+    def add(self, pts: np.ndarray) -> None:
         self.chunks.append(pts)
-        self.owner.append(np.full(len(pts), owner))
 
     def rebuild(self) -> None:
         from .. import kernels
@@ -189,21 +172,16 @@ class _Taken:
         if self.chunks:
             self.points = np.ascontiguousarray(np.concatenate(self.chunks), dtype=np.float64)
             self.tree = cKDTree(self.points)
-            self.own = np.concatenate(self.owner)
             size = 1 << int(np.ceil(np.log2(max(2 * len(self.points), 2))))
             keys, head = np.full(size, -1, dtype=np.int64), np.full(size, -1, dtype=np.int64)
             nxt = np.empty(len(self.points), dtype=np.int64)
             kernels.hash_points(self.points, MERGE, keys, head, nxt, 0, len(self.points))
             self.hash = (keys, head, nxt)
 
-    def near(self, x: np.ndarray, radius: float, exclude: np.ndarray | None = None) -> np.ndarray:
+    def near(self, x: np.ndarray, radius: float) -> np.ndarray:
         if self.tree is None:
             return np.zeros(len(x), dtype=bool)
-        d, i = self.tree.query(x, distance_upper_bound=radius)
-        hit = np.isfinite(d)
-        if exclude is not None:
-            hit &= self.own[np.minimum(i, len(self.own) - 1)] != exclude
-        return hit
+        return np.isfinite(self.tree.query(x, distance_upper_bound=radius)[0])
 
 
 def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, threshold: float, step: float,
@@ -224,11 +202,11 @@ def trace_valleys(q: SurfaceQuery, seeds: np.ndarray, t0: np.ndarray, *, thresho
 
     seeds = kernel_input(seeds, np.float64)
     t = kernel_input(t0 / np.maximum(np.linalg.norm(t0, axis=1, keepdims=True), 1e-12), np.float64)
-    q._prm = _step_parameters(step, threshold, max_gap)
     if not len(seeds):
         return [], np.zeros(0)
-    pts, counts, valley = kernels.trace_round(*q._surface(), seeds, t, kernel_input(ids, np.int64),
-                                              int(max_length / step), taken.points, *taken.hash)
+    pts, counts, valley = kernels.trace_round(*q._surface(step, threshold, max_gap), seeds, t,
+                                              kernel_input(ids, np.int64), int(max_length / step), taken.points,
+                                              *taken.hash)
     return np.split(pts, np.cumsum(counts)[:-1]), valley
 
 
@@ -288,10 +266,10 @@ def groove_guides(points: np.ndarray, triangles: np.ndarray, curv: Curvature, pa
             # runs out of valley at once)
             if len(path) >= 2 and in_valley[k] + in_valley[k + m] >= params.groove_min_length:
                 curves.append(path)
-                taken.add(path, len(curves) - 1)
+                taken.add(path)
                 added += 1
             else:
-                taken.add(path, -1)
+                taken.add(path)
         taken.rebuild()
         order = order[~np.isin(order, s_idx)]
     # the paper's curve through a path: an order-6 smoothing spline (the trace's points carry
