@@ -509,8 +509,8 @@ def mark_near_voxels(points: np.ndarray, tris: np.ndarray, lo: np.ndarray, cell:
                         mask[flat] = True
 
 
-@_compiled("f8(f8[::1], f8[::1], i8, f8, f8, f8[::1])")
-def valley_offset(s: np.ndarray, z: np.ndarray, window: int, tilt_depth: float, move: float,
+@_compiled("f8(f8[::1], f8[::1], i8, f8, f8, f8, f8[::1])")
+def valley_offset(s: np.ndarray, z: np.ndarray, window: int, tilt_depth: float, move: float, sharp: float,
                   level: np.ndarray) -> float:  # pragma: no cover - compiled
     """The offset (mm) to the bottom of the valley on one profile across a groove.
 
@@ -520,8 +520,11 @@ def valley_offset(s: np.ndarray, z: np.ndarray, window: int, tilt_depth: float, 
     end of the segment and taking the line through the two ends out leaves a dip deeper than
     ``tilt_depth`` the lowest of what is left; then the vertex of the least-squares parabola
     through the ``2 window + 1`` samples about it (indices clamped at the ends, as
-    :func:`numpy.clip` gives them), at most ``window`` samples' spacing from it, the whole
-    move at most ``move``. See :meth:`usdhair.stages.grooves.SurfaceQuery.steps`.
+    :func:`numpy.clip` gives them), at most ``window`` samples' spacing from it. The whole
+    move is at most ``move`` times the parabola's curvature (2 a, mm⁻¹) over ``sharp``, and
+    ``move``: a flat bottom's lowest point is the noise's, a sharp one's the valley's (none
+    where the parabola does not open upwards). See
+    :meth:`usdhair.stages.grooves.SurfaceQuery.steps`.
     """
     m = s.shape[0]
     v = z
@@ -581,7 +584,8 @@ def valley_offset(s: np.ndarray, z: np.ndarray, window: int, tilt_depth: float, 
     vertex = -bb / (2.0 * max(aa, 1e-6)) if aa > 1e-6 else 0.0
     span = window * (s[1] - s[0])
     off = s[i] + min(max(vertex, -span), span)
-    return min(max(off, -move), move)
+    most = move * min(1.0, max(2.0 * aa, 0.0) / sharp)
+    return min(max(off, -most), most)
 
 
 #: the arguments that describe a sculpt to the groove tracer's compiled step (see
@@ -622,7 +626,9 @@ def groove_step(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.
     bs .. bdims : of the base normals' subsample, ``bnormals`` its normals, ``kb`` how many
     are summed; s, window : the samples across and the parabola's half-width in samples;
     prm : step, threshold, max_gap, the least cosine of a turn, the farthest projection, the
-    snap's tilt depth and largest move, the merge radius, the merge's neighbours.
+    snap's tilt depth and largest move, the merge radius, the merge's neighbours, the weight of
+    the sculpt's strand direction in a valley's new direction, the bottom's curvature that
+    allows the largest move.
     """
     n = p.shape[0]
     step, threshold, tilt, move = prm[0], prm[1], prm[5], prm[6]
@@ -685,7 +691,7 @@ def groove_step(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.
                     ws += w
                     wz += w * ((p[i, 0] - px) * mx + (p[i, 1] - py) * my + (p[i, 2] - pz) * mz)
             z[c] = wz / ws
-        off = valley_offset(s, z, window, tilt, move, level)
+        off = valley_offset(s, z, window, tilt, move, prm[10], level)
     qx, qy, qz = px + off * bx, py + off * by, pz + off * bz
     y[r, 0], y[r, 1], y[r, 2] = qx, qy, qz
     # the sculpt's strand direction, turned the way the trace goes
@@ -693,13 +699,11 @@ def groove_step(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.
     sg = ax * ux + ay * uy + az * uz
     sg = 1.0 if sg > 0.0 else (-1.0 if sg < 0.0 else 0.0)
     ax, ay, az = ax * sg, ay * sg, az * sg
-    ex, ey, ez = qx - x[r, 0], qy - x[r, 1], qz - x[r, 2]
-    ln = max(np.sqrt(ex * ex + ey * ey + ez * ez), 1e-12)
-    ex, ey, ez = ex / ln, ey / ln, ez / ln
     if valley:
-        fx = 0.2 * ux + 0.65 * ax + 0.15 * ex
-        fy = 0.2 * uy + 0.65 * ay + 0.15 * ey
-        fz = 0.2 * uz + 0.65 * az + 0.15 * ez
+        wa = prm[9]
+        fx = (1.0 - wa) * ux + wa * ax
+        fy = (1.0 - wa) * uy + wa * ay
+        fz = (1.0 - wa) * uz + wa * az
     else:
         fx, fy, fz = ux, uy, uz
     ln = max(np.sqrt(fx * fx + fy * fy + fz * fz), 1e-12)

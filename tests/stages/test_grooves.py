@@ -46,8 +46,10 @@ def test_guides_lie_on_the_valleys_and_run_along_them(grooved):
         assert np.ptp(c[:, 0]) < 0.5                                # one valley, all along
         t = np.diff(c, axis=0)
         t /= np.linalg.norm(t, axis=1, keepdims=True)
-        assert np.abs(t[:, 1]).min() > 0.98                         # along it (y), not across
         inside = np.abs(c[:, 1]) < HALF[1] - 0.5
+        # along it (y), not across, wherever there is surface to run along (past the mesh's
+        # end the sculpt's strand direction is its border vertices', which the trace follows)
+        assert np.abs(t[inside[:-1] & inside[1:], 1]).min() > 0.98
         _, d, _ = prox.query(c)
         assert d[inside].max() < 0.1                                # on the surface, at the bottom
         np.testing.assert_allclose(c[inside, 2], -AMP, atol=0.1)
@@ -121,8 +123,12 @@ def test_grooves_round_a_cylinder():
     for c in guides.curves:
         a = np.arctan2(c[:, 1], c[:, 0])
         off = (np.mod(a / spacing + 0.5, 1.0) - 0.5) * spacing * r0   # mm around, to the valley
-        assert np.abs(off).max() < 0.5
-        np.testing.assert_allclose(np.linalg.norm(c[:, :2], axis=1), r0 - AMP, atol=0.1)
+        # the valleys at the sector's sides are halves (the mesh ends at their bottoms): the
+        # snap sees one wall only, and the sculpt's strand direction there is its border's; a
+        # guide along one lies within 1 mm of its bottom, 0.25 mm of its depth
+        side = abs(np.mean(a)) > np.pi / 6 - spacing / 2
+        assert np.abs(off).max() < (1.0 if side else 0.5)
+        np.testing.assert_allclose(np.linalg.norm(c[:, :2], axis=1), r0 - AMP, atol=0.25 if side else 0.1)
         t = np.diff(c, axis=0)
         assert np.all(np.abs(t[:, 2]) / np.linalg.norm(t, axis=1) > 0.98)  # along the axis
         valleys.add(int(np.round(np.mean(a) / spacing)))
@@ -200,14 +206,14 @@ def _snap(profile) -> float:
     """The compiled step's offset to the valley's bottom on a profile ``profile(s)`` across
     (s mm from the trace's point)."""
     from usdhair import kernels
-    from usdhair.stages.grooves import _SNAP_S, _SNAP_W, SNAP_MOVE, TILT_DEPTH
+    from usdhair.stages.grooves import _SNAP_S, _SNAP_W, SNAP_MOVE, SNAP_SHARP, TILT_DEPTH
 
     z = np.ascontiguousarray(profile(_SNAP_S), dtype=np.float64)
-    return float(kernels.valley_offset(_SNAP_S, z, _SNAP_W, TILT_DEPTH, SNAP_MOVE, np.empty(len(z))))
+    return float(kernels.valley_offset(_SNAP_S, z, _SNAP_W, TILT_DEPTH, SNAP_MOVE, SNAP_SHARP, np.empty(len(z))))
 
 
 def test_the_snap_finds_a_valley_on_a_tilted_base():
-    from usdhair.stages.grooves import SNAP_HALF, SNAP_MOVE, TILT_DEPTH
+    from usdhair.stages.grooves import SNAP_HALF, SNAP_MOVE, SNAP_SHARP, TILT_DEPTH
 
     def valley(s, s0=1.0, width=2.0, depth=0.8):
         u = np.clip(np.abs(s - s0) / width, 0.0, 1.0)
@@ -222,13 +228,20 @@ def test_the_snap_finds_a_valley_on_a_tilted_base():
     # line) is all that was taken out
     assert _snap(lambda s: valley(s, s0=0.3) + 0.4 * s) == pytest.approx(0.3, abs=0.02)
     # a tilt over a dip shallower than TILT_DEPTH (a noisy sculpt's flat part) is read as it
-    # is: the trace goes down the slope
-    assert _snap(lambda s: valley(s, depth=0.5 * TILT_DEPTH) + 0.4 * s) == pytest.approx(-SNAP_MOVE)
+    # is: the lowest sample is the segment's end, where the profile is a straight slope, which
+    # shows no bottom: no move
+    assert _snap(lambda s: valley(s, depth=0.5 * TILT_DEPTH) + 0.4 * s) == pytest.approx(0.0, abs=1e-6)
+    assert _snap(lambda s: 0.4 * s) == pytest.approx(0.0, abs=1e-6)
     # a profile whose lowest sample lies inside is read as it is: a wide valley's wall (its
     # bottom 2 mm away, past a move) sends the trace down it; taking the line through the
-    # segment's ends out of this parabola would have put its vertex at the middle, no move
-    assert _snap(lambda s: 0.1 * (s - 2.0) ** 2) == pytest.approx(SNAP_MOVE)
-    assert _snap(lambda s: 0.1 * (s + 2.0) ** 2) == pytest.approx(-SNAP_MOVE)
+    # segment's ends out of this parabola would have put its vertex at the middle, no move. Its
+    # curvature is 0.2 mm⁻¹: the move is that share of SNAP_SHARP's
+    assert _snap(lambda s: 0.1 * (s - 2.0) ** 2) == pytest.approx(SNAP_MOVE * 0.2 / SNAP_SHARP)
+    assert _snap(lambda s: 0.1 * (s + 2.0) ** 2) == pytest.approx(-SNAP_MOVE * 0.2 / SNAP_SHARP)
+    # a flat bottom (a wide, shallow groove under noise) moves the trace in proportion to its
+    # curvature, a crest not at all
+    assert _snap(lambda s: 0.05 * (s - 1.0) ** 2) == pytest.approx(SNAP_MOVE * 0.1 / SNAP_SHARP)
+    assert _snap(lambda s: -0.1 * (s - 1.0) ** 2) == 0.0
     # a parabola's vertex within the move is found exactly (the least-squares fit of an exact
     # parabola), on either side of the lowest sample and between samples
     for s0 in (-0.37, -0.1, 0.0, 0.2, 0.43):
@@ -236,10 +249,10 @@ def test_the_snap_finds_a_valley_on_a_tilted_base():
 
 
 def _numpy_steps(q, x, t, gap, *, step, threshold, max_gap):
-    """The step as NumPy computed it before it was compiled (a4e59c2 and before): the oracle
-    of :meth:`SurfaceQuery.steps`."""
-    from usdhair.stages.grooves import (BASE_NEIGHBOURS, MAX_TURN_COS, SNAP_HALF, SNAP_MOVE, SNAP_SAMPLES,
-                                        TILT_DEPTH)
+    """The step as NumPy computed it before it was compiled (a4e59c2 and before; the new
+    direction's weights since): the oracle of :meth:`SurfaceQuery.steps`."""
+    from usdhair.stages.grooves import (ALONG, BASE_NEIGHBOURS, MAX_TURN_COS, SNAP_HALF, SNAP_MOVE, SNAP_SAMPLES,
+                                        SNAP_SHARP, TILT_DEPTH)
 
     def height(p, origin, normal, k=8):
         d, j = q.grid.query(p, k=k)
@@ -268,7 +281,8 @@ def _numpy_steps(q, x, t, gap, *, step, threshold, max_gap):
         abc = np.linalg.solve(np.einsum("pki,pkj->pij", S, S) + 1e-9 * np.eye(3),
                               np.einsum("pki,pk->pi", S, zz)[..., None])[..., 0]
         vertex = np.where(abc[:, 0] > 1e-6, -abc[:, 1] / (2 * np.maximum(abc[:, 0], 1e-6)), 0.0)
-        return np.clip(s[i] + np.clip(vertex, -0.75, 0.75), -SNAP_MOVE, SNAP_MOVE)
+        most = SNAP_MOVE * np.minimum(1.0, np.maximum(2.0 * abc[:, 0], 0.0) / SNAP_SHARP)
+        return np.clip(s[i] + np.clip(vertex, -0.75, 0.75), -most, most)
 
     unit = lambda v: v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)  # noqa: E731
     y, j, moved = q.project(x + step * t)
@@ -283,8 +297,7 @@ def _numpy_steps(q, x, t, gap, *, step, threshold, max_gap):
         off[in_valley] = snap(y[in_valley], nrm[in_valley], b[in_valley])
     y = y + off[:, None] * b
     a = q.along[j] * np.sign(np.einsum("ij,ij->i", q.along[j], tt))[:, None]
-    move = unit(y - x)
-    new_t = unit(np.where(in_valley[:, None], 0.2 * tt + 0.65 * a + 0.15 * move, tt))
+    new_t = unit(np.where(in_valley[:, None], (1.0 - ALONG) * tt + ALONG * a, tt))
     gap = np.where(in_valley, 0.0, gap + step)
     stop = (moved > 3.0) | ~q.usable[j] | (gap > max_gap) | (np.einsum("ij,ij->i", new_t, t) < MAX_TURN_COS)
     return y, new_t, in_valley, stop, gap
@@ -393,7 +406,7 @@ def test_the_compiled_round_is_the_numpy_round(surface, grooved):
         curv = vertex_curvature(pts, np.concatenate([qd[:, [0, 1, 2]], qd[:, [0, 2, 3]]]), CURV, outward=UP)
     q = SurfaceQuery(curv)
     rng = np.random.default_rng(5)
-    seeds = curv.points[rng.choice(np.flatnonzero(curv.k_min < CURV.threshold), 10, replace=False)]
+    seeds = curv.points[rng.choice(np.flatnonzero(curv.k_min < CURV.threshold), 14, replace=False)]
     seeds = np.concatenate([seeds, seeds[:4] + [0.0, 7.0, 0.0]])          # pairs on one valley
     d = q.along[np.argmin(np.linalg.norm(curv.points[None] - seeds[:, None], axis=2), axis=1)]
     d[::5] = rng.normal(size=(len(d[::5]), 3))                            # some across the grooves

@@ -38,6 +38,18 @@ from .curvature import Curvature
 #: looked for on, the largest move towards it per step (mm), and the half-width (mm) of the
 #: parabola fitted about its lowest sample
 SNAP_HALF, SNAP_SAMPLES, SNAP_MOVE, SNAP_WINDOW = 3.0, 25, 0.5, 0.75
+#: the curvature across (mm⁻¹) of the parabola at the valley's bottom from which the whole
+#: SNAP_MOVE is taken; a flatter bottom moves the trace in proportion (see
+#: :func:`usdhair.kernels.valley_offset`)
+SNAP_SHARP = 0.4
+#: in a valley, the new direction is this much the sculpt's strand direction and the rest the
+#: way the trace went; the move across is not in it. A wide, shallow groove's bottom read off
+#: a noisy profile jumps from step to step, and a trace that took every such move, and turned
+#: with it, zig-zagged and cut the curls. On the tuning seeds' sculpts under 250k triangles,
+#: the traces alone (0.65 of the strand direction, 0.15 of the move, every move up to 0.5 mm
+#: before; these now): median angle to the strands 9.0° -> 6.8°, aligned coverage 0.865 ->
+#: 0.890, precision 0.826 -> 0.847
+ALONG = 0.95
 #: a profile across that shows no valley is read again with its tilt taken out where that
 #: leaves a valley at least this deep (mm; see :meth:`SurfaceQuery.steps`)
 TILT_DEPTH = 0.15
@@ -119,9 +131,11 @@ class SurfaceQuery:
         parabola would move its vertex to the middle, and a trace on a wide valley's wall
         would no longer go down it. The bottom is refined by a least-squares parabola through
         the samples within ±``SNAP_WINDOW`` mm of the lowest (a noisy sculpt's bottom is
-        rough); the move is at most ``SNAP_MOVE`` mm. The new direction: in a valley mostly
-        the sculpt's strand direction (its bottom is noisy), turned by the way the trace went
-        and the last move; elsewhere the way it went.
+        rough); the move is at most ``SNAP_MOVE`` mm, in proportion to the parabola's
+        curvature below ``SNAP_SHARP`` (a flat bottom's lowest point is the noise's). The new
+        direction: in a valley
+        ``ALONG`` of the sculpt's strand direction and the rest the way the trace went (not
+        the move across: its bottom is noisy); elsewhere the way it went.
 
         Returns
         -------
@@ -142,7 +156,8 @@ class SurfaceQuery:
     def _surface(self, step: float, threshold: float, max_gap: float) -> tuple:
         """The compiled step's description of the sculpt and its parameters (``kernels._SURFACE``)."""
         v, b = self.grid, self._sub_grid
-        prm = np.array([step, threshold, max_gap, MAX_TURN_COS, 3.0, TILT_DEPTH, SNAP_MOVE, MERGE, 4.0])
+        prm = np.array([step, threshold, max_gap, MAX_TURN_COS, 3.0, TILT_DEPTH, SNAP_MOVE, MERGE, 4.0, ALONG,
+                        SNAP_SHARP])
         return (v._sorted, v.order, v.cell_start, v.lo, v.cell, v.dims, b._sorted, b.order, b.cell_start, b.lo,
                 b.cell, b.dims, self._sub_n, min(BASE_NEIGHBOURS, len(self._sub_n)), self.p, self.n, self.k,
                 self.along, self.usable, _SNAP_S, _SNAP_W, prm)
