@@ -143,7 +143,11 @@ class GuidesParams:
         on the holdout seeds (a stray point on zoo150, 5.9 % of zoo154's guides reversed).
     groove_step, groove_gap : the ``groove`` strategy's step along a valley, and the longest
         stretch where the groove fades that a trace bridges (mm; see
-        :mod:`usdhair.stages.grooves`).
+        :mod:`usdhair.stages.grooves`). A longer bridge catches more of a broken groove's
+        pieces, and more of its neighbours' (a trace cut short by a fade is joined to its next
+        piece later, in :mod:`usdhair.stages.connection`): 12 against 20 on the tuning seeds,
+        with the trace led by the sculpt's strand direction, precision higher on 21 of 22 and
+        coverage even (better on 10, worse on 10).
     groove_min_length : a ``groove`` trace that ran in its valley for less than this (mm) is
         dropped (a seed on a noisy crest runs out of valley at once).
     """
@@ -156,7 +160,7 @@ class GuidesParams:
     min_branch_length: float = 15.0
     extend: float = 20.0
     groove_step: float = 0.75
-    groove_gap: float = 20.0
+    groove_gap: float = 12.0
     groove_min_length: float = 15.0
 
     def __post_init__(self) -> None:
