@@ -521,10 +521,9 @@ def valley_offset(s: np.ndarray, z: np.ndarray, window: int, tilt_depth: float, 
     ``tilt_depth`` the lowest of what is left; then the vertex of the least-squares parabola
     through the ``2 window + 1`` samples about it (indices clamped at the ends, as
     :func:`numpy.clip` gives them), at most ``window`` samples' spacing from it. The whole
-    move is at most ``move`` times the parabola's curvature (2 a, mm⁻¹) over ``sharp``, and
-    ``move``: a flat bottom's lowest point is the noise's, a sharp one's the valley's (none
-    where the parabola does not open upwards). See
-    :meth:`usdhair.stages.grooves.SurfaceQuery.steps`.
+    move is at most ``move * min(1, 2 a / sharp)``, 2 a being the parabola's curvature (mm⁻¹;
+    no move where it does not open upwards): a flat bottom's lowest point is the noise's, a
+    sharp one's the valley's. See :meth:`usdhair.stages.grooves.SurfaceQuery.steps`.
     """
     m = s.shape[0]
     v = z
