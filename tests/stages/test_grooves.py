@@ -458,3 +458,37 @@ def test_traces_stay_in_narrow_curly_grooves_of_uneven_depth():
     off = np.abs(valley_offset(p[:, 0] - curl * np.sin(2 * np.pi * p[:, 1] / period), lam))
     assert len(guides) >= 10
     assert np.mean(off < 1.0) >= 0.85 and np.mean(off < 0.5) >= 0.8
+
+
+def _interrupted(length: float) -> tuple[np.ndarray, np.ndarray]:
+    """The grooved plane 120 mm long, its grooves fading out over 2 mm, flat for ``length`` mm
+    about y = 0, and back."""
+    pts, tris = wavy(LAM, AMP, step=0.5, half=(2.5 * LAM, 60.0))
+    pts = pts.copy()
+    pts[:, 2] *= np.clip((np.abs(pts[:, 1]) - length / 2) / 2.0, 0.0, 1.0)
+    return pts, tris
+
+
+def _bridged(length: float, gap: float) -> bool:
+    """Whether a guide along the middle valley (x = 0) runs across the interruption."""
+    pts, tris = _interrupted(length)
+    curv = vertex_curvature(pts, tris, CURV, outward=UP)
+    guides = groove_guides(pts, tris, curv, GuidesParams(groove_gap=gap), threshold=CURV.threshold)
+    mid = [c for c in guides.curves if abs(np.mean(c[:, 0])) < 1.0]
+    assert mid, "no guide along the middle valley"
+    return any(c[:, 1].min() < -length / 2 - 1.0 and c[:, 1].max() > length / 2 + 1.0 for c in mid)
+
+
+def test_a_fade_shorter_than_the_gap_is_bridged_a_longer_one_is_not():
+    """``guides.groove_gap`` on an interrupted groove: 8 mm of flat surface (with its fades)
+    within the 12 mm default is bridged into one guide; 24 mm is not, at 12 or 20 mm."""
+    assert GuidesParams().groove_gap == 12.0
+    assert _bridged(8.0, 12.0)
+    assert not _bridged(24.0, 12.0) and not _bridged(24.0, 20.0)
+
+
+@pytest.mark.xfail(strict=True, reason="library: where the groove dies out, the trace's last valley steps veer "
+                   "(0.4 mm over 2 mm), and the bridge, straight on along the last step, comes out 2.5 mm to "
+                   "the side of its groove, on the wall, and never catches it again")
+def test_a_14_mm_fade_is_bridged_by_a_20_mm_gap():
+    assert _bridged(14.0, 20.0)
