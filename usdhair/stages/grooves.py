@@ -133,9 +133,8 @@ class SurfaceQuery:
         the samples within ±``SNAP_WINDOW`` mm of the lowest (a noisy sculpt's bottom is
         rough); the move is at most ``SNAP_MOVE`` mm, in proportion to the parabola's
         curvature below ``SNAP_SHARP`` (a flat bottom's lowest point is the noise's). The new
-        direction: in a valley
-        ``ALONG`` of the sculpt's strand direction and the rest the way the trace went (not
-        the move across: its bottom is noisy); elsewhere the way it went.
+        direction: in a valley ``ALONG`` of the sculpt's strand direction and the rest the way
+        the trace went (not the move across: its bottom is noisy); elsewhere the way it went.
 
         Returns
         -------
