@@ -218,8 +218,8 @@ def test_known_different_variant_fails_the_default_golden(shortest_run):
     assert any("primvars:usdhair:strategy" in d for d in diffs), diffs
 
 
-@pytest.mark.xfail(strict=True, reason="library: 5 of the 61 guides traced by coverage completion end one 2 mm "
-                   "step apart under the noise (Hausdorff 1.5-1.7 mm); see the docstring")
+@pytest.mark.xfail(strict=True, reason="library: under the noise 3 of the 69 guides move by 0.54-0.67 mm "
+                   "(tolerance 0.5 mm); see the docstring")
 def test_golden_is_stable_under_tiny_noise(tmp_path):
     """Noise of 1e-4 mm on every hair point (5000 times below the tolerance) leaves the output
     within the golden's tolerances. It did not while libigl's tree answered the closest-point
@@ -228,7 +228,9 @@ def test_golden_is_stable_under_tiny_noise(tmp_path):
     completion, moved by up to 2.4 mm. The tree here names the lowest index among equal
     distances (the triangles round a vertex give its distance alike), and this passed with the
     groove trace before it was led by the sculpt's strand direction. With that trace's guides,
-    5 of the 61 traced guides end one step earlier or later under the noise. The likely cause
+    5 of the 61 traced guides end one step earlier or later under the noise; with the traces
+    along the sculpt's strand lines (and a closed sculpt's top side), 3 of the 69 guides move
+    by 0.54-0.67 mm. The likely cause
     (not verified): where the closest point is a vertex or an edge, the hair volume's side tests
     read the normal of one of the triangles there, which noise can change; an angle-weighted
     pseudo-normal of the closest feature would not depend on it (not done: it changes which

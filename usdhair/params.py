@@ -325,10 +325,12 @@ class CompletionParams:
     enabled : off, a sculpt where curvature analysis finds nothing fails instead.
     spacing : blue-noise spacing of the scalp seeds (mm).
     max_length, min_length : traced guides stop at the first, are dropped under the second (mm).
-    min_cut_length : a traced guide that an overhang ended (see below) is dropped under this
-        (mm): it rose some 10 mm from the scalp under a curl or a hem's fold, and the stub runs
-        against the strands there (one that a turn away from the head ended is not: on a
-        short real shell, makehuman_short02, that dropped roots its scalp needs).
+    min_cut_length : a traced guide that an overhang ended (see below), or in a closed sculpt
+        a hem's rim soon after it got under the top side (see
+        :func:`usdhair.stages.completion.trace_from_scalp`), is dropped under this (mm): it rose
+        some 10 mm from the scalp under a curl or into a hem's fold, and the stub runs against
+        the strands there (one that a turn away from the head ended is not: on a short real
+        shell, makehuman_short02, that dropped roots its scalp needs).
     exit_angle : at the hair's boundary a trace ends where the flow leaves the hair at more
         than this angle (degrees) to its surface, instead of sliding along it.
     max_outward_angle : a trace in the hair ends where its step turns away from the head by

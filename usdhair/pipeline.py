@@ -230,7 +230,8 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     with timer.stage("completion"):
         guides, summary["completion"] = complete_coverage(
             guides, flow=flow, sdf=sdf, volume=volume, scalp=scalp, params=p.completion, step=p.scalp.step, segment_length=seg,
-            push_offset=p.repulsion.push_offset, attach_distance=p.scalp.attach_distance, clear=clear)
+            push_offset=p.repulsion.push_offset, attach_distance=p.scalp.attach_distance, clear=clear,
+            lines=lines)
     with timer.stage("containment"):
         # what completion traced and cleared (after the guides it was given) is held to the
         # same bound; the guides before it are contained already

@@ -402,3 +402,33 @@ def test_blend_keeps_the_guides_field_across_a_line_too_far_turned_out_of_reach_
     np.testing.assert_array_equal(blend.directions[kept], plain.directions[kept])
     turn = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", blend.directions[waves], plain.directions[waves]), -1, 1)))
     assert np.percentile(turn, 75) > 15.0
+
+
+def test_along_sculpt_takes_the_mean_signed_line_of_the_near_points_that_show_one():
+    """Points on a line of sculpt points 1 mm apart, each showing the line turned 30° off the
+    field (every other one with the opposite sign, which carries no information): each query
+    takes the mean of its neighbours, signed like the field; lines 60° off, weak, or out of
+    reach, or fewer than ``min_count`` good ones, leave the field as it is."""
+    from usdhair.stages.flowfield import SculptLines, along_sculpt
+
+    x = np.arange(0.0, 40.0)
+    pts = np.stack([x, np.zeros_like(x), np.zeros_like(x)], 1)
+    a30, a60 = np.radians(30.0), np.radians(60.0)
+    d30 = np.array([np.cos(a30), np.sin(a30), 0.0])
+    d60 = np.array([np.cos(a60), np.sin(a60), 0.0])
+    sign = np.where(np.arange(len(x)) % 2 == 0, 1.0, -1.0)[:, None]
+    dirs = np.where((x < 20.0)[:, None], d30 * sign, d60 * sign)
+    strength = np.where((x >= 10.0) & (x < 15.0), 0.001, 0.1)
+    lines = SculptLines(pts, dirs, strength)
+    q = np.array([[3.0, 0.5, 0.0], [25.0, 0.5, 0.0], [12.0, 0.5, 0.0], [3.0, 30.0, 0.0]])
+    field = np.tile([[-1.0, 0.0, 0.0]], (len(q), 1))
+    out = along_sculpt(q, field, lines, reach=6.0, max_angle=45.0, min_strength=0.02, neighbours=4, min_count=2)
+    np.testing.assert_allclose(out[0], -d30, atol=1e-12)        # the field's sign, the line's axis
+    np.testing.assert_array_equal(out[1:], field[1:])            # 60° off; weak; out of reach
+    # one good neighbour of four is fewer than min_count = 2: the field stays
+    edge = along_sculpt(np.array([[13.6, 0.5, 0.0]]), field[:1], lines, reach=6.0, max_angle=45.0,
+                        min_strength=0.02, neighbours=4, min_count=2)
+    np.testing.assert_array_equal(edge, field[:1])
+    np.testing.assert_allclose(along_sculpt(np.array([[13.6, 0.5, 0.0]]), field[:1], lines, reach=6.0,
+                                            max_angle=45.0, min_strength=0.02, neighbours=4, min_count=1),
+                               -d30[None], atol=1e-12)

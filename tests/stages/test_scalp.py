@@ -232,6 +232,46 @@ def test_traces_rise_into_the_hair_and_follow_it_to_its_edge(head, hair):
         assert np.linalg.norm(full - g[-1], axis=1).min() < 1.0  # the same path, cut short
 
 
+def test_a_trace_in_the_hair_follows_the_sculpts_strand_lines_not_only_the_field(head, hair):
+    """The field falls along the meridians, but the sculpt's strand lines run 30° off them
+    (a wave the interpolated field smoothed away): in the hair, traces run along the lines,
+    signed like the field; lines 60° off the field are another groove's, and ignored."""
+    from usdhair.stages.flowfield import SculptLines
+
+    sdf, _, scalp = head
+    _, _, flow, volume = hair
+    # the lines at points about 1 mm apart over the shell (as the prepared sculpt's vertices)
+    u = np.random.default_rng(3).random((40000, 2))
+    polar, azimuth = np.arccos(1.0 - u[:, 0] * (1.0 - np.cos(HAIR_RIM))), 2 * np.pi * u[:, 1]
+    out = np.stack([np.sin(polar) * np.cos(azimuth), np.cos(polar), np.sin(polar) * np.sin(azimuth)], 1)
+    hp = HAIR_R * out
+    down = G - (out @ G)[:, None] * out
+    down /= np.maximum(np.linalg.norm(down, axis=1, keepdims=True), 1e-12)
+    east = np.cross(out, down)
+    seeds = bare_seeds(scalp.points, np.zeros((0, 3)), spacing=10.0, radius=10.0)
+    kw = dict(flow=flow, sdf=sdf, volume=volume, step=1.0, max_length=400.0, min_length=20.0, min_cut_length=20.0,
+              push_offset=0.2, segment_length=1.0, **TRACE_ENDS)
+
+    def turn_off_field(angle):
+        a = np.radians(angle)
+        lines = SculptLines(hp, np.cos(a) * down - np.sin(a) * east, np.full(len(hp), 0.1))
+        tr = trace_from_scalp(seeds, lines=lines, **kw)
+        tangents, fields = [], []
+        for g in tr.guides:
+            r = np.linalg.norm(g, axis=1)
+            inner = (r > HAIR_R - 4.0)[1:-1]                     # in the hair, past the rise
+            t = np.diff(g, axis=0)[1:][inner]
+            tangents.append(t / np.linalg.norm(t, axis=1, keepdims=True))
+            fields.append(flow.sample(g[1:-1][inner]))
+        t, f = np.concatenate(tangents), np.concatenate(fields)
+        return len(tr.guides), np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", t, f), -1.0, 1.0)))
+    n30, off30 = turn_off_field(30.0)
+    n60, off60 = turn_off_field(60.0)
+    assert n30 > 40 and n60 > 40
+    assert 28.0 < np.median(off30) < 33.0                  # along the lines
+    assert np.median(off60) < 2.0                          # along the field
+
+
 def shell_voxels() -> np.ndarray:
     """(V, 3) int indices of the 3 mm voxels between the head and the hair shell."""
     ax = np.arange(-34, 35)
@@ -382,13 +422,18 @@ def test_a_trace_ends_where_its_step_turns_away_from_the_head(head, hair):
     assert (stopped - root < 8.0).all()
 
 
-def test_a_trace_an_overhang_cut_is_held_to_min_cut_length_not_one_that_left_the_hair(head):
-    """Traces along the underside of the flared hair volume: where the overhang ends them
-    (40° + overhang / 0.6 from the crown), under ``min_cut_length`` they are dropped, every
-    one; where no overhang ends them, they run on to the rim and leave the hair there, and are
-    kept (``min_length`` only), though also under ``min_cut_length``."""
+@pytest.mark.parametrize("offset", [0.0, 10.0])
+def test_in_a_closed_sculpt_a_trace_climbs_under_its_top_side_and_ends_at_its_rim(head, offset):
+    """Traces from the scalp into a closed hair volume 13 mm thick, flaring away from the head
+    from 40° on (also when the whole sculpt floats 10 mm higher). With no overhang test
+    (``overhang`` 60 mm) each climbs under the top side (the strands that show) rather than
+    running along the underside, follows it to the rim at 70° and ends there; having run in the
+    hair, it is no stub (``min_cut_length`` does not hold it). With the default ``overhang``, a
+    trace still climbing where the flared underside lies more than that farther off the head
+    than over the roots (from 40° + overhang / 0.6 on) is cut there, and held to
+    ``min_cut_length``: on the floating sculpt, every one."""
     sdf, _, scalp = head
-    hp, ht = flared_hair(0.0)
+    hp, ht = flared_hair(offset)
     volume = HairVolume(hp, ht, closed=True, head=sdf)
     flow = combing_field(hp, ht, G, closed=True, voxel_size=3.0, flow="falling")
     seeds = bare_seeds(scalp.points, np.zeros((0, 3)), spacing=8.0, radius=8.0)
@@ -399,41 +444,31 @@ def test_a_trace_an_overhang_cut_is_held_to_min_cut_length_not_one_that_left_the
         return trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=400.0, min_length=5.0,
                                 min_cut_length=min_cut_length, push_offset=0.2, segment_length=2.0,
                                 **{**TRACE_ENDS, "overhang": overhang})
-    cut, through = traced(4.0, 5.0), traced(60.0, 5.0)
-    assert len(cut.guides) == len(through.guides) == len(seeds)
-    # a bound above every one of both sets: only those the overhang ended are dropped
-    bound = max(length(g) for g in cut.guides + through.guides) + 1.0
-    assert len(traced(4.0, bound).guides) == 0
-    assert len(traced(60.0, bound).guides) == len(seeds)
 
-
-@pytest.mark.parametrize("offset", [0.0, 10.0])
-def test_a_trace_ends_under_an_overhang_of_the_hair(head, offset):
-    """Traces along the underside of a flared hair volume end where it overhangs the head by
-    more than ``overhang`` mm beyond its gap over the roots, also when the whole sculpt floats
-    10 mm higher over the scalp; with a large ``overhang`` they go on to the rim."""
-    sdf, _, scalp = head
-    hp, ht = flared_hair(offset)
-    volume = HairVolume(hp, ht, closed=True, head=sdf)
-    flow = combing_field(hp, ht, G, closed=True, voxel_size=3.0, flow="falling")
-    seeds = bare_seeds(scalp.points, np.zeros((0, 3)), spacing=8.0, radius=8.0)
-    polar = np.degrees(np.arccos(seeds[:, 1] / np.linalg.norm(seeds, axis=1)))
-    # a trace rises about 20° of latitude through a 12 mm gap before it is in the hair
-    seeds = seeds[(polar > 15.0) & (polar < (35.0 if offset == 0 else 20.0))]
-
-    def tips(overhang):
-        tr = trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=400.0, min_length=5.0,
-                              min_cut_length=5.0, push_offset=0.2, segment_length=2.0,
-                              **{**TRACE_ENDS, "overhang": overhang})
-        assert len(tr.guides) == len(seeds)
+    def tips(tr):
         return np.array([np.degrees(np.arccos(g[-1, 1] / np.linalg.norm(g[-1]))) for g in tr.guides])
+    through = traced(60.0, 5.0)
+    assert len(through.guides) == len(seeds)
+    assert ((tips(through) > 65.0) & (tips(through) < 70.0)).all()   # it ends at the rim
+    for g in through.guides:
+        r = np.linalg.norm(g, axis=1)
+        th = np.degrees(np.arccos(g[:, 1] / r))
+        flare = 0.6 * np.clip(th - 40.0, 0.0, None)
+        top = R + 15.0 + offset + flare                                  # the top side's radius
+        middle = R + 8.5 + offset + flare                                # the volume's middle
+        up = np.flatnonzero(r > middle)
+        # it reaches the top half (an underside-hugging trace never does) and stays there
+        assert len(up) and (r[up[0]:] > middle[up[0]:]).all()
+        assert (r < top - 1.0).all()
+    bound = max(length(g) for g in through.guides) + 1.0
+    assert len(traced(60.0, bound).guides) == len(seeds)
     overhang = TRACE_ENDS["overhang"]
-    stopped, through = tips(overhang), tips(60.0)
-    assert (through > 66.0).all()
-    # the underside lies `overhang` mm farther off the head than over the roots from
-    # 40° + overhang / 0.6 from the crown on (a step is about 1.3°)
-    at = 40.0 + overhang / 0.6
-    assert (stopped > at - 2.0).all() and (stopped < at + 5.0).all()
+    stopped = traced(overhang, 5.0)
+    assert len(stopped.guides) == len(seeds)
+    at = tips(stopped)
+    assert (at > 40.0 + overhang / 0.6 - 3.0).all() and (at < 70.0).all()
+    if offset > 0:
+        assert (at < 62.0).all() and len(traced(overhang, bound).guides) == 0
 
 
 def test_seeds_are_blue_noise_on_the_bare_scalp(head):

@@ -3,8 +3,9 @@ through the hair-flow field.
 
 Roots are seeded on the scalp with blue-noise spacing where no guide root lies within
 ``radius`` mm; each rises into the hair and follows H inside the hair volume
-(:mod:`usdhair.stages.volume`), kept outside the head with the SDF, and ends where the hair
-does (see :func:`trace_from_scalp`). When curvature analysis found no guide at all, H is the *combing* field: gravity
+(:mod:`usdhair.stages.volume`) along the sculpt's own strand lines where it shows them, kept
+outside the head with the SDF, and ends where the hair does (see :func:`trace_from_scalp`).
+When curvature analysis found no guide at all, H is the *combing* field: gravity
 projected on the sculpt's surface (``rising`` reverses it), so that this works on smooth
 shells too. Traced guides get the same clearance as grown ones; a seed the 1 mm field cannot
 resolve (an ear's thin rim) can leave a stub inside, and such guides are dropped.
@@ -21,7 +22,7 @@ from ..curves import arc_length, length, resample
 from ..geometry import MeshProximity, blue_noise
 from ..guides import Guides
 from ..params import CompletionParams
-from .flowfield import FlowField, hair_voxels
+from .flowfield import FlowField, SculptLines, along_sculpt, hair_voxels
 from .headsdf import HeadSDF
 from .repulsion import push_out
 from .scalp import Scalp
@@ -64,25 +65,33 @@ class Traces:
 def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume: HairVolume, step: float,
                      max_length: float, min_length: float, min_cut_length: float, push_offset: float,
                      segment_length: float, exit_angle: float, max_outward_angle: float, overhang: float,
-                     loop_radius: float = 0.0) -> Traces:
+                     loop_radius: float = 0.0, lines: SculptLines | None = None) -> Traces:
     """Trace every root through ``flow`` inside the hair volume (all at once, ``step`` mm a
     step).
 
     A trace first rises from the scalp (along the flow, at about 20°) until it is in
     the hair, then follows the flow :data:`DEPTH` mm inside the nearest sculpt surface (each
-    step half-corrects its depth). Near the volume's boundary the flow's outward part is
+    step half-corrects its depth). In a closed sculpt it is in the hair only under the top
+    side: where the sculpt's underside (its faces turned to the head) is nearer it keeps
+    climbing at the same slope. In the hair the flow is turned onto the sculpt's own strand
+    lines near the trace (``lines``; see :func:`usdhair.stages.flowfield.along_sculpt` and
+    the ``LINE_*`` constants), which carry the waves and curls the interpolated field smooths
+    away. Near the volume's boundary the flow's outward part is
     removed, so the trace slides along the sculpt's surface instead of leaving it. The trace
     ends where the flow leaves the hair at more than ``exit_angle`` degrees to its surface
     (the strands end there), where a step in the hair turns away from the head by more than
     ``max_outward_angle`` degrees, where the nearest sculpt surface faces the head from more
     than ``overhang`` mm farther off it than the sculpt lies over the scalp at the roots (the
-    median: under a curl or a hem's fold, where the sculpted strands run back), or where a
-    step would leave the volume. It never jumps:
-    every point is one step from the last. A trace that comes back within ``loop_radius`` mm
-    of its own path, more than :data:`LOOP_ARC` mm of it later, is cut where it began the loop
-    (see :func:`first_loop`; 0: never). Traces shorter than ``min_length`` are dropped, and
-    those that an overhang ended (*cut*: the flow runs against the sculpt beyond) shorter than
-    ``min_cut_length``: such a stub rose from the scalp under a curl or a hem's fold and runs
+    median: under a curl or a hem's fold, where the sculpted strands run back), in a closed
+    sculpt where the nearest surface is a side (neither top nor underside: a hem's rim, where
+    the strands that show turn under or end), or where a step would leave the volume. It
+    never jumps: every point is one step from the last. A trace that comes back within
+    ``loop_radius`` mm of its own path, more than :data:`LOOP_ARC` mm of it later, is cut
+    where it began the loop (see :func:`first_loop`; 0: never). Traces shorter than
+    ``min_length`` are dropped, and those that an overhang ended (*cut*; in a closed sculpt
+    also while climbing) shorter than ``min_cut_length``, or a rim within :data:`RIM_STUB` mm
+    of their getting under the top side, where the rim lies farther off the head than the
+    overhang bound: such a stub rose from the scalp under a curl or into a hem's fold and runs
     against the strands there.
     """
     roots = np.atleast_2d(np.asarray(roots, dtype=np.float64))
@@ -94,7 +103,10 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
     p = roots.copy()
     active = np.ones(n, dtype=bool)
     entered = np.zeros(n, dtype=bool)
+    # in a closed sculpt, whether a trace has been inside it (*entered*: and under its top side)
+    reached = np.zeros(n, dtype=bool)
     cut = np.zeros(n, dtype=bool)
+    in_hair = np.zeros(n)  # mm each trace has run in the hair
     # the sculpt's signed distance, closest point and normal at each trace's point: the
     # end-of-step test computes them for the next step
     here_d, here_c, here_n = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
@@ -111,25 +123,63 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
             break
         pa = p[idx]
         ds, nu = here_d[idx], here_n[idx]
-        entered[idx] |= ds < -0.5 * DEPTH if volume.closed else ds > -1.5 * DEPTH
+        if volume.closed:
+            # in a closed sculpt a trace is in the hair under its top side: nearer to the
+            # underside (the sculpt's faces turned to the head) it is still below the strands
+            # that show (on the zoo's closed shells, 74-100 % of traced points ran there, 6-10
+            # mm under them, against the strands where those curl under at the hem)
+            reached[idx] |= ds < -0.5 * DEPTH
+            entered[idx] |= (ds < -0.5 * DEPTH) & (_facing(nu, pa, sdf) > -FACING_HEAD)
+        else:
+            entered[idx] |= ds > -1.5 * DEPTH
+            reached[idx] |= entered[idx]
         rise = ~entered[idx]
-        d, ends = _trace_direction(pa, flow.sample(pa), rise, ds, nu, sdf, exit_cos=exit_cos, outward_sin=outward_sin)
+        h = flow.sample(pa)
+        if lines is not None and (~rise).any():
+            # the field is interpolated from guides and smooths waves and curls away; the
+            # sculpt's own strand lines near the trace carry them (the field gives the sign)
+            h[~rise] = along_sculpt(pa[~rise], h[~rise], lines, reach=LINE_REACH, max_angle=LINE_ANGLE,
+                                    min_strength=LINE_STRENGTH, neighbours=LINE_NEIGHBOURS, min_count=LINE_MIN)
+        d, ends = _trace_direction(pa, h, rise, ds, nu, sdf, exit_cos=exit_cos, outward_sin=outward_sin)
         q = pa + step * d
         # keep the depth: a trace runs DEPTH mm inside the nearest sculpt surface, so traces
         # neither pile up against the surface nor sag to the scalp
         inside_now = entered[idx] & ~rise
+        at_rim = np.zeros(len(idx), dtype=bool)
         if inside_now.any():  # (a rising trace keeps no depth: its distance is not needed)
             dq, _, nq = volume.signed_distance(q[inside_now], came_from=pa[inside_now],
                                                came_from_distance=ds[inside_now])
-            q[inside_now] += (0.5 * (-DEPTH - dq))[:, None] * nq
+            corr = (0.5 * (-DEPTH - dq))[:, None] * nq
+            if volume.closed:
+                qi = q[inside_now]
+                facing = _facing(nq, qi, sdf)
+                # the underside nearest: climb towards the top side instead of keeping depth
+                # under the underside
+                under = facing <= -FACING_HEAD
+                corr[under] = RISE * step * sdf.outward(qi[under])
+                # a side nearest (neither top nor underside: the rim of a hem, a fold's
+                # turn): the strands that show turn under there or end
+                at_rim[np.flatnonzero(inside_now)[np.abs(facing) < FACING_HEAD]] = True
+            q[inside_now] += corr
         q, _ = push_out(q, sdf, offset=push_offset)
         at_q = volume.signed_distance(q, came_from=pa, came_from_distance=ds)
-        stop = ends | ~volume.contains(q, margin=1.0, sculpt=at_q)
-        if inside_now.any():
-            under = _under_overhang(at_q[1][inside_now], at_q[2][inside_now], sdf, off_head)
-            stop[inside_now] |= under
-            cut[idx[inside_now][under]] = True
+        stop = ends | ~volume.contains(q, margin=1.0, sculpt=at_q) | at_rim
+        # a trace that ran into a rim soon after it got under the top side rose into a hem's
+        # fold or curl from under it (tuning shot zoo006: 23 of 709 traces ran against the
+        # strands curling under there; none of 650 with this and the overhang test below)
+        stub = at_rim & (in_hair[idx] < RIM_STUB)
+        if stub.any():
+            # (a fold's rim close to the head is a hem's bottom: short hair ends there)
+            stub[np.flatnonzero(stub)[sdf.proximity.query(at_q[1][stub])[1] <= off_head]] = False
+        cut[idx[stub]] = True
+        # a trace climbing inside a closed sculpt meets overhangs as one under its top side does
+        held = inside_now | reached[idx]
+        if held.any():
+            under = _under_overhang(at_q[1][held], at_q[2][held], sdf, off_head)
+            stop[held] |= under
+            cut[idx[held][under]] = True
         keep = idx[~stop]
+        in_hair[idx[inside_now & ~stop]] += step
         here_d[keep], here_c[keep], here_n[keep] = at_q[0][~stop], at_q[1][~stop], at_q[2][~stop]
         track[keep, s_i + 1] = q[~stop]
         used[keep] += 1
@@ -140,7 +190,7 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
              else np.full(n, -1))
     for i in range(n):
         g = track[i, :used[i]] if loops[i] < 0 else track[i, :loops[i] + 1]
-        if len(g) < 2 or length(g) < (min_cut_length if cut[i] else min_length) or not entered[i]:
+        if len(g) < 2 or length(g) < (min_cut_length if cut[i] else min_length) or not reached[i]:
             short += 1
             continue
         guides.append(resample(g, segment_length))
@@ -218,6 +268,12 @@ def _trace_direction(pa: np.ndarray, h: np.ndarray, rise: np.ndarray, ds: np.nda
     return unit, ends
 
 
+def _facing(normals: np.ndarray, points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
+    """(P,) cosine between the sculpt's outward ``normals`` nearest ``points`` and the head's
+    outward direction there: 1 on a sculpt's top side, -1 on its underside."""
+    return np.einsum("ij,ij->i", normals, sdf.outward(points))
+
+
 def _under_overhang(closest: np.ndarray, normals: np.ndarray, sdf: HeadSDF, off_head: float) -> np.ndarray:
     """(P,) whether the sculpt surface nearest each trace point (its ``closest`` point and
     outward ``normals``) faces the head from more than ``off_head`` mm off it."""
@@ -232,6 +288,13 @@ FACING_HEAD = 0.3
 DEPTH = 2.5
 #: a trace leaves the scalp along the flow, rising by this much of a step per step
 RISE = 0.35
+#: a trace in the hair follows the mean strand line of this many sculpt points near it, those
+#: within LINE_REACH mm that show a line (LINE_STRENGTH, mm⁻¹) within LINE_ANGLE degrees of
+#: the field, where there are at least LINE_MIN (as ``blend`` does for the field's voxels)
+LINE_NEIGHBOURS, LINE_MIN = 8, 2
+#: mm: a trace that a closed sculpt's rim ends this soon after it is under the top side is a stub
+RIM_STUB = 10.0
+LINE_REACH, LINE_ANGLE, LINE_STRENGTH = 6.0, 45.0, 0.02
 #: a trace that comes back near its own path from this far along it (mm) has looped
 LOOP_ARC = 30.0
 
@@ -248,12 +311,14 @@ def bare_seeds(scalp_points: np.ndarray, roots: np.ndarray, *, spacing: float, r
 def complete_coverage(guides: Guides, *, flow: FlowField, sdf: HeadSDF, volume: HairVolume, scalp: Scalp,
                       params: CompletionParams,
                       step: float, segment_length: float, push_offset: float, attach_distance: float,
-                      clear) -> tuple[Guides, dict]:
+                      clear, lines: SculptLines | None = None) -> tuple[Guides, dict]:
     """``guides`` followed by guides traced from the bare scalp (kind ``field``).
 
     step, segment_length, push_offset : the tracing step, the resampling step and the distance
         kept from the head (mm); attach_distance : a root this close to the scalp is on it.
     clear : callable Guides -> Guides, the clearance every guide gets (roots kept).
+    lines : the sculpt's strand lines, which the traces follow in the hair (None: the field
+        alone).
     """
     if not params.enabled:
         return guides, {"bare_seeds": 0, "traced": 0, "dropped_short": 0, "dropped_inside": 0, "cut_at_loops": 0}
@@ -262,7 +327,7 @@ def complete_coverage(guides: Guides, *, flow: FlowField, sdf: HeadSDF, volume: 
                               min_length=params.min_length, min_cut_length=params.min_cut_length,
                               push_offset=push_offset, segment_length=segment_length,
                               exit_angle=params.exit_angle, max_outward_angle=params.max_outward_angle,
-                              overhang=params.overhang, loop_radius=params.loop_radius)
+                              overhang=params.overhang, loop_radius=params.loop_radius, lines=lines)
     new = Guides.make(traced.guides, "field")
     dropped_inside = 0
     if len(new):

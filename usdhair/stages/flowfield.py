@@ -338,16 +338,38 @@ def _sculpt_axis(centres: np.ndarray, field: np.ndarray, where: np.ndarray, line
     within :data:`BLEND_ANGLE` of the field there. The guides give the sign and the course
     (Shepard's sum and the 30 mm median smooth waves and curls away: on the curly tuning shots
     the traced guides ran a median 19–30° off the strands); the sculpt gives the wave."""
-    d, j = lines.tree.query(centres, distance_upper_bound=BLEND_REACH, workers=query_workers(len(centres)))
-    ok = np.isfinite(d)
-    jj = np.where(ok, j, 0)
-    line = lines.directions[jj]
-    f = field[where]
-    dot = np.einsum("ij,ij->i", line, f)
-    use = ok & (lines.strength[jj] >= min_strength) & (np.abs(dot) >= np.cos(np.radians(BLEND_ANGLE)))
     out = field.copy()
-    rows = np.flatnonzero(where)[use]
-    out[rows] = line[use] * np.sign(dot[use])[:, None]
+    out[where] = along_sculpt(centres, field[where], lines, reach=BLEND_REACH, max_angle=BLEND_ANGLE,
+                              min_strength=min_strength)
+    return out
+
+
+def along_sculpt(points: np.ndarray, field: np.ndarray, lines: SculptLines, *, reach: float, max_angle: float,
+                 min_strength: float, neighbours: int = 1, min_count: int = 1) -> np.ndarray:
+    """(P, 3) unit directions: ``field`` (P, 3, unit) at ``points`` (mm) turned onto the sculpt's
+    strand line there, signed like the field.
+
+    The line is the mean of the ``neighbours`` nearest sculpt points' lines within ``reach``
+    mm that show one (``min_strength``, mm⁻¹) and lie within ``max_angle`` degrees of the
+    field, each signed like it; where fewer than ``min_count`` such points are found the
+    field is kept (a line across the field is another groove's or a hem's, not this hair's).
+    """
+    points = np.atleast_2d(points)
+    out = np.array(field, dtype=np.float64, copy=True)
+    if not len(points) or not len(lines.points):
+        return out
+    k = min(int(neighbours), len(lines.points))
+    d, j = lines.tree.query(points, k=k, distance_upper_bound=reach, workers=query_workers(len(points)))
+    d, j = d.reshape(len(points), k), j.reshape(len(points), k)
+    found = np.isfinite(d)
+    jj = np.where(found, j, 0)
+    line = lines.directions[jj]                                   # (P, k, 3)
+    dot = np.einsum("ikj,ij->ik", line, out)
+    use = found & (lines.strength[jj] >= min_strength) & (np.abs(dot) >= np.cos(np.radians(max_angle)))
+    v = np.einsum("ikj,ik->ij", line, np.sign(dot) * use)
+    size = np.linalg.norm(v, axis=1)
+    turn = (use.sum(axis=1) >= min_count) & (size > 1e-9)
+    out[turn] = v[turn] / size[turn, None]
     return out
 
 
