@@ -292,9 +292,9 @@ RISE = 0.35
 #: within LINE_REACH mm that show a line (LINE_STRENGTH, mm⁻¹) within LINE_ANGLE degrees of
 #: the field, where there are at least LINE_MIN (as ``blend`` does for the field's voxels)
 LINE_NEIGHBOURS, LINE_MIN = 8, 2
+LINE_REACH, LINE_ANGLE, LINE_STRENGTH = 6.0, 45.0, 0.02
 #: mm: a trace that a closed sculpt's rim ends this soon after it is under the top side is a stub
 RIM_STUB = 10.0
-LINE_REACH, LINE_ANGLE, LINE_STRENGTH = 6.0, 45.0, 0.02
 #: a trace that comes back near its own path from this far along it (mm) has looped
 LOOP_ARC = 30.0
 
