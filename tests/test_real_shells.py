@@ -24,8 +24,9 @@ SLOW = pytest.mark.skipif(os.environ.get("USDHAIR_SLOW_TESTS") != "1",
                           reason="slow (about a minute): set USDHAIR_SLOW_TESTS=1")
 SHELLS = ["makehuman_short02", pytest.param("valid_white_f1", marks=SLOW)]
 COVERED = ["makehuman_short02", pytest.param("valid_white_f1", marks=[SLOW, pytest.mark.xfail(
-    strict=True, reason="library: with the current defaults only 87.7% of this scalp lies within 10 mm of a root "
-    "(249 of 1229 completion seeds' traces are dropped as shorter than completion.min_length)")])]
+    strict=True, reason="library: with the current defaults only 76.1% of this scalp lies within 10 mm of a root "
+    "(495 of 1233 completion seeds' traces are dropped as shorter than completion.min_length; 87.7-88.4% before "
+    "3917b6b, whose completion.max_outward_angle ends many of them: at 90 degrees 86.0%)")])]
 
 
 @pytest.fixture(scope="module")
