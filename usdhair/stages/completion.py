@@ -123,13 +123,16 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
             break
         pa = p[idx]
         ds, nu = here_d[idx], here_n[idx]
+        # the head's outward direction at each trace: the rise, the turn-away test and the
+        # closed sculpt's sides all read it (an exact closest-point query: asked once a step)
+        away = sdf.outward(pa)
         if volume.closed:
             # in a closed sculpt a trace is in the hair under its top side: nearer to the
             # underside (the sculpt's faces turned to the head) it is still below the strands
             # that show (on the zoo's closed shells, 74-100 % of traced points ran there, 6-10
             # mm under them, against the strands where those curl under at the hem)
             reached[idx] |= ds < -0.5 * DEPTH
-            entered[idx] |= (ds < -0.5 * DEPTH) & (_facing(nu, pa, sdf) > -FACING_HEAD)
+            entered[idx] |= (ds < -0.5 * DEPTH) & (_facing(nu, away) > -FACING_HEAD)
         else:
             entered[idx] |= ds > -1.5 * DEPTH
             reached[idx] |= entered[idx]
@@ -140,7 +143,7 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
             # sculpt's own strand lines near the trace carry them (the field gives the sign)
             h[~rise] = along_sculpt(pa[~rise], h[~rise], lines, reach=LINE_REACH, max_angle=LINE_ANGLE,
                                     min_strength=LINE_STRENGTH, neighbours=LINE_NEIGHBOURS, min_count=LINE_MIN)
-        d, ends = _trace_direction(pa, h, rise, ds, nu, sdf, exit_cos=exit_cos, outward_sin=outward_sin)
+        d, ends = _trace_direction(h, rise, ds, nu, away, exit_cos=exit_cos, outward_sin=outward_sin)
         q = pa + step * d
         # keep the depth: a trace runs DEPTH mm inside the nearest sculpt surface, so traces
         # neither pile up against the surface nor sag to the scalp
@@ -151,12 +154,12 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
                                                came_from_distance=ds[inside_now])
             corr = (0.5 * (-DEPTH - dq))[:, None] * nq
             if volume.closed:
-                qi = q[inside_now]
-                facing = _facing(nq, qi, sdf)
+                away_q = sdf.outward(q[inside_now])
+                facing = _facing(nq, away_q)
                 # the underside nearest: climb towards the top side instead of keeping depth
                 # under the underside
                 under = facing <= -FACING_HEAD
-                corr[under] = RISE * step * sdf.outward(qi[under])
+                corr[under] = RISE * step * away_q[under]
                 # a side nearest (neither top nor underside: the rim of a hem, a fold's
                 # turn): the strands that show turn under there or end
                 at_rim[np.flatnonzero(inside_now)[np.abs(facing) < FACING_HEAD]] = True
@@ -241,17 +244,18 @@ def first_loops(lines: list[np.ndarray], radius: float, min_arc: float) -> np.nd
     return out
 
 
-def _trace_direction(pa: np.ndarray, h: np.ndarray, rise: np.ndarray, ds: np.ndarray, nu: np.ndarray,
-                     sdf: HeadSDF, *, exit_cos: float, outward_sin: float) -> tuple[np.ndarray, np.ndarray]:
-    """(P, 3) unit step directions of the traces at ``pa`` (flow ``h``; ``ds``, ``nu``: signed
-    distance to and normal of the nearest sculpt surface) and (P,) whether each trace ends:
+def _trace_direction(h: np.ndarray, rise: np.ndarray, ds: np.ndarray, nu: np.ndarray, away: np.ndarray, *,
+                     exit_cos: float, outward_sin: float) -> tuple[np.ndarray, np.ndarray]:
+    """(P, 3) unit step directions of the traces (flow ``h``; ``ds``, ``nu``: signed distance to
+    and normal of the nearest sculpt surface; ``away``: the head's outward direction there) and
+    (P,) whether each trace ends:
     rising traces leave the scalp at a shallow angle along the flow; traces in the hair lose
     the outward part of the flow near the boundary, and end where less than ``exit_cos`` of it
     is left (the flow points out of the hair: the strands end there) or where the step's
     part away from the head exceeds ``outward_sin``."""
     d = h.copy()
     if rise.any():
-        d[rise] = RISE * sdf.outward(pa[rise]) + h[rise]
+        d[rise] = RISE * away[rise] + h[rise]
     near = ~rise & (ds > -1.0)
     out_part = np.maximum(np.einsum("ij,ij->i", d, nu), 0.0)
     d[near] -= out_part[near, None] * nu[near]
@@ -264,14 +268,14 @@ def _trace_direction(pa: np.ndarray, h: np.ndarray, rise: np.ndarray, ds: np.nda
     # against the sculpt.
     going = np.flatnonzero(~rise & ~ends)
     if len(going):
-        ends[going] = np.einsum("ij,ij->i", unit[going], sdf.outward(pa[going])) > outward_sin
+        ends[going] = np.einsum("ij,ij->i", unit[going], away[going]) > outward_sin
     return unit, ends
 
 
-def _facing(normals: np.ndarray, points: np.ndarray, sdf: HeadSDF) -> np.ndarray:
-    """(P,) cosine between the sculpt's outward ``normals`` nearest ``points`` and the head's
-    outward direction there: 1 on a sculpt's top side, -1 on its underside."""
-    return np.einsum("ij,ij->i", normals, sdf.outward(points))
+def _facing(normals: np.ndarray, away: np.ndarray) -> np.ndarray:
+    """(P,) cosine between the sculpt's outward ``normals`` nearest some points and the head's
+    outward direction ``away`` there: 1 on a sculpt's top side, -1 on its underside."""
+    return np.einsum("ij,ij->i", normals, away)
 
 
 def _under_overhang(closest: np.ndarray, normals: np.ndarray, sdf: HeadSDF, off_head: float) -> np.ndarray:
