@@ -217,8 +217,11 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
                                               head=sdf)
     with timer.stage("scalp"):
         plane = parting_plane(sculpt.parting_points, sculpt.gravity) if p.direction.flow == "falling" else None
+        # held to the hair volume that containment holds the guides to
         guides, conn = connect_to_scalp(guides, sdf=sdf, flow=flow, scalp=scalp, params=p.scalp,
-                                        segment_length=seg, push_offset=p.repulsion.push_offset, parting_plane=plane)
+                                        segment_length=seg, push_offset=p.repulsion.push_offset, parting_plane=plane,
+                                        volume=authored if p.containment.enabled else None,
+                                        margin=p.containment.margin)
 
     def clear(g: Guides) -> Guides:
         return clear_head(g, sdf, p.repulsion, segment_length=seg, order=order)[0]

@@ -7,13 +7,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from usdhair.curves import length, resample
 from usdhair.guides import Guides
-from usdhair.params import CompletionParams, RepulsionParams, ScalpParams
+from usdhair.params import CompletionParams, ContainmentParams, RepulsionParams, ScalpParams
 from usdhair.stages.clearance import clear_head
 from usdhair.stages.completion import (LOOP_ARC, bare_seeds, combing_field, complete_coverage, first_loop, first_loops,
                                       trace_from_scalp)
+from usdhair.stages.containment import contain_guides
 from usdhair.stages.flowfield import FlowField
 from usdhair.stages.scalp import Scalp, connect_to_scalp
 from usdhair.stages.volume import HairVolume
@@ -178,6 +180,87 @@ def test_growth_keeps_each_guide_on_its_side_of_the_parting(head):
         return min((np.sign(old[:, 0].mean()) * g[:, 0]).min() for g, old in zip(out.curves, guides))
     assert worst(None) < -5.0   # the paper's growth carries roots across the part
     assert worst(plane) > 0.0   # a step that would cross is put back 0.5 mm on its side
+
+
+def hanging_tail(radius: float = 8.0, sides: int = 24):
+    """A closed tube like a ponytail: out of the back of the crown (5 mm inside the head, along
+    the head's normal at 35° behind the top) for 30 mm, round a 20 mm quarter circle, then
+    hanging straight down for 90 mm, ``radius`` mm thick, its ends capped; its axis (1 mm
+    samples, from the tie) and the points and outward triangles of the tube."""
+    u0 = np.array([0.0, np.cos(np.radians(35.0)), -np.sin(np.radians(35.0))])
+    down = np.array([0.0, -1.0, 0.0])
+    a = (R - 5.0) * u0 + np.linspace(0.0, 30.0, 31)[:, None] * u0
+    # the bend: from along u0 to along -y, round a centre 20 mm to its back-and-down side
+    side = down - (down @ u0) * u0
+    side /= np.linalg.norm(side)
+    phi = np.arccos(np.clip(u0 @ down, -1.0, 1.0))
+    t = np.linspace(0.0, phi, 32)[1:, None]
+    centre = a[-1] + 20.0 * side
+    bend = centre - 20.0 * (np.cos(t) * side - np.sin(t) * u0)
+    drop = bend[-1] + np.linspace(1.0, 90.0, 90)[:, None] * down
+    axis = resample(np.concatenate([a, bend, drop]), 1.0)
+    tan = np.gradient(axis, axis=0)
+    tan /= np.linalg.norm(tan, axis=1, keepdims=True)
+    ref = np.array([1.0, 0.0, 0.0])
+    e1 = np.cross(tan, ref)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(tan, e1)
+    ang = np.linspace(0.0, 2 * np.pi, sides, endpoint=False)
+    rings = axis[:, None] + radius * (np.cos(ang)[None, :, None] * e1[:, None] + np.sin(ang)[None, :, None] * e2[:, None])
+    k, m = len(axis), sides
+    pts = np.concatenate([rings.reshape(-1, 3), axis[[0, -1]]])
+    i, j = np.meshgrid(np.arange(k - 1), np.arange(m), indexing="ij")
+    a0, a1 = (i * m + j).ravel(), (i * m + (j + 1) % m).ravel()
+    b0, b1 = a0 + m, a1 + m
+    tris = np.concatenate([np.stack([a0, a1, b1], 1), np.stack([a0, b1, b0], 1),
+                           np.stack([np.full(m, k * m), (np.arange(m) + 1) % m, np.arange(m)], 1),
+                           np.stack([np.full(m, k * m + 1), (k - 1) * m + np.arange(m), (k - 1) * m + (np.arange(m) + 1) % m], 1)])
+    v = pts[tris]
+    if np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2])).sum() < 0:
+        tris = tris[:, ::-1]
+    return axis, pts, tris
+
+
+def test_a_guide_whose_growth_would_leave_the_hair_grows_again_inside_it(head):
+    """A guide on a tail's hanging part, rooted at its top: straight for the nearest scalp
+    point its growth crosses the air between the tail and the head, and containment drops it.
+    Given the hair volume, it grows again up the tail and into the tie, and containment keeps
+    all of it; a guide on the tail's first part, whose straight growth stays in the hair, is
+    grown as before."""
+    sdf, cap, scalp = head
+    axis, tp, tt = hanging_tail()
+    volume = HairVolume(tp, tt, closed=True, head=sdf)
+    # the flow: along the tail from the tie, in every voxel of it (3 mm)
+    grid = np.unique(np.round(axis / 3.0).astype(np.int64)[:, None] + np.stack(np.meshgrid(*[np.arange(-4, 5)] * 3,
+                                                                                         indexing="ij"), -1).reshape(-1, 3),
+                     axis=0).reshape(-1, 3)
+    d, j = cKDTree(axis).query(grid * 3.0)
+    keep = d < 12.0
+    tan = np.gradient(axis, axis=0)
+    tan /= np.linalg.norm(tan, axis=1, keepdims=True)
+    flow = FlowField(3.0, grid[keep], tan[j[keep]], np.ones(int(keep.sum()), dtype=bool))
+    hanging = axis[-70:]                      # the hanging part's lower 70 mm, root at its top
+    first = axis[8:30]                        # out of the tie, 3-25 mm off the head
+    guides = Guides.make([hanging, first], "groove")
+    kw = dict(sdf=sdf, flow=flow, scalp=scalp, params=ScalpParams(), segment_length=2.0, push_offset=0.2)
+    margin = ContainmentParams().margin
+    straight, res0 = connect_to_scalp(guides, **kw)
+    held, res = connect_to_scalp(guides, **kw, volume=volume, margin=margin)
+    assert res0.on_scalp.all() and res.on_scalp.all()
+    # straight for the scalp, the hanging guide leaves the tail: containment drops it
+    kept, counts = contain_guides(straight, volume, ContainmentParams())
+    assert counts["dropped"] + counts["cut"] >= 1 and not np.allclose(kept.curves[0][-1], hanging[-1])
+    # grown again, inside the hair: containment keeps both guides whole
+    assert res.regrown.tolist() == [True, False] and res.summary()["regrown_in_hair"] == 1
+    kept, counts = contain_guides(held, volume, ContainmentParams())
+    assert counts == {"cut": 0, "dropped": 0, "points_removed": 0}
+    # up the tail: the growth passes the bend and the tie (within the tail's radius of its axis)
+    grown = held.curves[0][cKDTree(hanging).query(held.curves[0])[0] > 1.0]
+    near = cKDTree(grown).query(axis[[20, 45]])[0]
+    assert near.max() < 8.0, near
+    # the guide that stayed in the hair is grown exactly as before
+    np.testing.assert_array_equal(held.curves[1], straight.curves[1])
+    assert not res.steered[0]
 
 
 # --------------------------------------------------------------------------- clearance

@@ -2,7 +2,8 @@
 
 Growth to the scalp heads for the nearest scalp point, and near a hem that hangs away from
 the head (a bob's flare, the underside of a tail) that straight line leaves the hair and runs
-through the air; a groove's extension can run past an open sheet's edge. A groomer's guide
+through the air (the scalp stage grows such a guide again inside the hair, where it can); a
+groove's extension can run past an open sheet's edge. A groomer's guide
 never does either. Every guide is walked from its root: at the first point more than
 ``margin`` mm outside the hair volume (:class:`~usdhair.stages.volume.HairVolume`, the gap
 between the head and the sculpt counting as inside wherever it is, as for the zoo's stray

@@ -17,6 +17,13 @@ off the scalp, or does not reach it within ``max_growth`` mm, is grown again fol
 misses, its root is the centre of the nearest scalp triangle, reached by a straight segment
 pushed out of the head. Such guides are flagged ``steered``. Every guide of a step is handled
 at once (NumPy over the active guides, bisections included).
+
+Where the hair hangs away from the head (a piece of a tail below its tie, a flared hem), the
+straight way to the nearest scalp point runs through the air, and containment then cuts the
+guide at its root and drops it: given the hair volume, such a guide is grown again from its
+root, mostly towards the scalp and partly back along the flow (t = :data:`FLOW_RATE`, held
+inside the hair as :func:`grow` does with a ``volume``), and keeps that growth where it lands
+on the scalp without leaving the volume.
 """
 
 from __future__ import annotations
@@ -208,19 +215,22 @@ class ScalpConnection:
     grown_length: np.ndarray
     root_distance: np.ndarray
     scalp_points: int
+    #: (N,) bool: grown again along the flow, inside the hair (see the module docstring)
+    regrown: np.ndarray | None = None
 
     def summary(self) -> dict:
         n = len(self.on_scalp)
         return {"scalp_points": self.scalp_points, "roots_on_scalp": int(self.on_scalp.sum()),
                 "roots_on_scalp_share": round(float(self.on_scalp.mean()) if n else 0.0, 6),
                 "steered": int(self.steered.sum()),
+                "regrown_in_hair": int(self.regrown.sum()) if self.regrown is not None else 0,
                 "growth_p50_mm": round(float(np.median(self.grown_length)) if n else 0.0, 3)}
 
 
 def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, scalp: Scalp, params: ScalpParams,
                      segment_length: float, push_offset: float,
                      parting_plane: tuple[np.ndarray, np.ndarray] | None = None,
-                     volume=None) -> tuple[Guides, ScalpConnection]:
+                     volume=None, margin: float = 0.0) -> tuple[Guides, ScalpConnection]:
     """Grow guides backwards to the scalp (see the module docstring).
 
     Parameters
@@ -233,7 +243,9 @@ def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, sc
         ``attach_distance``: a root already this close to the scalp is attached where it is.
     parting_plane : (point, unit normal) of the part; beyond the paper, growth keeps each guide
         on the side of it where the guide lies (the paper's growth carries roots across it).
-    volume : the hair volume; beyond the paper, growth does not leave it (see :func:`grow`).
+    volume, margin : the hair volume (containment's) and how far outside it (mm) a point may
+        lie; beyond the paper, a guide whose growth leaves it is grown again inside it (see
+        the module docstring). None: growth as the paper's, wherever it goes.
     """
     n = len(guides)
     curves = guides.curves
@@ -253,7 +265,7 @@ def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, sc
     todo = np.flatnonzero(~attached)
     if len(todo):
         g1 = grow(roots[todo], d0[todo], sdf=sdf, flow=flow, scalp=scalp, rate=params.rate, step=params.step,
-                  max_steps=max_steps, barrier=barrier(todo), volume=volume)
+                  max_steps=max_steps, barrier=barrier(todo))
         ok = g1.entered & on_scalp(sdf, scalp, g1.track[np.arange(len(todo)), np.maximum(g1.used - 1, 0)])
         for k in np.flatnonzero(ok):
             grown[todo[k]] = g1.path(k)
@@ -266,13 +278,51 @@ def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, sc
             ok2 = g2.entered & on_scalp(sdf, scalp, last)
             for k, i in enumerate(retry):
                 grown[i] = g2.path(k) if ok2[k] else _straight_to_scalp(roots[i], sdf, scalp, params.step, push_offset)
+    regrown = np.zeros(n, dtype=bool)
+    if volume is not None and flow is not None and len(todo):
+        again = todo[_leaves(volume, [grown[i] for i in todo], margin)]
+        if len(again):
+            g3 = grow(roots[again], d0[again], sdf=sdf, flow=flow, scalp=scalp, rate=FLOW_RATE, step=params.step,
+                      max_steps=2 * max_steps, barrier=barrier(again), volume=volume)
+            last = g3.track[np.arange(len(again)), np.maximum(g3.used - 1, 0)]
+            paths = [g3.path(k) for k in range(len(again))]
+            ok3 = g3.entered & on_scalp(sdf, scalp, last) & ~_leaves(volume, paths, margin)
+            for k in np.flatnonzero(ok3):
+                grown[again[k]] = paths[k]
+            regrown[again[ok3]] = True
+            steered[again[ok3]] = False
     out, lengths = _prepend_growth(curves, grown, segment_length)
     final_roots = np.array([g[0] for g in out]).reshape(-1, 3)
     rdist = scalp.distance(final_roots)
-    conn = ScalpConnection(rdist <= params.attach_distance, steered, lengths, rdist, len(scalp.points))
+    conn = ScalpConnection(rdist <= params.attach_distance, steered, lengths, rdist, len(scalp.points), regrown)
     new = guides.replace(curves=out, rootOnScalp=conn.on_scalp.astype(np.int64),
                          steered=guides.get("steered") | steered.astype(np.int64), rootDistance=rdist)
     return new, conn
+
+
+#: t of Eq. 6 for a guide grown again inside the hair: mostly towards the scalp. At the paper's
+#: 0.15 the growth followed the flow back from a tail's top through the tie and looped where
+#: the flow converges there (tuning shot zoo019); at 0.6 it runs down into the tie and to the
+#: scalp under it, and the tuning seeds' coverage gains the same (zoo019 0.885 -> 0.919)
+FLOW_RATE = 0.6
+
+
+def _leaves(volume, paths: list[np.ndarray], margin: float) -> np.ndarray:
+    """(len(paths),) whether each growth (its points from the guide's old root to the scalp)
+    has a point more than ``margin`` mm outside the hair volume, as containment judges it (the
+    last point, the new root on the scalp, is not judged: the volume's test is not defined
+    there)."""
+    paths = [np.asarray(q, dtype=np.float64).reshape(-1, 3)[:-1] for q in paths]
+    sizes = np.array([len(q) for q in paths], dtype=np.int64)
+    out = np.zeros(len(paths), dtype=bool)
+    if not sizes.sum():
+        return out
+    pts = np.concatenate(paths)
+    first = np.zeros(len(pts), dtype=bool)
+    first[(np.cumsum(sizes) - sizes)[sizes > 0]] = True
+    inside = volume.contains(pts, margin=margin, beside_edge=True, sculpt=volume.signed_distance_along(pts, first))
+    out[np.unique(np.repeat(np.arange(len(paths)), sizes)[~inside])] = True
+    return out
 
 
 def _prepend_growth(curves, grown: list[np.ndarray], segment_length: float) -> tuple[list[np.ndarray], np.ndarray]:
