@@ -93,6 +93,11 @@ class CurvatureParams:
         as concave as on the crown (0: off, the surface's own curvature; see
         :func:`usdhair.stages.curvature.base_tensors`). Not the default: on the tuning seeds
         it covered the tails (zoo005 0.748 -> 0.793) but widened grooves elsewhere.
+    hanging_relief : beyond the paper, the relief's radius (mm) where the sculpt hangs away
+        from the head bent like a tube (a ponytail's tail, a bun): more than 25-35 mm off the
+        head, its base bending across the groove by more than 1/40-1/25 mm⁻¹ (both ramped; see
+        :data:`usdhair.stages.curvature.HANGING`); the shells lying on the head keep their own
+        curvature. 0: nowhere. ``relief`` > 0 takes it off everywhere instead.
     """
 
     measure: str = "min_principal"
@@ -101,6 +106,7 @@ class CurvatureParams:
     outer_only: bool = True
     kept: str = "majority"
     relief: float = 0.0
+    hanging_relief: float = 12.0
 
     def __post_init__(self) -> None:
         _choice("curvature", "measure", self.measure, ("gaussian", "mean", "min_principal"))
@@ -109,6 +115,8 @@ class CurvatureParams:
         _require(math.isfinite(self.scale) and self.scale >= 0, "curvature", "scale", "must be >= 0 (mm)", self.scale)
         _require(math.isfinite(self.relief) and self.relief >= 0, "curvature", "relief", "must be >= 0 (mm; 0: off)",
                  self.relief)
+        _require(math.isfinite(self.hanging_relief) and self.hanging_relief >= 0, "curvature", "hanging_relief",
+                 "must be >= 0 (mm; 0: nowhere)", self.hanging_relief)
 
 
 @dataclass(frozen=True)

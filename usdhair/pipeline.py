@@ -109,7 +109,8 @@ def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, 
     summary["prepare"] = prep.summary
     with timer.stage("curvature"):
         curv = vertex_curvature(prep.points, prep.triangles, p.curvature,
-                                outward=outward if p.curvature.outer_only else None)
+                                outward=outward if p.curvature.outer_only else None,
+                                off_head=sdf.distance if sdf is not None else None)
         kept = kept_triangles(curv.measure(p.curvature.measure), prep.triangles, threshold=p.curvature.threshold,
                               mask=curv.outer, rule=p.curvature.kept, points=prep.points, averaging=curv.averaging)
         along, strength = curv.along()

@@ -245,6 +245,37 @@ def test_relief_measures_a_groove_on_a_tube_almost_as_on_a_plane():
     assert np.all(np.abs(vertex_curvature(smooth_p, smooth_t, relief).k_min[smooth_line]) < 1e-3 / radius)
 
 
+def test_the_hanging_relief_is_taken_off_only_where_a_tube_hangs_off_the_head():
+    """``curvature.hanging_relief``: far off the head a grooved 12 mm tube (a ponytail's tail)
+    is measured as with the relief everywhere, half way up the distance ramp half of it is
+    taken off, and on the head, without a head, or on a plane (whose base does not bend like a
+    tube) nothing is."""
+    from usdhair.stages.curvature import HANGING
+
+    radius, n, amp = 12.0, 5, 1.0
+    tube_p, tube_t, bottom = grooved_tube(radius, n, amp)
+    (near, far), (loose, tight) = HANGING
+    off = lambda d: (lambda q: np.full(len(q), d))  # noqa: E731
+    hanging = CurvatureParams()
+    assert hanging.hanging_relief == 12.0 and hanging.relief == 0.0
+    raw = vertex_curvature(tube_p, tube_t, CurvatureParams(hanging_relief=0.0)).k_min
+    everywhere = vertex_curvature(tube_p, tube_t, CurvatureParams(relief=12.0, hanging_relief=0.0)).k_min
+    # over the relief's radius the tube's base bends across by more than half its 1/12 mm⁻¹
+    assert np.all(raw[bottom] - everywhere[bottom] > 0.5 / radius)
+    hung = vertex_curvature(tube_p, tube_t, hanging, off_head=off(far + 20.0)).k_min
+    np.testing.assert_allclose(hung[bottom], everywhere[bottom], rtol=1e-12)
+    half = vertex_curvature(tube_p, tube_t, hanging, off_head=off(0.5 * (near + far))).k_min
+    np.testing.assert_allclose(half[bottom], 0.5 * (raw[bottom] + everywhere[bottom]), rtol=1e-12)
+    for lying in (vertex_curvature(tube_p, tube_t, hanging, off_head=off(near)).k_min,
+                  vertex_curvature(tube_p, tube_t, hanging).k_min):
+        np.testing.assert_array_equal(lying, raw)
+    # (which is past the ramp's tight end: the whole bending is taken off)
+    assert 0.5 / radius > tight > loose
+    flat_p, flat_t = wavy(2 * np.pi * radius / n, amp)
+    np.testing.assert_array_equal(vertex_curvature(flat_p, flat_t, hanging, off_head=off(far + 20.0)).k_min,
+                                  vertex_curvature(flat_p, flat_t, CurvatureParams(hanging_relief=0.0)).k_min)
+
+
 def test_relief_of_a_sphere_is_flat_across_and_sheets_facing_apart_stay_apart():
     # a closed shell 6 mm thick: its outer sheet faces away from the head inside it, the inner
     # sheet (normals inwards) towards it; the two lie closer than the relief's radius

@@ -34,9 +34,9 @@ class Curvature:
     ----------
     gaussian : (N,) mm⁻².
     mean : (N,) mm⁻¹.
-    k_min, k_max : (N,) principal curvatures, mm⁻¹; with ``CurvatureParams.relief``, k_min is
-        the relief's: the bending across the groove less its base shape's (see
-        :func:`base_tensors`).
+    k_min, k_max : (N,) principal curvatures, mm⁻¹; with ``CurvatureParams.relief`` (and
+        where a tube hangs off the head, ``hanging_relief``), k_min is the relief's: the
+        bending across the groove less its base shape's (see :func:`base_tensors`).
     dir_min, dir_max : (N, 3) their unit directions (tangent).
     normals : (N, 3) unit normals of the (denoised) surface.
     outer : (N,) bool, vertices whose surface faces away from the head (all True when unknown).
@@ -104,7 +104,7 @@ def taubin(points: np.ndarray, A: sparse.csr_matrix, passes: int, lam: float = 0
 
 
 def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: CurvatureParams | None = None, *,
-                     normals: np.ndarray | None = None, outward=None) -> Curvature:
+                     normals: np.ndarray | None = None, outward=None, off_head=None) -> Curvature:
     """Curvatures at every vertex.
 
     Parameters
@@ -114,6 +114,8 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
     params : the measurement scale (``params.scale``; 0 = per vertex, the paper's).
     normals : (N, 3) unit vertex normals; area-weighted face normals by default.
     outward : callable (P, 3) -> (P, 3) directions away from the head, for ``outer``.
+    off_head : callable (P, 3) -> (P,) distance from the head (mm), for ``hanging_relief``
+        (None: the sculpt is taken to lie on the head).
     """
     p = params or CurvatureParams()
     pts = np.asarray(points, dtype=np.float64)
@@ -146,6 +148,21 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
         # not turn into one running along the hem
         base = base_tensors(pts, acc, wsum, p.relief, facing=away).reshape(len(pts), 3, 3)
         curv = replace(curv, k_min=curv.k_min - np.einsum("ni,nij,nj->n", curv.dir_min, base, curv.dir_min))
+    elif p.hanging_relief > 0 and off_head is not None:
+        # only where a tube hangs off the head: taken off everywhere, the base's bending turned
+        # shells' borderline bends into grooves and cost precision on 20 of 22 tuning shots
+        (near, far), (loose, tight) = HANGING
+        q = np.asarray(points, dtype=np.float64)
+        # a sample of the vertices first: most sculpts lie on the head, and the exact distance
+        # of every vertex took 0.12 s of the 200k bench's 0.5 s here
+        hang = np.zeros(len(q))
+        if len(q) and off_head(q[::PROBE]).max() > near - PROBE_SLACK:
+            hang = np.clip((off_head(q) - near) / (far - near), 0.0, 1.0)
+        if hang.any():
+            base = base_tensors(pts, acc, wsum, p.hanging_relief, facing=away).reshape(len(pts), 3, 3)
+            bend = np.einsum("ni,nij,nj->n", curv.dir_min, base, curv.dir_min)
+            tube = np.clip((bend - loose) / (tight - loose), 0.0, 1.0)
+            curv = replace(curv, k_min=curv.k_min - hang * tube * bend)
     outer = None if away is None else away > 0.0
     flow = strength = None
     if A is not None:
@@ -156,6 +173,14 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
 
 #: the surface is denoised over this share of the curvature scale before it is measured
 DENOISE = 1.0
+#: ``hanging_relief`` applies from the first to the second distance off the head (mm, ramped:
+#: the shells lying on the head, a thick hem 15-25 mm off, stay out), where the base bends
+#: across the groove from the first to the second curvature (mm⁻¹, ramped: a tube of 40 to 25 mm
+#: radius and tighter; a curtain of long hair hanging round the head bends far less)
+HANGING = ((25.0, 35.0), (1.0 / 40.0, 1.0 / 25.0))
+#: the hanging test asks every PROBE-th vertex first, and the rest only where one of those lies
+#: within PROBE_SLACK mm of the nearer distance (a part that hangs has hundreds of vertices)
+PROBE, PROBE_SLACK = 16, 10.0
 
 
 def base_tensors(points: np.ndarray, acc: np.ndarray, wsum: np.ndarray, radius: float, *,
