@@ -25,6 +25,21 @@ from ..params import ContainmentParams
 from .volume import HairVolume
 
 
+def points_inside(lines: list[np.ndarray], volume: HairVolume, margin: float) -> np.ndarray:
+    """(P,) for the points of the polylines ``lines`` (mm, one after the other; empty ones
+    allowed), whether each lies in the hair volume or within ``margin`` mm outside it, as
+    containment judges them (see the module docstring; a closed sculpt's side is carried along
+    each polyline)."""
+    lines = [np.asarray(c, dtype=np.float64).reshape(-1, 3) for c in lines]
+    sizes = np.array([len(c) for c in lines], dtype=np.int64)
+    if not sizes.sum():
+        return np.zeros(0, dtype=bool)
+    pts = np.concatenate(lines)
+    first = np.zeros(len(pts), dtype=bool)
+    first[(np.cumsum(sizes) - sizes)[sizes > 0]] = True
+    return volume.contains(pts, margin=margin, beside_edge=True, sculpt=volume.signed_distance_along(pts, first))
+
+
 def contain_guides(guides: Guides, volume: HairVolume, params: ContainmentParams) -> tuple[Guides, dict]:
     """The guides cut where they first leave the hair volume (see the module docstring).
 
@@ -43,12 +58,8 @@ def contain_guides(guides: Guides, volume: HairVolume, params: ContainmentParams
     if not params.enabled or not len(guides):
         return guides, counts
     sizes = np.array([len(c) for c in guides.curves])
-    pts = np.concatenate(guides.curves)
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    first = np.zeros(len(pts), dtype=bool)
-    first[starts] = True
-    inside = volume.contains(pts, margin=params.margin, beside_edge=True,
-                             sculpt=volume.signed_distance_along(pts, first))
+    inside = points_inside(guides.curves, volume, params.margin)
     # the root is on the scalp, where the volume's test is not defined
     inside[starts] = True
     keep, curves = [], []

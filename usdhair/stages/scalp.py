@@ -37,6 +37,7 @@ from ..curves import resample
 from ..geometry import MeshProximity, sample_triangles
 from ..guides import Guides
 from ..params import ScalpParams
+from .containment import points_inside
 from .flowfield import FlowField
 from .headsdf import HeadSDF
 from .repulsion import push_out
@@ -315,12 +316,7 @@ def _leaves(volume, paths: list[np.ndarray], margin: float) -> np.ndarray:
     paths = [np.asarray(q, dtype=np.float64).reshape(-1, 3)[:-1] for q in paths]
     sizes = np.array([len(q) for q in paths], dtype=np.int64)
     out = np.zeros(len(paths), dtype=bool)
-    if not sizes.sum():
-        return out
-    pts = np.concatenate(paths)
-    first = np.zeros(len(pts), dtype=bool)
-    first[(np.cumsum(sizes) - sizes)[sizes > 0]] = True
-    inside = volume.contains(pts, margin=margin, beside_edge=True, sculpt=volume.signed_distance_along(pts, first))
+    inside = points_inside(paths, volume, margin)
     out[np.unique(np.repeat(np.arange(len(paths)), sizes)[~inside])] = True
     return out
 
