@@ -8,7 +8,10 @@ the output within them."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -56,6 +59,36 @@ def test_golden_shortest(shortest_run, update_golden):
     res = shortest_run
     assert set(res.result.extracted.kind.tolist()) == {"shortest"}
     check_golden(res.output, SHORTEST, update=update_golden)
+
+
+def _numpy_avx512() -> list[str]:
+    """The AVX-512 feature groups NumPy dispatches to on this CPU (none on most CPUs but recent
+    servers')."""
+    from numpy.core._multiarray_umath import __cpu_features__ as have
+
+    return [f for f, on in have.items() if f.startswith("AVX512") and on]
+
+
+@pytest.mark.skipif(not _numpy_avx512(), reason="this CPU has no AVX-512: NumPy runs the same loops either way")
+def test_the_output_does_not_depend_on_numpys_avx512_loops(default_run, tmp_path):
+    """The default run of the golden shot, again with NumPy's AVX-512 loops turned off (as on a
+    CPU without them), writes the same guides bit for bit and the same VDB file. NumPy's own
+    arctan2, cos and sin (AVX-512) differ from the C library's in the last bit, and the
+    curvature's principal directions were taken through them: the golden, made on a CPU
+    without AVX-512, failed on one with it (2 of its 69 guides 0.7 mm off)."""
+    src = tmp_path / f"{NAME}.usda"
+    shutil.copy(SAMPLES / f"{NAME}.usda", src)
+    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=" ".join(_numpy_avx512()))
+    res = subprocess.run([sys.executable, "-m", "usdhair", "process", "-q", str(src)], env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    out = src.with_name(f"{NAME}.hair.usda")
+    ours, theirs = Sdf.Layer.OpenAsAnonymous(str(default_run.output)), Sdf.Layer.OpenAsAnonymous(str(out))
+    for name in ("curveVertexCounts", "points"):
+        a = np.asarray(ours.GetAttributeAtPath(f"{GUIDES}.{name}").default)
+        b = np.asarray(theirs.GetAttributeAtPath(f"{GUIDES}.{name}").default)
+        assert a.shape == b.shape and np.array_equal(a, b), (name, a.shape, b.shape)
+    assert default_run.vdb.read_bytes() == out.with_suffix(".vdb").read_bytes()
 
 
 # ---------------------------------------------------------------- the comparison itself
@@ -218,7 +251,7 @@ def test_known_different_variant_fails_the_default_golden(shortest_run):
     assert any("primvars:usdhair:strategy" in d for d in diffs), diffs
 
 
-@pytest.mark.xfail(strict=True, reason="library: under the noise 3 of the 69 guides move by 0.54-0.67 mm "
+@pytest.mark.xfail(strict=True, reason="library: under the noise 3 of the 69 guides move by 0.53-0.62 mm "
                    "(tolerance 0.5 mm); see the docstring")
 def test_golden_is_stable_under_tiny_noise(tmp_path):
     """Noise of 1e-4 mm on every hair point (5000 times below the tolerance) leaves the output
@@ -230,7 +263,8 @@ def test_golden_is_stable_under_tiny_noise(tmp_path):
     groove trace before it was led by the sculpt's strand direction. With that trace's guides,
     5 of the 61 traced guides end one step earlier or later under the noise; with the traces
     along the sculpt's strand lines (and a closed sculpt's top side), 3 of the 69 guides move
-    by 0.54-0.67 mm. The likely cause
+    by 0.53-0.62 mm (0.54-0.67 mm before the principal directions were taken without
+    trigonometry). The likely cause
     (not verified): where the closest point is a vertex or an edge, the hair volume's side tests
     read the normal of one of the triangles there, which noise can change; an angle-weighted
     pseudo-normal of the closest feature would not depend on it (not done: it changes which

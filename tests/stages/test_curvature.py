@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from usdhair.params import CurvatureParams
-from usdhair.stages.curvature import kept_triangles, vertex_curvature
+from usdhair.stages.curvature import _major_axis, kept_triangles, vertex_curvature
 
 from ..stagekit import sphere
 from .test_groups import plane
@@ -358,3 +358,31 @@ def test_compiled_face_sums_are_the_numpy_sums_bit_for_bit(chunk, monkeypatch):
     np.testing.assert_array_equal(acc, ref_acc)
     np.testing.assert_array_equal(wsum, ref_wsum)
     assert wsum[tris[-1, 0]] > 0 and np.all(np.isfinite(acc))
+
+
+def test_the_major_axis_is_the_larger_eigenvalues_eigenvector_without_trigonometry():
+    """cos θ and sin θ of the larger eigenvalue's eigenvector of [[m11, m12], [m12, m22]]: a
+    unit eigenvector with cos θ ≥ 0 (θ = ½ atan2(2 m12, m11 − m22) within rounding), also on
+    diagonal matrices, on multiples of the identity (θ = 0) and where m11 − m22 < 0 and m12
+    is tiny (θ near ±π/2, where cos θ is computed from sin 2θ)."""
+    rng = np.random.default_rng(3)
+    m11, m12, m22 = rng.normal(size=(3, 5000)) * rng.choice([1e-6, 1.0, 1e3], size=(3, 5000))
+    m12[:50] = 0.0
+    m11[50:100] = m22[50:100]
+    m12[50:75] = 0.0
+    m12[100:150] = 1e-12
+    m22[100:150] = m11[100:150] + 1.0
+    m12[150:160] = -1e-300
+    c, s = _major_axis(m11, m12, m22)
+    theta = 0.5 * np.arctan2(2 * m12, m11 - m22)
+    np.testing.assert_allclose(c, np.cos(theta), rtol=0, atol=4e-16)
+    np.testing.assert_allclose(np.abs(s), np.abs(np.sin(theta)), rtol=0, atol=4e-16)
+    assert np.all(c >= 0)
+    np.testing.assert_allclose(c * c + s * s, 1.0, rtol=0, atol=4e-16)
+    M = np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
+    v = np.stack([c, s], -1)
+    lam = 0.5 * (m11 + m22) + np.sqrt(0.25 * (m11 - m22) ** 2 + m12 ** 2)
+    scale = np.abs(M).max(axis=(1, 2)) + 1e-300
+    assert np.all(np.linalg.norm(np.einsum("nij,nj->ni", M, v) - lam[:, None] * v, axis=1) <= 1e-12 * scale)
+    flat = (m11 == m22) & (m12 == 0)
+    assert flat.sum() == 25 and np.all(c[flat] == 1.0) and np.all(s[flat] == 0.0)
