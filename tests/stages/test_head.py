@@ -60,6 +60,47 @@ def test_open_head_is_closed_before_voxelising():
     assert f[0] < 0 and f[1] == pytest.approx(-60.0, abs=1.0) and f[2] > 0
 
 
+def test_the_exact_clearance_moves_what_it_would_if_it_asked_every_point(ball, monkeypatch):
+    """The last clearance asks the exact distance only of points the level set puts within two
+    voxels (plus the tolerance) of the head or in it, or, off the level set's crop, within the
+    tolerance of the head's bounding box; the points it moves, and
+    where to, are those of asking every point: points 2 mm in, 0.05 mm in, 0.03 and 0.08 mm out
+    (within half the 0.2 mm offset), and none of those 0.15, 0.5, 2.5, 3, 10, 40 or 150 mm out."""
+    from usdhair.stages import repulsion
+
+    _, _, sdf = ball
+    rng = np.random.default_rng(5)
+    offsets = np.array([-2.0, -0.05, 0.03, 0.08, 0.15, 0.5, 2.5, 3.0, 10.0, 40.0, 150.0])
+    u = rng.normal(size=(4, len(offsets), 3))
+    u /= np.linalg.norm(u, axis=2, keepdims=True)
+    curves = [np.concatenate([[[0.0, 0.0, 200.0]], (R + offsets)[:, None] * u[i]]) for i in range(4)]
+    offset = 0.2
+
+    # the reference: every point asked
+    body = np.concatenate([g[1:] for g in curves])
+    d, c = sdf.exact_distance(body)
+    near = d < 0.5 * offset
+    away = (body[near] - c[near]) * np.where(d[near] < 0, -1.0, 1.0)[:, None]
+    expect = body.copy()
+    expect[near] = c[near] + offset * away / np.linalg.norm(away, axis=1, keepdims=True)
+    assert near.sum() == 4 * 4
+
+    asked = []
+    exact = sdf.exact_distance
+    monkeypatch.setattr(sdf, "exact_distance", lambda p: (asked.append(p.copy()), exact(p))[1])
+    out = [g.copy() for g in curves]
+    moved = np.zeros(len(out), dtype=bool)
+    assert repulsion._exact_clearance(out, sdf, offset, 1, moved) == 16
+    assert moved.all()
+    np.testing.assert_array_equal(np.concatenate([g[1:] for g in out]), expect)
+    np.testing.assert_array_equal(np.stack([g[0] for g in out]), np.stack([g[0] for g in curves]))
+    # asked: every point within 0.5 mm of the head; none 10 mm out or farther (on the crop or off)
+    (q,) = asked
+    was_asked = (np.abs(body[:, None, :] - q[None]).max(axis=2) == 0).any(axis=1)
+    assert was_asked[np.abs(d) <= 0.5].all() and not was_asked[d > 9.0].any()
+    assert 16 < len(q) < len(body)
+
+
 def test_repulsion_of_a_line_through_a_sphere(ball):
     _, _, sdf = ball
     line = resample(np.array([[-150.0, 20.0, 0.0], [150.0, 20.0, 0.0]]), 2.0)

@@ -142,22 +142,34 @@ def _exact_clearance(out: list[np.ndarray], sdf: HeadSDF, offset: float, start: 
     """Points the exact mesh puts inside (or within a tenth of the offset of) the head, moved
     to the surface plus ``offset`` along the way out, all guides at once."""
     body = np.concatenate([g[start:] for g in out])
-    d, c = sdf.exact_distance(body)
-    near = d < 0.5 * offset
-    if not near.any():
+    # Only points the level set puts near the head or in it can be: its trilinear value is
+    # within half a voxel's diagonal of the distance in the band (and its sign holds beyond),
+    # so a point it puts two voxels out is not within the offset; off its crop (which ends a
+    # band beyond the head's bounds), a point farther than that from the head's bounding box
+    # is farther from the head. The exact distance's winding number costs about 12 µs a point
+    # near a real head, and nearly every guide point is far.
+    tol = 0.5 * offset
+    f = sdf.near_distance(body)
+    lo, hi = sdf.bounds
+    off_box = np.linalg.norm(np.maximum(np.maximum(lo - body, body - hi), 0.0), axis=1)
+    ask = np.flatnonzero(np.where(np.isnan(f), off_box <= tol, f <= 2.0 * sdf.voxel_size + tol))
+    d, c = sdf.exact_distance(body[ask])
+    hit = d < tol
+    if not hit.any():
         return 0
-    away = body[near] - c[near]
-    away *= np.where(d[near] < 0, -1.0, 1.0)[:, None]
+    near, d, c = ask[hit], d[hit], c[hit]
+    away = body[near] - c
+    away *= np.where(d < 0, -1.0, 1.0)[:, None]
     n = np.linalg.norm(away, axis=1, keepdims=True)
     flat = n[:, 0] < 1e-9
-    away[flat] = sdf.surface_normal_near(c[near][flat])
+    away[flat] = sdf.surface_normal_near(c[flat])
     n[flat] = 1.0
-    body[near] = c[near] + offset * away / n
+    body[near] = c + offset * away / n
     bounds = np.cumsum([0] + [len(g) - start for g in out])
-    for i in np.unique(np.searchsorted(bounds, np.flatnonzero(near), side="right") - 1):
+    for i in np.unique(np.searchsorted(bounds, near, side="right") - 1):
         out[i] = np.concatenate([out[i][:start], body[bounds[i]:bounds[i + 1]]])
         moved[i] = True
-    return int(near.sum())
+    return len(near)
 
 
 def _project_rest(out: list[np.ndarray], inside: np.ndarray, sdf: HeadSDF, offset: float, segment_length: float,
