@@ -285,6 +285,9 @@ class FlowfieldParams:
     written : the field written as the flow VDB (and that strands follow where their guides
         diverge): ``guides``, ``sculpt`` or ``blend`` as for ``source``, or ``source`` (the
         same field).
+    line_weight : in a ``sculpt`` field, the voxels guides pass through take the mean of the
+        guide's direction (Eq. 1) and the sculpt's strand line there (signed like it, where
+        the sculpt shows one within 45° of it), with this weight on the line (0 = Eq. 1).
     """
 
     voxel_size: float = 3.0
@@ -294,8 +297,10 @@ class FlowfieldParams:
     median_angle: float = 18.0
     source: str = "guides"
     written: str = "sculpt"
+    line_weight: float = 0.5
 
     def __post_init__(self) -> None:
+        _require(0.0 <= self.line_weight <= 1.0, "flowfield", "line_weight", "must be in [0, 1]", self.line_weight)
         _choice("flowfield", "source", self.source, ("guides", "sculpt", "blend"))
         _choice("flowfield", "written", self.written, ("guides", "sculpt", "blend", "source"))
         _positive("flowfield", self, "voxel_size", "shepard_power", "median_radius", "median_angle")

@@ -445,6 +445,46 @@ def test_blend_keeps_the_guides_field_across_a_line_too_far_turned_out_of_reach_
     assert np.percentile(turn, 75) > 15.0
 
 
+@pytest.mark.parametrize("weight", [0.0, 0.5, 1.0])
+def test_a_sculpt_field_turns_the_voxels_guides_pass_through_towards_the_sculpts_line(weight):
+    """In a ``sculpt`` field each voxel a guide passes through takes the unit mean of the
+    guide's chord (Eq. 1) and the sculpt's line at the sculpt point nearest its centre, signed
+    like the chord, weighted by ``flowfield.line_weight`` (0: the chord alone); where that
+    line is 60° off the chord (beyond 45°) or the sculpt shows none, the chord alone."""
+    from usdhair.errors import ParamError
+    from usdhair.limits import MemoryBudget
+    from usdhair.params import FlowfieldParams
+    from usdhair.stages.flowfield import SculptLines, flow_field
+
+    pts, tris, lines = _wavy_sheet()
+    x = pts[:, 0]
+    # x < 15: lines 60 degrees off the flow; 15-27: waves not shown; beyond: the waves
+    turned = np.where((x < 15.0)[:, None], [[np.cos(np.radians(60)), np.sin(np.radians(60)), 0.0]], lines.directions)
+    strength = np.where((x >= 15.0) & (x < 27.0), 0.0, 0.1)
+    lines = SculptLines(pts, turned, strength)
+    # a straight guide along +x across the middle of the sheet: its chord is +x everywhere
+    guide = resample(np.array([[0.0, 30.0, 0.0], [60.0, 30.0, 0.0]]), 2.0)
+    field = flow_field(pts, tris, [guide], FlowfieldParams(line_weight=weight), closed=False,
+                       budget=MemoryBudget(4096.0), lines=lines, source="sculpt")
+    d, c = field.directions[field.known], field.centres[field.known]
+    assert len(d) >= 20 and np.all(np.abs(c[:, 1] - 30.0) <= 1.5 + 1e-9)
+    # the voxel centres are sheet points (the grid's 3 mm is two of its 1.5 mm steps)
+    _, j = cKDTree(pts).query(c)
+    np.testing.assert_allclose(pts[j], c, atol=1e-9)
+    wave = lines.directions[j] * np.sign(lines.directions[j, :1])
+    expect = (1.0 - weight) * np.array([1.0, 0.0, 0.0]) + weight * wave
+    expect /= np.linalg.norm(expect, axis=1, keepdims=True)
+    shown = c[:, 0] >= 27.0
+    assert shown.sum() >= 10 and (~shown).sum() >= 8
+    np.testing.assert_allclose(d[shown], expect[shown], atol=1e-12)
+    np.testing.assert_array_equal(d[~shown], np.tile([1.0, 0.0, 0.0], ((~shown).sum(), 1)))
+    if weight == 0.5:  # the waves turn the lines by up to 30 degrees, the voxels by half that
+        turn = np.degrees(np.arccos(np.clip(d[shown, 0], -1, 1)))
+        assert 14.0 < turn.max() <= 15.0 + 1e-9
+    with pytest.raises(ParamError, match="line_weight"):
+        FlowfieldParams(line_weight=1.5)
+
+
 def test_along_sculpt_takes_the_mean_signed_line_of_the_near_points_that_show_one():
     """Points on a line of sculpt points 1 mm apart, each showing the line turned 30° off the
     field (every other one with the opposite sign, which carries no information): each query
