@@ -64,7 +64,10 @@ def test_golden_shortest(shortest_run, update_golden):
 def _numpy_avx512() -> list[str]:
     """The AVX-512 feature groups NumPy dispatches to on this CPU (none on most CPUs but recent
     servers')."""
-    from numpy.core._multiarray_umath import __cpu_features__ as have
+    try:  # NumPy 2 (with OpenVDB >= 12) moved it
+        from numpy._core._multiarray_umath import __cpu_features__ as have
+    except ImportError:
+        from numpy.core._multiarray_umath import __cpu_features__ as have
 
     return [f for f, on in have.items() if f.startswith("AVX512") and on]
 

@@ -139,8 +139,8 @@ def _inside_per_guide(curves: list[np.ndarray], f_all: np.ndarray, start: int) -
 
 
 def _exact_clearance(out: list[np.ndarray], sdf: HeadSDF, offset: float, start: int, moved: np.ndarray) -> int:
-    """Points the exact mesh puts inside (or within a tenth of the offset of) the head, moved
-    to the surface plus ``offset`` along the way out, all guides at once."""
+    """Points the exact mesh puts inside (or within half the offset of) the head, moved to
+    the surface plus ``offset`` along the way out, all guides at once."""
     body = np.concatenate([g[start:] for g in out])
     # Only points the level set puts near the head or in it can be: its trilinear value is
     # within half a voxel's diagonal of the distance in the band (and its sign holds beyond),
