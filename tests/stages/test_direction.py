@@ -305,6 +305,43 @@ def test_hair_pulled_back_to_a_tie_is_rooted_away_from_it(hem):
     assert reach.attachment_distance(nape_tip[None])[0] < 40.0
 
 
+def test_a_tail_hanging_down_to_the_nape_is_rooted_at_its_top_and_hair_rising_to_a_bun_is_not():
+    """The back of a head (scalp z = 0, up +y) with hair lying 5 mm out, and a tail hung from a
+    tie column 50 mm out that falls back towards the head, its end's side 8 mm from the lying
+    hair at the nape. A guide down the tail stands off the head over most of its length and runs
+    within 37° of straight down: it hangs, and its top is its root, though its end lies as
+    near the head as the lying hair does (the reach alone roots it there, as before). A guide
+    rising from the lying hair up a bun's flank at a slant (61° from straight down), off the
+    head over most of its length too, keeps the reach: its lying end is its root."""
+    from usdhair.stages.direction import HANG_SHARE, sculpt_reach
+
+    xs, ys = np.meshgrid(np.arange(-60.0, 60.5), np.arange(-140.0, 60.5))
+    parts = [np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 5.0)], axis=1)]
+    b = np.linspace(0.0, 2 * np.pi, 50, endpoint=False)
+    z, bb = np.meshgrid(np.arange(5.0, 50.5), b)
+    parts.append(np.stack([8 * np.cos(bb.ravel()), 8 * np.sin(bb.ravel()), z.ravel()], axis=1))
+    y, bb = np.meshgrid(np.arange(-120.0, 0.5), b)
+    axis_z = 50.0 - 38.0 * (y.ravel() / -120.0) ** 2          # falls back to z = 12 at its end
+    parts.append(np.stack([8 * np.cos(bb.ravel()), y.ravel(), axis_z + 8 * np.sin(bb.ravel())], axis=1))
+    # a bun's flank beside the tie: a sheet rising from the lying hair to 50 mm out at a slant
+    u, v = np.meshgrid(np.arange(15.0, 40.5), np.linspace(0.0, 1.0, 52))
+    parts.append(np.stack([u.ravel(), -40.0 + 25.0 * v.ravel(), 5.0 + 45.0 * v.ravel()], axis=1))
+    pts = np.concatenate(parts)
+    scalp_distance = lambda q: np.abs(np.atleast_2d(q)[:, 2])  # noqa: E731
+    reach = sculpt_reach(pts, scalp_distance)
+    yy = np.linspace(-118.0, -4.0, 58)
+    down_tail = np.stack([np.full_like(yy, 8.0), yy, 50.0 - 38.0 * (yy / -120.0) ** 2], axis=1)  # its side, tip first
+    top, tip = down_tail[-1], down_tail[0]
+    assert not reach.off_head(tip[None])[0] and reach.off_head(top[None])[0]
+    assert np.mean(reach.off_head(down_tail)) >= HANG_SHARE
+    rising = line(np.array([25.0, -40.0, 5.0]), np.array([25.0, -15.0, 50.0]), 26)           # root first
+    assert np.mean(reach.off_head(rising)) >= HANG_SHARE
+    guides = record([down_tail, rising[::-1].copy()])
+    out, _ = orient_guides(guides, G, DirectionParams(method="flow"), scalp_distance=scalp_distance, reach=reach)
+    np.testing.assert_allclose(out.curves[0][0], top)
+    np.testing.assert_allclose(out.curves[1][0], rising[0])
+
+
 def test_a_stray_lock_off_the_head_orients_nothing():
     # 150 mm² of hair hanging is a lock, not where the lying hair flows (TAIL_AREA)
     from usdhair.stages.direction import TAIL_AREA, sculpt_reach

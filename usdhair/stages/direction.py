@@ -29,7 +29,12 @@ side by side are made to agree (the hair flows as a whole):
 * off the head: a guide both of whose ends stand off the head (:meth:`SculptReach.off_head`:
   on a tail, a hem hanging free) hangs, and its higher end is its root; the reach and the
   scalp, which there only say how far each end stands from the head, are not counted (a
-  tail's top stands farther out than its tip when the tail leans back to the neck).
+  tail's top stands farther out than its tip when the tail leans back to the neck). So does
+  a guide that stands off the head over most of its length (:data:`HANG_SHARE`) and runs
+  steeply down (its ends' heights differ by :data:`HANG_STEEP` of its chord or more): a tail
+  whose end hangs down to the nape, within a few millimetres of the lying hair there (zoo145:
+  five of its tail's groove guides rooted at the tail's end, a fifth of its VDB reversed).
+  Hair that rises off the head into a tie or a bun does so at a slant, and keeps the reach.
 
 The orientations then maximise Σ evidence·x + λ Σ agreement (an Ising energy over the
 side-by-side neighbour graph, solved to a state no single flip improves: see :func:`_agree`).
@@ -63,6 +68,10 @@ LYING = 15.0
 TAIL, TAIL_AREA = 25.0, 2000.0
 #: mm of difference in the ends' distances to the hanging hair that make the evidence firm
 ATTACH_SCALE = 20.0
+#: a guide hangs when this share of its points (every 2 mm) stands off the head (more than
+#: :data:`LYING` mm farther from the scalp than the hair lying on it) and its ends' heights
+#: differ by this share of its chord or more (it runs within 37° of straight down)
+HANG_SHARE, HANG_STEEP = 0.6, 0.8
 #: neighbours: sample points closer than this (mm), tangents within acos(0.8)
 NEIGHBOUR_DISTANCE, NEIGHBOUR_COS = 12.0, 0.8
 AGREEMENT = 0.5
@@ -139,7 +148,7 @@ def _evidence(guides: Guides, ends: np.ndarray, g: np.ndarray, params: Direction
             # a guide off the head at both ends (on a tail, a free hem) hangs: its higher end
             # is the root, and nearness to the scalp or the reach tells nothing (a tail's top
             # may stand farther from the head than its tip)
-            tail = (excess > LYING).all(axis=1)
+            tail = (excess > LYING).all(axis=1) | _hangs(guides, ends, height, reach)
             hang = np.clip((height[:, 0] - height[:, 1]) / HANG_SCALE, -1.0, 1.0)
             term = np.where(tail, hang, term)
             # on the head at both ends (a thick hem included): its tip is the end nearer the
@@ -165,6 +174,18 @@ def _evidence(guides: Guides, ends: np.ndarray, g: np.ndarray, params: Direction
         decisive = np.clip(np.abs(dp[:, 1] - dp[:, 0]) / np.clip(0.5 * chord, 1e-6, 30.0), 0.0, 1.0)
         score += np.where(by_parting, W_PARTING * np.sign(dp[:, 1] - dp[:, 0]) * decisive, 0.0)
     return score, by_parting
+
+
+def _hangs(guides: Guides, ends: np.ndarray, height: np.ndarray, reach: "SculptReach") -> np.ndarray:
+    """(n,) bool: the guides that stand off the head over :data:`HANG_SHARE` of their length
+    or more and run steeply down (:data:`HANG_STEEP`; ``ends`` (n, 2, 3), ``height`` (n, 2)
+    mm against gravity)."""
+    n = len(ends)
+    pts, _, own = resampled_with_tangents(guides.curves, 2.0)
+    off = reach.off_head(pts) if len(pts) else np.zeros(0, dtype=bool)
+    share = np.bincount(own, weights=off.astype(np.float64), minlength=n) / np.maximum(np.bincount(own, minlength=n), 1)
+    chord = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+    return (share >= HANG_SHARE) & (np.abs(height[:, 0] - height[:, 1]) >= HANG_STEEP * chord) & (chord > 0)
 
 
 def neighbour_graph(guides: Guides, step: float = 4.0) -> sparse.csr_matrix:
