@@ -265,17 +265,19 @@ def test_a_hanging_tail_is_rooted_at_its_top():
 
 
 
-def _pulled_back(hem: bool):
-    """The back of a head (the scalp is z = 0, up is +y) with hair lying 5 mm out, pulled to a
-    tie at the origin: a column 8 mm round out to z = 50 and a tail hanging from it to
-    y = -120; optionally a thick hem 20 mm out along the nape's hairline (1 mm samples)."""
-    xs, ys = np.meshgrid(np.arange(-60.0, 60.5), np.arange(-80.0, 60.5))
+def _pulled_back(hem: bool, *, fall: float = 0.0, nape: float = -80.0):
+    """The back of a head (the scalp is z = 0, up is +y) with hair lying 5 mm out down to
+    y = ``nape``, pulled to a tie at the origin: a column 8 mm round out to z = 50 and a tail
+    hanging from it to y = -120, its axis falling back ``fall`` mm towards the head by its end
+    (a parabola); optionally a thick hem 20 mm out along the nape's hairline (1 mm samples)."""
+    xs, ys = np.meshgrid(np.arange(-60.0, 60.5), np.arange(nape, 60.5))
     parts = [np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 5.0)], axis=1)]
     b = np.linspace(0.0, 2 * np.pi, 50, endpoint=False)
     z, bb = np.meshgrid(np.arange(5.0, 50.5), b)
     parts.append(np.stack([8 * np.cos(bb.ravel()), 8 * np.sin(bb.ravel()), z.ravel()], axis=1))
     y, bb = np.meshgrid(np.arange(-120.0, 0.5), b)
-    parts.append(np.stack([8 * np.cos(bb.ravel()), y.ravel(), 50.0 + 8 * np.sin(bb.ravel())], axis=1))
+    axis_z = 50.0 - fall * (y.ravel() / -120.0) ** 2
+    parts.append(np.stack([8 * np.cos(bb.ravel()), y.ravel(), axis_z + 8 * np.sin(bb.ravel())], axis=1))
     if hem:
         hx, hy = np.meshgrid(np.arange(-60.0, 60.5), np.arange(-80.0, -71.5))
         parts.append(np.stack([hx.ravel(), hy.ravel(), np.full(hx.size, 20.0)], axis=1))
@@ -315,18 +317,11 @@ def test_a_tail_hanging_down_to_the_nape_is_rooted_at_its_top_and_hair_rising_to
     head over most of its length too, keeps the reach: its lying end is its root."""
     from usdhair.stages.direction import HANG_SHARE, sculpt_reach
 
-    xs, ys = np.meshgrid(np.arange(-60.0, 60.5), np.arange(-140.0, 60.5))
-    parts = [np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 5.0)], axis=1)]
-    b = np.linspace(0.0, 2 * np.pi, 50, endpoint=False)
-    z, bb = np.meshgrid(np.arange(5.0, 50.5), b)
-    parts.append(np.stack([8 * np.cos(bb.ravel()), 8 * np.sin(bb.ravel()), z.ravel()], axis=1))
-    y, bb = np.meshgrid(np.arange(-120.0, 0.5), b)
-    axis_z = 50.0 - 38.0 * (y.ravel() / -120.0) ** 2          # falls back to z = 12 at its end
-    parts.append(np.stack([8 * np.cos(bb.ravel()), y.ravel(), axis_z + 8 * np.sin(bb.ravel())], axis=1))
-    # a bun's flank beside the tie: a sheet rising from the lying hair to 50 mm out at a slant
+    # the tail's axis falls back to z = 12 by its end; a bun's flank beside the tie: a sheet
+    # rising from the lying hair to 50 mm out at a slant
     u, v = np.meshgrid(np.arange(15.0, 40.5), np.linspace(0.0, 1.0, 52))
-    parts.append(np.stack([u.ravel(), -40.0 + 25.0 * v.ravel(), 5.0 + 45.0 * v.ravel()], axis=1))
-    pts = np.concatenate(parts)
+    flank = np.stack([u.ravel(), -40.0 + 25.0 * v.ravel(), 5.0 + 45.0 * v.ravel()], axis=1)
+    pts = np.concatenate([_pulled_back(False, fall=38.0, nape=-140.0), flank])
     scalp_distance = lambda q: np.abs(np.atleast_2d(q)[:, 2])  # noqa: E731
     reach = sculpt_reach(pts, scalp_distance)
     yy = np.linspace(-118.0, -4.0, 58)
