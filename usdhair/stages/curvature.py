@@ -146,8 +146,7 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
         # across the groove only: the directions stay the surface's, so that round a curl's
         # roll (far more convex along the groove than its base is across it) the groove does
         # not turn into one running along the hem
-        base = base_tensors(pts, acc, wsum, p.relief, facing=away).reshape(len(pts), 3, 3)
-        curv = replace(curv, k_min=curv.k_min - np.einsum("ni,nij,nj->n", curv.dir_min, base, curv.dir_min))
+        curv = replace(curv, k_min=curv.k_min - _base_bend(pts, acc, wsum, p.relief, away, curv.dir_min))
     elif p.hanging_relief > 0 and off_head is not None:
         # only where a tube hangs off the head: taken off everywhere, the base's bending turned
         # shells' borderline bends into grooves and cost precision on 20 of 22 tuning shots
@@ -159,8 +158,7 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
         if len(q) and off_head(q[::PROBE]).max() > near - PROBE_SLACK:
             hang = np.clip((off_head(q) - near) / (far - near), 0.0, 1.0)
         if hang.any():
-            base = base_tensors(pts, acc, wsum, p.hanging_relief, facing=away).reshape(len(pts), 3, 3)
-            bend = np.einsum("ni,nij,nj->n", curv.dir_min, base, curv.dir_min)
+            bend = _base_bend(pts, acc, wsum, p.hanging_relief, away, curv.dir_min)
             tube = np.clip((bend - loose) / (tight - loose), 0.0, 1.0)
             curv = replace(curv, k_min=curv.k_min - hang * tube * bend)
     outer = None if away is None else away > 0.0
@@ -181,6 +179,15 @@ HANGING = ((25.0, 35.0), (1.0 / 40.0, 1.0 / 25.0))
 #: the hanging test asks every PROBE-th vertex first, and the rest only where one of those lies
 #: within PROBE_SLACK mm of the nearer distance (a part that hangs has hundreds of vertices)
 PROBE, PROBE_SLACK = 16, 10.0
+
+
+def _base_bend(points: np.ndarray, acc: np.ndarray, wsum: np.ndarray, radius: float, away: np.ndarray | None,
+               across: np.ndarray) -> np.ndarray:
+    """(N,) how much the base shape (:func:`base_tensors` over ``radius`` mm) bends along the
+    unit directions ``across`` (N, 3), mm⁻¹: what the relief takes off the curvature across a
+    groove."""
+    base = base_tensors(points, acc, wsum, radius, facing=away).reshape(len(points), 3, 3)
+    return np.einsum("ni,nij,nj->n", across, base, across)
 
 
 def base_tensors(points: np.ndarray, acc: np.ndarray, wsum: np.ndarray, radius: float, *,
