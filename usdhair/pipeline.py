@@ -155,7 +155,7 @@ def extract(sculpt: Sculpt, p: PipelineParams, timer: _Timer, summary: dict, *, 
             proximity=prep.proximity)
         joined = joined.replace(curves=[resample(c, p.plausibility.segment_length) for c in joined.curves])
     summary["guides_out"] = len(joined)
-    return joined, (prep, lines)
+    return joined, (prep, lines, reach)
 
 
 #: roots carried towards the parting stop this far from its painted line (mm)
@@ -169,7 +169,7 @@ def _line_sampler(lines):
 
 
 def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams, timer: _Timer, summary: dict,
-           sdf, scalp, budget: MemoryBudget) -> tuple[Guides, Any]:
+           sdf, scalp, budget: MemoryBudget, reach=None) -> tuple[Guides, Any]:
     """§3.6–3.8 and beyond: repulsion, flow field, growth to the scalp, clearance, completion; the
     guides and the flow field to write."""
     from .interop import parting_plane
@@ -198,7 +198,11 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
             # (the VDB's median error lower on 18 of 22, its p90 on 19, the guides the same).
             written = flow if p.flowfield.written_source == p.flowfield.source else flow_field(
                 prep.points, prep.triangles, curves, p.flowfield, closed=prep.closed, budget=budget, lines=lines,
-                voxels=vox, source=p.flowfield.written_source)
+                voxels=vox, source=p.flowfield.written_source,
+                # where hair hangs off the head away from every guide, it runs down (for
+                # ``rising`` hair the guides' sign holds everywhere)
+                hangs=reach.held if (reach is not None and p.direction.flow == "falling") else None,
+                down=sculpt.gravity)
         else:
             # no guide to interpolate: comb the sculpt along gravity instead
             flow = written = combing_field(prep.points, prep.triangles, sculpt.gravity, closed=prep.closed,
@@ -315,7 +319,7 @@ def _run(shot, p: PipelineParams, *, progress: Progress | None, budget: MemoryBu
                       budget=budget, name=shot.head_path)
         scalp = Scalp.build(sdf, shot.head.face_mask_to_triangles(shot.scalp_faces), p.scalp.max_triangle_area)
     summary["headsdf"] = {"holes_closed": sdf.holes_closed, "active_voxels": int(sdf.grid.activeVoxelCount())}
-    extracted, (prep, lines) = extract(sculpt, p, timer, summary, sdf=sdf, scalp=scalp)
+    extracted, (prep, lines, reach) = extract(sculpt, p, timer, summary, sdf=sdf, scalp=scalp)
     if not len(extracted):
         reason = why_empty(summary, p)
         if not p.completion.enabled:
@@ -323,7 +327,7 @@ def _run(shot, p: PipelineParams, *, progress: Progress | None, budget: MemoryBu
         # nothing from curvature analysis: the scalp is covered by traced guides alone
         log.warning("%s; tracing guides from the scalp instead", reason)
         summary["curvature_guides"] = reason
-    guides, flow = attach(extracted, sculpt, prep, lines, shot, p, timer, summary, sdf, scalp, budget)
+    guides, flow = attach(extracted, sculpt, prep, lines, shot, p, timer, summary, sdf, scalp, budget, reach=reach)
     if not len(guides):
         raise ProcessingError((summary.get("curvature_guides") or "no guides survived fitting to the head")
                               + "; tracing from the scalp through the flow field found no guide either")

@@ -337,6 +337,31 @@ def test_a_tail_hanging_down_to_the_nape_is_rooted_at_its_top_and_hair_rising_to
     np.testing.assert_allclose(out.curves[1][0], rising[0])
 
 
+def test_a_bump_of_the_hem_beside_the_nape_does_not_turn_the_hair_rising_to_the_tie():
+    """Hair pulled back to a tie, with a wall of hem along part of the nape's hairline rising
+    to 36 mm off the scalp: its top 6 mm stand beyond :data:`TAIL` (hanging, by the distance to
+    the scalp) over about 120 mm². The area hanging in all holds hair the lying hair flows into;
+    this piece of it does not (:data:`PIECE_AREA`): the nape's hair still rises to the tie, and
+    is rooted at the hairline. Before, the bump's edge, 8 mm from the nape guide's root, took
+    the hanging hair's part and rooted the guide at the tie."""
+    from usdhair.stages.direction import PIECE_AREA, TAIL, sculpt_reach
+
+    wx, wz = np.meshgrid(np.arange(10.0, 30.5), np.arange(5.0, 36.5))
+    wall = np.stack([wx.ravel(), np.full(wx.size, -81.0), wz.ravel()], axis=1)
+    pts = np.concatenate([_pulled_back(False), wall])
+    scalp_distance = lambda q: np.abs(np.atleast_2d(q)[:, 2])  # noqa: E731
+    reach = sculpt_reach(pts, scalp_distance)
+    bump = wall[wall[:, 2] > 33.0]
+    assert reach.hangs(bump).all() and not reach.held(bump).any()
+    assert 0 < (reach.excess > TAIL).sum() * 9.0 and reach.held(np.array([[0.0, -60.0, 58.0]]))[0]
+    piece = (reach.excess > TAIL) & (np.abs(reach.samples[:, 1] + 81.0) < 1.0)
+    assert 0 < piece.sum() * 9.0 < PIECE_AREA
+    nape_root, nape_tip = np.array([20.0, -73.0, 5.0]), np.array([20.0, -12.0, 5.0])
+    guides = record([line(nape_tip, nape_root)])
+    out, _ = orient_guides(guides, G, DirectionParams(method="flow"), scalp_distance=scalp_distance, reach=reach)
+    np.testing.assert_allclose(out.curves[0][0], nape_root)
+
+
 def test_a_stray_lock_off_the_head_orients_nothing():
     # 150 mm² of hair hanging is a lock, not where the lying hair flows (TAIL_AREA)
     from usdhair.stages.direction import TAIL_AREA, sculpt_reach

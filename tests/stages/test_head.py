@@ -485,6 +485,56 @@ def test_a_sculpt_field_turns_the_voxels_guides_pass_through_towards_the_sculpts
         FlowfieldParams(line_weight=1.5)
 
 
+def _grid_sheet(x0, x1, y0, y1, z, spacing=1.5):
+    """An open flat sheet at height ``z`` over [x0, x1] × [y0, y1] (mm): points, triangles."""
+    gx, gy = np.arange(x0, x1 + 1e-9, spacing), np.arange(y0, y1 + 1e-9, spacing)
+    x, y = np.meshgrid(gx, gy, indexing="ij")
+    pts = np.stack([x.ravel(), y.ravel(), np.full(x.size, float(z))], 1)
+    q = np.arange(x.size).reshape(x.shape)
+    a, b, c, d = q[:-1, :-1].ravel(), q[1:, :-1].ravel(), q[1:, 1:].ravel(), q[:-1, 1:].ravel()
+    return pts, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+
+
+def test_a_sculpt_field_runs_down_hanging_hair_that_no_guide_reaches():
+    """Hair lying at z = 0 rises (+y) to a tie, the one guide on it; 12 mm in front hangs a
+    tail (z = 12, its lines vertical, a top band's 45° off vertical) that no guide reaches. The
+    guides' sign carries the rising hair's direction onto the tail: up. Given where hair
+    hangs and which way is down, the tail's steep voxels run down; its top band (beyond
+    :data:`HANG_CONE` of vertical, as a tail's arc over its tie) and the lying hair keep the
+    guides' sign."""
+    from usdhair.limits import MemoryBudget
+    from usdhair.params import FlowfieldParams
+    from usdhair.stages.flowfield import HANG_CONE, HANG_GAP, SculptLines, flow_field
+
+    assert HANG_CONE < 45.0
+    lp, lt = _grid_sheet(0.0, 60.0, 0.0, 90.0, 0.0)
+    tp, tt = _grid_sheet(20.0, 40.0, 10.0, 80.0, 12.0)
+    pts, tris = np.concatenate([lp, tp]), np.concatenate([lt, tt + len(lp)])
+    band = (pts[:, 2] > 6.0) & (pts[:, 1] > 70.0)
+    tilted = np.array([np.sin(np.radians(45.0)), np.cos(np.radians(45.0)), 0.0])
+    # the sculpt's lines have no sign: every other one is reversed
+    sign = np.where(np.arange(len(pts)) % 2 == 0, 1.0, -1.0)[:, None]
+    lines = SculptLines(pts, np.where(band[:, None], tilted, [0.0, 1.0, 0.0]) * sign, np.full(len(pts), 0.1))
+    guide = resample(np.array([[30.0, 0.0, 0.0], [30.0, 90.0, 0.0]]), 2.0)
+    kw = dict(closed=False, budget=MemoryBudget(4096.0), lines=lines, source="sculpt")
+    hangs = lambda q: np.atleast_2d(q)[:, 2] > 6.0  # noqa: E731
+    down = np.array([0.0, -1.0, 0.0])
+    plain = flow_field(pts, tris, [guide], FlowfieldParams(), **kw)
+    hung = flow_field(pts, tris, [guide], FlowfieldParams(), hangs=hangs, down=down, **kw)
+    np.testing.assert_array_equal(plain.index, hung.index)
+    c = hung.centres
+    tail, top = (c[:, 2] > 6.0) & (c[:, 1] <= 69.0), (c[:, 2] > 6.0) & (c[:, 1] >= 72.0)
+    lying = c[:, 2] < 3.0
+    assert tail.sum() >= 50 and top.sum() >= 5 and lying.sum() >= 200
+    assert cKDTree(c[hung.known]).query(c[tail])[0].min() > HANG_GAP
+    # before: the tail took the rising hair's sign
+    assert np.all(plain.directions[tail] @ down < -0.99)
+    np.testing.assert_allclose(hung.directions[tail], np.tile(down, (tail.sum(), 1)), atol=1e-9)
+    np.testing.assert_array_equal(hung.directions[top], plain.directions[top])
+    np.testing.assert_allclose(hung.directions[top] @ tilted, 1.0, atol=1e-9)
+    np.testing.assert_array_equal(hung.directions[lying], plain.directions[lying])
+
+
 def test_along_sculpt_takes_the_mean_signed_line_of_the_near_points_that_show_one():
     """Points on a line of sculpt points 1 mm apart, each showing the line turned 30° off the
     field (every other one with the opposite sign, which carries no information): each query

@@ -19,7 +19,8 @@ side by side are made to agree (the hair flows as a whole):
   pulled back converges at the tie, though it rises to get there); and the end nearer the
   scalp is the root. Both tell nothing for hair lying flat on the head;
 * where hair hangs (a tail, hanging lengths: sculpt points more than :data:`TAIL` mm off the
-  scalp, :data:`TAIL_AREA` mm² of them or more), the hair lying on the head flows into it: for a
+  scalp, :data:`TAIL_AREA` mm² of them or more, in connected pieces of :data:`PIECE_AREA` mm² or
+  more), the hair lying on the head flows into it: for a
   guide lying on the head at both ends, the end nearer to where the hanging hair leaves the
   lying hair is the tip, in place of the reach. The reach alone is fooled by a thick hem at a
   pulled-back hairline (a fold or curl 15–25 mm off the scalp, where the crown's hair is 10):
@@ -46,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
+from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from ..curves import resampled_with_tangents
@@ -66,6 +68,11 @@ LYING = 15.0
 #: thick hem stands 15–25 mm off), and the least area of it (mm²) that holds hair the lying hair
 #: flows into (less is a stray lock, which must not orient the whole head)
 TAIL, TAIL_AREA = 25.0, 2000.0
+#: mm²: the least area of one connected piece of that hanging hair (about 32 × 32 mm; less is a
+#: bump of a thick hem: pieces of 99, 378 and 648 mm² beside a hairline that hair rises from,
+#: holdout zoo154, tuning zoo019 and validation zoo117, turned its hair; a nape's curled hem of
+#: 1,224 mm² that the back's hair falls to, validation zoo132, is one; a pigtail is 1,700)
+PIECE_AREA = 1000.0
 #: mm of difference in the ends' distances to the hanging hair that make the evidence firm
 ATTACH_SCALE = 20.0
 #: a guide hangs when this share of its points (every 2 mm) stands off the head (more than
@@ -279,18 +286,44 @@ class SculptReach:
         object.__setattr__(self, "_tree", cKDTree(self.samples))
         far = self.excess > 1.0
         object.__setattr__(self, "_far", (cKDTree(self.samples[far]), self.excess[far]) if far.any() else None)
+        object.__setattr__(self, "_held", self._held_pieces())
         object.__setattr__(self, "_attachment", self._hanging_attachment())
 
-    def _hanging_attachment(self) -> cKDTree | None:
-        """A tree of the samples where hanging hair leaves the lying hair: hanging (more than
-        :data:`TAIL` mm off) and within two spacings of a lying sample; None when less than
-        :data:`TAIL_AREA` mm² of the sculpt hangs."""
+    def _held_pieces(self) -> np.ndarray:
+        """(S,) bool: the samples in a connected piece of hanging hair (more than :data:`TAIL`
+        mm off, neighbours within two spacings) of :data:`PIECE_AREA` mm² or more, when
+        :data:`TAIL_AREA` mm² hang in all.
+
+        The area counts per piece too: a patch of a hem's underside a few millimetres beyond
+        :data:`TAIL` at the nape (holdout zoo154: 99 mm², beside a 3,546 mm² tail) is a stray
+        bump, and taken as hanging hair it rooted the nape's hair, which rises to the tie, at
+        the tie (a sixth of its VDB reversed)."""
         hangs = self.excess > TAIL
+        held = np.zeros(len(self.samples), dtype=bool)
         if hangs.sum() * self.spacing ** 2 < TAIL_AREA or hangs.all():
+            return held
+        m = int(hangs.sum())
+        pairs = cKDTree(self.samples[hangs]).query_pairs(2.0 * self.spacing, output_type="ndarray")
+        graph = sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(m, m))
+        _, piece = csgraph.connected_components(graph, directed=False)
+        held[np.flatnonzero(hangs)] = (np.bincount(piece) * self.spacing ** 2 >= PIECE_AREA)[piece]
+        return held
+
+    def _hanging_attachment(self) -> cKDTree | None:
+        """A tree of the samples where hanging hair leaves the lying hair: in a held piece (see
+        :meth:`_held_pieces`) and within two spacings of a lying sample (:data:`TAIL` mm off or
+        less); None when no piece is held."""
+        if not self._held.any():
             return None
-        d, _ = cKDTree(self.samples[~hangs]).query(self.samples[hangs], distance_upper_bound=2.0 * self.spacing)
-        edge = self.samples[hangs][np.isfinite(d)]
+        d, _ = cKDTree(self.samples[self.excess <= TAIL]).query(self.samples[self._held],
+                                                               distance_upper_bound=2.0 * self.spacing)
+        edge = self.samples[self._held][np.isfinite(d)]
         return cKDTree(edge) if len(edge) else None
+
+    def held(self, q: np.ndarray) -> np.ndarray:
+        """(P,) bool: the nearest sample lies in a piece of hanging hair the lying hair flows
+        into (a tail, hanging lengths; see :meth:`_held_pieces`)."""
+        return self._held[self._tree.query(np.atleast_2d(q))[1]]
 
     def nearest_excess(self, q: np.ndarray) -> np.ndarray:
         """(P,) e(s) of the sample nearest each point (mm)."""

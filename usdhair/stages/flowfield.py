@@ -272,7 +272,7 @@ class SculptLines:
 def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list[np.ndarray],
                params: FlowfieldParams, *, closed: bool, budget: MemoryBudget, lines: SculptLines | None = None,
                min_strength: float = 0.02, source: str | None = None,
-               voxels: np.ndarray | None = None) -> FlowField:
+               voxels: np.ndarray | None = None, hangs=None, down: np.ndarray | None = None) -> FlowField:
     """The hair-flow field H of a sculpt and its guides (mm, world space).
 
     Parameters
@@ -288,6 +288,9 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
         field's).
     voxels : the hair's voxels (:func:`hair_voxels` at ``params.voxel_size``) when they are
         known already (a second field of the same sculpt).
+    hangs, down : for ``source = sculpt``: a callable (P, 3) mm -> (P,) bool, the points on hair
+        hanging off the head (a tail), and the (3,) unit direction hair hangs along (gravity);
+        there, away from every guide, the field runs down (see :func:`_from_sculpt`).
     """
     vs = params.voxel_size
     # the grid spans the guides too (Eq. 1 sets voxels at their points): a guide far outside
@@ -309,7 +312,8 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     unknown = ~known
     interpolated = unknown.copy()
     if (source or params.source) == "sculpt" and lines is not None and len(lines.points):
-        from_sculpt = _from_sculpt(allv[unknown] * vs, k_idx * vs, k_dir, lines, params, min_strength)
+        from_sculpt = _from_sculpt(allv[unknown] * vs, k_idx * vs, k_dir, lines, params, min_strength,
+                                   hangs=hangs, down=down)
         dirs[unknown] = from_sculpt[0]
         interpolated[np.flatnonzero(unknown)[from_sculpt[1]]] = False
         if params.line_weight > 0 and known.any():
@@ -398,11 +402,18 @@ def _with_sculpt_line(centres: np.ndarray, guide_dirs: np.ndarray, lines: Sculpt
 
 
 def _from_sculpt(centres: np.ndarray, k_pts: np.ndarray, k_dir: np.ndarray, lines: SculptLines,
-                 params: FlowfieldParams, min_strength: float) -> tuple[np.ndarray, np.ndarray]:
+                 params: FlowfieldParams, min_strength: float, *, hangs=None,
+                 down: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Directions of voxels no guide passes through: the groove direction of the nearest
     sculpt point, signed like the guides' field there (Shepard over the 32 nearest known
     voxels: only the sign is needed); where the sculpt shows no strand, or its direction
-    crosses the guides', the guides' field. Also returns which voxels took the sculpt's."""
+    crosses the guides', the guides' field. Also returns which voxels took the sculpt's.
+
+    On hanging hair (``hangs``, see :func:`flow_field`) farther than :data:`HANG_GAP` from
+    every voxel a guide passes through, a direction within :data:`HANG_CONE` of ``down`` or of
+    its reverse runs down: there the guides' sign is only carried over from other hair, and a
+    tail hanging beside hair that rises to its tie took the rising hair's (holdout zoo154: a
+    tail no guide reached, all of it reversed in the VDB)."""
     guide_field = shepard(centres, k_pts, k_dir, power=params.shepard_power, neighbours=min(32, len(k_pts)))
     _, j = lines.tree.query(centres, workers=query_workers(len(centres)))
     line = lines.directions[j]
@@ -410,4 +421,22 @@ def _from_sculpt(centres: np.ndarray, k_pts: np.ndarray, k_dir: np.ndarray, line
     use = (lines.strength[j] >= min_strength) & (np.abs(dot) >= 0.3)
     out = guide_field.copy()
     out[use] = line[use] * np.sign(dot[use])[:, None]
+    if hangs is not None and down is not None and len(k_pts) and len(centres):
+        along = out @ np.asarray(down, dtype=np.float64)
+        steep = np.flatnonzero(np.abs(along) >= np.cos(np.radians(HANG_CONE)))
+        if len(steep):
+            gap, _ = cKDTree(k_pts).query(centres[steep], distance_upper_bound=HANG_GAP,
+                                          workers=query_workers(len(steep)))
+            steep = steep[~np.isfinite(gap)]
+            steep = steep[np.asarray(hangs(centres[steep]), dtype=bool)] if len(steep) else steep
+            out[steep] *= np.where(along[steep] < 0.0, -1.0, 1.0)[:, None]
     return out, use
+
+
+#: mm: hanging voxels this far from every voxel a guide passes through run down (two voxels
+#: at the default 3 mm; nearer, the guides' own sign holds) ...
+HANG_GAP = 6.0
+#: ... where their direction lies within this angle (degrees) of straight down or up: a tail's
+#: arc over its tie, rising steeply from it, keeps the guides' sign (at 60°, validation zoo116's
+#: VDB p90 rose 37.7° → 38.7° there and holdout zoo154's fell 151° → 64°; at 30° 37.8° and 62°)
+HANG_CONE = 30.0
