@@ -49,6 +49,33 @@ def test_sphere_sdf_value_and_gradient(ball):
     assert sdf.holes_closed == 0 and sdf.own_triangles == len(sdf.triangles)
 
 
+def test_the_distance_after_the_outward_direction_reuses_its_closest_points_and_is_the_same():
+    """The outward direction of a large array remembers its exact closest points; the
+    distance of the same array reads them where it needs them, another array's does not, and
+    the values are those of a field that remembers nothing (bit for bit)."""
+    from usdhair.stages import headsdf
+
+    pts, tris = sphere(R, 4)
+    rng = np.random.default_rng(5)
+    dirs = rng.normal(size=(headsdf.MEMO_POINTS + 500, 3))
+    p = dirs / np.linalg.norm(dirs, axis=1, keepdims=True) * rng.uniform(5.0, 130.0, (len(dirs), 1))
+    fresh, memo = head_sdf(pts, tris), head_sdf(pts, tris)
+    asked = []
+    query = memo.proximity.query
+    memo.proximity.query = lambda q: asked.append(len(q)) or query(q)  # noqa: E731
+    np.testing.assert_array_equal(memo.outward(p), fresh.outward(p))
+    np.testing.assert_array_equal(memo.distance(p), fresh.distance(p))
+    assert asked == [len(p)]                                  # the distance asked nothing more
+    q = p.copy()
+    q[0] *= 1.5
+    np.testing.assert_array_equal(memo.distance(q), fresh.distance(q))
+    assert len(asked) == 2 and asked[1] < len(q)              # only its far points, as before
+    small = p[:100]
+    np.testing.assert_array_equal(memo.outward(small), fresh.outward(small))
+    np.testing.assert_array_equal(memo.distance(p), fresh.distance(p))
+    assert len(asked) == 3                                    # a small array is not remembered
+
+
 def test_open_head_is_closed_before_voxelising():
     pts, tris = sphere(R, 4)
     keep = pts[tris].mean(axis=1)[:, 1] > -60.0  # cut the "neck" off

@@ -10,6 +10,7 @@ mesh (libigl) signed by its winding number, so a point anywhere gets a true dist
 
 from __future__ import annotations
 
+import hashlib
 import logging
 
 import numpy as np
@@ -26,6 +27,9 @@ log = logging.getLogger(__name__)
 VDB_BYTES_PER_VOXEL = 12.0
 #: the crop reaches this far beyond the hair's bounds (mm): growth and repulsion work there
 CROP_MARGIN = 40.0
+#: the exact closest points of an array this large or larger are remembered (see
+#: :meth:`HeadSDF._closest`); smaller queries are many and cheap, and not worth a key
+MEMO_POINTS = 10000
 
 
 class HeadSDF:
@@ -72,6 +76,7 @@ class HeadSDF:
         self.vertex_normals = vertex_normals(self.points, self.triangles)
         self._authored: MeshProximity | None = None
         self._patches: MeshProximity | None = None
+        self._memo: tuple | None = None
 
     @property
     def authored(self) -> MeshProximity:
@@ -117,7 +122,8 @@ class HeadSDF:
         # clamped background, and beyond it (or outside the crop) the exact distance is used.
         far = ~np.isfinite(f) | (np.abs(f) > self.near)
         if far.any():
-            _, d, _ = self.proximity.query(p[far])
+            memo = self._remembered(p)
+            d = memo[1][far] if memo is not None else self.proximity.query(p[far])[1]
             # the level set's sign holds beyond its band; only points off the crop need
             # :meth:`is_inside`'s (costly) winding number
             inside = f[far] < 0
@@ -182,7 +188,7 @@ class HeadSDF:
         """(P, 3) unit directions away from the head: from the closest head point to the
         point (the gradient of the exact distance), for points anywhere."""
         p = np.atleast_2d(np.asarray(points, dtype=np.float64))
-        c, d, tri = self.proximity.query(p)
+        c, d, tri = self._closest(p)
         v = p - c
         inside = self.is_inside(p)
         v[inside] *= -1.0
@@ -191,6 +197,28 @@ class HeadSDF:
         v[on] = self.proximity.face_normals[tri[on]]
         n[on] = 1.0
         return v / n
+
+    def _key(self, p: np.ndarray) -> tuple:
+        return p.shape, hashlib.blake2b(np.ascontiguousarray(p).view(np.uint8), digest_size=16).digest()
+
+    def _closest(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``proximity.query(p)``, remembered for the last array of :data:`MEMO_POINTS` points or
+        more: the curvature stage asks every sculpt vertex's closest head point for the
+        outward direction, then (where the sculpt may hang off the head) for the distance, and
+        the exact query is most of what both cost (the curvature stage of zoo107, 247k
+        triangles: 1.26 → 1.00 s; zoo105 1.12 → 1.03 s; the same values)."""
+        if len(p) < MEMO_POINTS:
+            return self.proximity.query(p)
+        key = self._key(p)
+        if self._memo is None or self._memo[0] != key:
+            self._memo = (key, self.proximity.query(p))
+        return self._memo[1]
+
+    def _remembered(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The remembered ``proximity.query(p)`` when ``p`` is the array last remembered."""
+        if self._memo is None or len(p) < MEMO_POINTS or self._memo[0] != self._key(p):
+            return None
+        return self._memo[1]
 
     def surface_normal_near(self, points: np.ndarray) -> np.ndarray:
         """(P, 3) unit normal of the head vertex nearest each point (the paper's push direction)."""
