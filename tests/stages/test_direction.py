@@ -362,6 +362,29 @@ def test_a_bump_of_the_hem_beside_the_nape_does_not_turn_the_hair_rising_to_the_
     np.testing.assert_allclose(out.curves[0][0], nape_root)
 
 
+def test_the_reach_potential_is_the_maximum_over_every_far_sample_bit_for_bit():
+    """At each point, the max over the samples more than 1 mm farther from the scalp than the
+    lying hair, within 4 REACH_RADIUS, of e(s) exp(-|q - s| / REACH_RADIUS), each term taken
+    as written (the distance from the components): the screen passes over none that could be
+    the maximum, at a head's coordinates, at a sample itself and beyond the cut."""
+    from usdhair.stages.direction import REACH_RADIUS, SculptReach
+
+    rng = np.random.default_rng(11)
+    samples = rng.uniform(-120.0, 120.0, (3000, 3)) + np.array([0.0, 1650.0, 20.0])
+    excess = np.where(rng.random(3000) < 0.5, rng.exponential(15.0, 3000), 0.0)
+    reach = SculptReach(samples, excess)
+    far = excess > 1.0
+    q = np.concatenate([samples[rng.choice(3000, 200)] + rng.normal(0.0, 4.0, (200, 3)),
+                        samples[far][:20], samples[far][:5] + 1e-7,
+                        rng.uniform(-600.0, 600.0, (40, 3)) + np.array([0.0, 1650.0, 20.0])])
+    d = np.sqrt(((samples[far][None, :, :] - q[:, None, :]) ** 2).sum(axis=2))
+    oracle = np.max(np.where(d <= 4.0 * REACH_RADIUS, excess[far][None, :] * np.exp(-d / REACH_RADIUS), 0.0),
+                    axis=1)
+    got = reach(q)
+    assert (oracle == 0).sum() >= 5 and (oracle > 0).sum() >= 200       # some points beyond every cut
+    np.testing.assert_array_equal(got, oracle)
+
+
 def test_a_stray_lock_off_the_head_orients_nothing():
     # 150 mm² of hair hanging is a lock, not where the lying hair flows (TAIL_AREA)
     from usdhair.stages.direction import TAIL_AREA, sculpt_reach

@@ -58,6 +58,13 @@ from ..params import DirectionParams
 W_PARTING, W_SCALP, W_REACH, W_GRAVITY = 3.0, 1.0, 4.0, 0.5
 #: mm: the decay length of the reach potential (see :class:`SculptReach`)
 REACH_RADIUS = 80.0
+#: the reach potential's lower bound per point comes from this many nearest far samples; a
+#: sample is passed over when its log-potential falls this far below the bound or more; and
+#: the potential is taken for about this many point-sample pairs at a time
+REACH_BOUND_SAMPLES, REACH_LOG_SLACK, REACH_CHUNK = 8, 1e-9, 1 << 21
+#: mm of slack the screen gives distances taken from dot products (their rounding error at a
+#: head's coordinates is below 1e-6 mm but for points within about 1e-3 mm of each other)
+REACH_SCREEN_MM = 0.01
 #: mm of height between a hanging guide's ends (see :meth:`SculptReach.off_head`) that make
 #: its evidence firm
 HANG_SCALE = 20.0
@@ -342,13 +349,37 @@ class SculptReach:
         return self._attachment.query(np.atleast_2d(q))[0]
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
-        q = np.atleast_2d(q)
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
         out = np.zeros(len(q))
-        if self._far is None:
+        if self._far is None or not len(q):
             return out
         tree, excess = self._far
-        m = tree.sparse_distance_matrix(cKDTree(q), 4.0 * REACH_RADIUS, output_type="coo_matrix")
-        np.maximum.at(out, m.col, excess[m.row] * np.exp(-m.data / REACH_RADIUS))
+        pts, cut = tree.data, 4.0 * REACH_RADIUS
+        # Every far sample within the cut weighs in (the k-d tree's sparse distance matrix of
+        # them all took 0.16 s of zoo107's 0.2 s here). The nearest few bound each point's
+        # maximum from below; a sample whose log-potential falls short of that bound cannot
+        # reach it, and only the rest take the exponential: the same values, the same maximum.
+        k = min(REACH_BOUND_SAMPLES, len(excess))
+        dk, jk = tree.query(q, k=k)
+        dk, jk = dk.reshape(len(q), k), jk.reshape(len(q), k)
+        low = np.max(np.where(dk <= cut, excess[jk] * np.exp(-dk / REACH_RADIUS), 0.0), axis=1)
+        floor = np.log(np.maximum(low, 1e-300)) - REACH_LOG_SLACK
+        log_e = np.log(excess)
+        # the screen reads distances from the dot products (a matrix product: fast, but off
+        # by up to about 1e-6 mm at a head's coordinates), with that much more slack; the pairs
+        # it keeps take their distance as the tree does, |q - s| from its components
+        p2 = np.einsum("ij,ij->i", pts, pts)
+        step = max(1, REACH_CHUNK // len(pts))
+        for a in range(0, len(q), step):
+            qa = q[a:a + step]
+            d2 = np.einsum("ij,ij->i", qa, qa)[:, None] + p2[None, :] - 2.0 * (qa @ pts.T)
+            rough = np.sqrt(np.maximum(d2, 0.0))
+            i, j = np.nonzero((rough <= cut + REACH_SCREEN_MM)
+                              & (log_e[None, :] - (rough - REACH_SCREEN_MM) / REACH_RADIUS >= floor[a:a + step, None]))
+            d = np.sqrt(((pts[j] - qa[i]) ** 2).sum(axis=1))
+            keep = (d <= cut) & (log_e[j] - d / REACH_RADIUS >= floor[a + i])
+            i, j, d = i[keep], j[keep], d[keep]
+            np.maximum.at(out, a + i, excess[j] * np.exp(-d / REACH_RADIUS))
         return out
 
     def off_head(self, q: np.ndarray) -> np.ndarray:
