@@ -383,6 +383,12 @@ def test_the_reach_potential_is_the_maximum_over_every_far_sample_bit_for_bit():
     got = reach(q)
     assert (oracle == 0).sum() >= 5 and (oracle > 0).sum() >= 200       # some points beyond every cut
     np.testing.assert_array_equal(got, oracle)
+    # and on a stage placed 1,000 km away (the screen works about the samples' centre)
+    far_off = np.array([1.0e9, -3.0e8, 5.0e8])
+    d = np.sqrt((((samples[far] + far_off)[None, :, :] - (q + far_off)[:, None, :]) ** 2).sum(axis=2))
+    oracle = np.max(np.where(d <= 4.0 * REACH_RADIUS, excess[far][None, :] * np.exp(-d / REACH_RADIUS), 0.0),
+                    axis=1)
+    np.testing.assert_array_equal(SculptReach(samples + far_off, excess)(q + far_off), oracle)
 
 
 def test_a_stray_lock_off_the_head_orients_nothing():

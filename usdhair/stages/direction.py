@@ -62,8 +62,8 @@ REACH_RADIUS = 80.0
 #: sample is passed over when its log-potential falls this far below the bound or more; and
 #: the potential is taken for about this many point-sample pairs at a time
 REACH_BOUND_SAMPLES, REACH_LOG_SLACK, REACH_CHUNK = 8, 1e-9, 1 << 21
-#: mm of slack the screen gives distances taken from dot products (their rounding error at a
-#: head's coordinates is below 1e-6 mm but for points within about 1e-3 mm of each other)
+#: mm of slack the screen gives distances taken from dot products (about the samples' centre,
+#: their rounding error is below 1e-4 mm for a sculpt a metre across)
 REACH_SCREEN_MM = 0.01
 #: mm of height between a hanging guide's ends (see :meth:`SculptReach.off_head`) that make
 #: its evidence firm
@@ -365,14 +365,17 @@ class SculptReach:
         low = np.max(np.where(dk <= cut, excess[jk] * np.exp(-dk / REACH_RADIUS), 0.0), axis=1)
         floor = np.log(np.maximum(low, 1e-300)) - REACH_LOG_SLACK
         log_e = np.log(excess)
-        # the screen reads distances from the dot products (a matrix product: fast, but off
-        # by up to about 1e-6 mm at a head's coordinates), with that much more slack; the pairs
-        # it keeps take their distance as the tree does, |q - s| from its components
-        p2 = np.einsum("ij,ij->i", pts, pts)
+        # the screen reads distances from the dot products (a matrix product: fast, but off by
+        # up to about 1e-4 mm for coordinates of a metre, so taken about the samples' centre
+        # whatever the stage's offset), with REACH_SCREEN_MM more slack; the pairs it keeps
+        # take their distance as the tree does, |q - s| from the components
+        centre = pts.mean(axis=0)
+        pc, qc = pts - centre, q - centre
+        p2 = np.einsum("ij,ij->i", pc, pc)
         step = max(1, REACH_CHUNK // len(pts))
         for a in range(0, len(q), step):
-            qa = q[a:a + step]
-            d2 = np.einsum("ij,ij->i", qa, qa)[:, None] + p2[None, :] - 2.0 * (qa @ pts.T)
+            qa, qca = q[a:a + step], qc[a:a + step]
+            d2 = np.einsum("ij,ij->i", qca, qca)[:, None] + p2[None, :] - 2.0 * (qca @ pc.T)
             rough = np.sqrt(np.maximum(d2, 0.0))
             i, j = np.nonzero((rough <= cut + REACH_SCREEN_MM)
                               & (log_e[None, :] - (rough - REACH_SCREEN_MM) / REACH_RADIUS >= floor[a:a + step, None]))
