@@ -373,7 +373,7 @@ def test_the_major_axis_is_the_larger_eigenvalues_eigenvector_without_trigonomet
     m12[100:150] = 1e-12
     m22[100:150] = m11[100:150] + 1.0
     m12[150:160] = -1e-300
-    c, s = _major_axis(m11, m12, m22)
+    c, s, gap = _major_axis(m11, m12, m22)
     theta = 0.5 * np.arctan2(2 * m12, m11 - m22)
     np.testing.assert_allclose(c, np.cos(theta), rtol=0, atol=4e-16)
     np.testing.assert_allclose(np.abs(s), np.abs(np.sin(theta)), rtol=0, atol=4e-16)
@@ -386,3 +386,6 @@ def test_the_major_axis_is_the_larger_eigenvalues_eigenvector_without_trigonomet
     assert np.all(np.linalg.norm(np.einsum("nij,nj->ni", M, v) - lam[:, None] * v, axis=1) <= 1e-12 * scale)
     flat = (m11 == m22) & (m12 == 0)
     assert flat.sum() == 25 and np.all(c[flat] == 1.0) and np.all(s[flat] == 0.0)
+    # the gap between the eigenvalues, λ₁ − λ₂ (0 on multiples of the identity)
+    np.testing.assert_array_equal(gap, np.sqrt((m11 - m22) ** 2 + 4 * m12 ** 2))
+    assert np.all(gap[flat] == 0.0)

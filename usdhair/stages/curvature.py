@@ -281,16 +281,16 @@ def line_field(curv: Curvature, A: sparse.csr_matrix, passes: int) -> tuple[np.n
     m11 = np.einsum("ni,nij,nj->n", t1, T, t1)
     m12 = np.einsum("ni,nij,nj->n", t1, T, t2)
     m22 = np.einsum("ni,nij,nj->n", t2, T, t2)
-    c, s = _major_axis(m11, m12, m22)
+    c, s, strength = _major_axis(m11, m12, m22)
     d = c[:, None] * t1 + s[:, None] * t2
-    strength = np.sqrt((m11 - m22) ** 2 + 4 * m12 ** 2)
     return d, strength
 
 
-def _major_axis(m11: np.ndarray, m12: np.ndarray, m22: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _major_axis(m11: np.ndarray, m12: np.ndarray, m22: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cosine and sine of θ, the angle of the eigenvector of the larger eigenvalue of each
     symmetric [[m11, m12], [m12, m22]]: θ = ½ atan2(2 m12, m11 − m22), in (−π/2, π/2], so cos θ
-    ≥ 0; θ = 0 where the matrix is a multiple of the identity. Arrays (N,), results (N,).
+    ≥ 0; θ = 0 where the matrix is a multiple of the identity. Also the gap between the two
+    eigenvalues, √((m11 − m22)² + 4 m12²) (≥ 0). Arrays (N,), results (N,).
 
     By the half-angle formulas, with square roots and divisions only: those are correctly
     rounded on every CPU, where NumPy's arctan2, cos and sin run its own SIMD code on a CPU
@@ -299,9 +299,9 @@ def _major_axis(m11: np.ndarray, m12: np.ndarray, m22: np.ndarray) -> tuple[np.n
     guides by a trace step (the golden shot on an AVX-512 machine against one without)."""
     a = m11 - m22
     b = 2.0 * m12
-    r = np.sqrt(a * a + b * b)
-    flat = r == 0
-    r = np.where(flat, 1.0, r)
+    gap = np.sqrt(a * a + b * b)
+    flat = gap == 0
+    r = np.where(flat, 1.0, gap)
     cos2 = np.where(flat, 1.0, a / r)
     sin2 = np.where(flat, 0.0, b / r)
     # the larger of cos θ and |sin θ| from its half-angle root, the other from sin 2θ = 2 sin θ cos θ
@@ -311,7 +311,7 @@ def _major_axis(m11: np.ndarray, m12: np.ndarray, m22: np.ndarray) -> tuple[np.n
     s_root = np.copysign(np.sqrt(0.5 * (1.0 - cos2)), np.where(sin2 == 0, 1.0, sin2))
     c = np.where(near, c_root, sin2 / (2.0 * np.where(near, 1.0, s_root)))
     s = np.where(near, sin2 / (2.0 * np.where(near, c_root, 1.0)), s_root)
-    return c, s
+    return c, s, gap
 
 
 def _accumulate(pts: np.ndarray, tris: np.ndarray, nrm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -357,7 +357,7 @@ def _principal(acc: np.ndarray, nrm: np.ndarray) -> Curvature:
     H = 0.5 * (m11 + m22)
     disc = np.sqrt(np.maximum(H * H - K, 0.0))
     k_min, k_max = H - disc, H + disc
-    c, s = _major_axis(m11, m12, m22)
+    c, s, _ = _major_axis(m11, m12, m22)
     c, s = c[:, None], s[:, None]
     d_max = c * t1 + s * t2
     d_min = -s * t1 + c * t2
