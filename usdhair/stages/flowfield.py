@@ -391,14 +391,23 @@ def _with_sculpt_line(centres: np.ndarray, guide_dirs: np.ndarray, lines: Sculpt
     guides pass through, a guide's chord was 1.5–2° off the truth (median) on straight grooves
     and the line 2.2–3°; on curly ones the guide 8.6–9.4° and the line 6.5–7.3°. Their mean
     made the VDB's median better on 20 of 22 tuning shots; the line alone, on 14 (worse on 8)."""
-    _, j = lines.tree.query(centres, workers=query_workers(len(centres)))
-    line = lines.directions[j]
-    dot = np.einsum("ij,ij->i", line, guide_dirs)
-    use = (lines.strength[j] >= min_strength) & (np.abs(dot) >= np.cos(np.radians(BLEND_ANGLE)))
+    line, use = _nearest_line(centres, guide_dirs, lines, min_strength, np.cos(np.radians(BLEND_ANGLE)))
     out = guide_dirs.copy()
-    mean = (1.0 - weight) * guide_dirs[use] + weight * line[use] * np.sign(dot[use])[:, None]
+    mean = (1.0 - weight) * guide_dirs[use] + weight * line[use]
     out[use] = mean / np.linalg.norm(mean, axis=1, keepdims=True)
     return out
+
+
+def _nearest_line(centres: np.ndarray, field: np.ndarray, lines: SculptLines, min_strength: float,
+                  min_cos: float) -> tuple[np.ndarray, np.ndarray]:
+    """(P, 3) the strand line of the sculpt point nearest each centre (mm), signed like
+    ``field`` (P, 3), and (P,) bool where that point shows a line (``min_strength``, mm⁻¹)
+    whose cosine with the field is ``min_cos`` or more in size."""
+    _, j = lines.tree.query(centres, workers=query_workers(len(centres)))
+    line = lines.directions[j]
+    dot = np.einsum("ij,ij->i", line, field)
+    use = (lines.strength[j] >= min_strength) & (np.abs(dot) >= min_cos)
+    return line * np.sign(dot)[:, None], use
 
 
 def _from_sculpt(centres: np.ndarray, k_pts: np.ndarray, k_dir: np.ndarray, lines: SculptLines,
@@ -415,12 +424,9 @@ def _from_sculpt(centres: np.ndarray, k_pts: np.ndarray, k_dir: np.ndarray, line
     tail hanging beside hair that rises to its tie took the rising hair's (holdout zoo154: a
     tail no guide reached, all of it reversed in the VDB)."""
     guide_field = shepard(centres, k_pts, k_dir, power=params.shepard_power, neighbours=min(32, len(k_pts)))
-    _, j = lines.tree.query(centres, workers=query_workers(len(centres)))
-    line = lines.directions[j]
-    dot = np.einsum("ij,ij->i", line, guide_field)
-    use = (lines.strength[j] >= min_strength) & (np.abs(dot) >= 0.3)
+    line, use = _nearest_line(centres, guide_field, lines, min_strength, 0.3)
     out = guide_field.copy()
-    out[use] = line[use] * np.sign(dot[use])[:, None]
+    out[use] = line[use]
     if hangs is not None and down is not None and len(k_pts) and len(centres):
         along = out @ np.asarray(down, dtype=np.float64)
         steep = np.flatnonzero(np.abs(along) >= np.cos(np.radians(HANG_CONE)))
