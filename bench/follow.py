@@ -57,7 +57,7 @@ def follow(out: Path, name: str, min_piece: float) -> dict:
     curv = vertex_curvature(prep.points, prep.triangles, p.curvature,
                             outward=sdf.outward if p.curvature.outer_only else None)
     parting = shot.hair.points[shot.parting] if shot.parting is not None else None
-    q = grooves.SurfaceQuery(curv, parting)
+    q = grooves.SurfaceQuery(curv, parting, threshold=p.curvature.threshold)
     step = 0.5
     vp, vt, vown = resampled_with_tangents(truth.visible, step)
     counts = np.bincount(vown, minlength=len(truth.visible))

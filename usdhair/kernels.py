@@ -591,7 +591,7 @@ def valley_offset(s: np.ndarray, z: np.ndarray, window: int, tilt_depth: float, 
 #: :func:`groove_steps`), in order, as one signature fragment
 _SURFACE = ("f8[:, ::1], i8[::1], i8[::1], f8[::1], f8, i8[::1], "
             "f8[:, ::1], i8[::1], i8[::1], f8[::1], f8, i8[::1], f8[:, ::1], i8, "
-            "f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1], b1[::1], f8[::1], i8, f8[::1]")
+            "f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1], f8[::1], b1[::1], f8[::1], i8, f8[::1]")
 #: the step's scratch: one point (1, 3), neighbours' distances and indices (1, K), K at least
 #: 8 and the base's count, the profile and its level (S,)
 _SCRATCH = "f8[:, ::1], f8[:, ::1], i8[:, ::1], f8[::1], f8[::1]"
@@ -611,7 +611,8 @@ def step_scratch(kb: int, samples: int) -> tuple:  # pragma: no cover - compiled
 def groove_step(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.ndarray, vcell: float,
                 vdims: np.ndarray, bs: np.ndarray, border: np.ndarray, bstart: np.ndarray, blo: np.ndarray,
                 bcell: float, bdims: np.ndarray, bnormals: np.ndarray, kb: int, p: np.ndarray, normals: np.ndarray,
-                kmin: np.ndarray, along: np.ndarray, usable: np.ndarray, s: np.ndarray, window: int, prm: np.ndarray,
+                kmin: np.ndarray, along: np.ndarray, trust: np.ndarray, usable: np.ndarray, s: np.ndarray,
+                window: int, prm: np.ndarray,
                 x: np.ndarray, t: np.ndarray, gap: np.ndarray, r: int, y: np.ndarray, new_t: np.ndarray,
                 one: np.ndarray, dk: np.ndarray, jk: np.ndarray, z: np.ndarray,
                 level: np.ndarray) -> tuple:  # pragma: no cover - compiled
@@ -623,7 +624,8 @@ def groove_step(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.
 
     vs .. vdims : :class:`~usdhair.geometry.GridNeighbours` of the surface's vertices ``p``;
     bs .. bdims : of the base normals' subsample, ``bnormals`` its normals, ``kb`` how many
-    are summed; s, window : the samples across and the parabola's half-width in samples;
+    are summed; trust : (N,) per vertex, the share in [0, 1] of ``prm[9]`` the sculpt's strand
+    direction there gets; s, window : the samples across and the parabola's half-width in samples;
     prm : step, threshold, max_gap, the least cosine of a turn, the farthest projection, the
     snap's tilt depth and largest move, the merge radius, the merge's neighbours, the weight of
     the sculpt's strand direction in a valley's new direction, the bottom's curvature that
@@ -699,7 +701,7 @@ def groove_step(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.
     sg = 1.0 if sg > 0.0 else (-1.0 if sg < 0.0 else 0.0)
     ax, ay, az = ax * sg, ay * sg, az * sg
     if valley:
-        wa = prm[9]
+        wa = prm[9] * trust[j]
         fx = (1.0 - wa) * ux + wa * ax
         fy = (1.0 - wa) * uy + wa * ay
         fz = (1.0 - wa) * uz + wa * az
@@ -716,7 +718,8 @@ def groove_step(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.
 def groove_steps(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.ndarray, vcell: float,
                  vdims: np.ndarray, bs: np.ndarray, border: np.ndarray, bstart: np.ndarray, blo: np.ndarray,
                  bcell: float, bdims: np.ndarray, bnormals: np.ndarray, kb: int, p: np.ndarray, normals: np.ndarray,
-                 kmin: np.ndarray, along: np.ndarray, usable: np.ndarray, s: np.ndarray, window: int, prm: np.ndarray,
+                 kmin: np.ndarray, along: np.ndarray, trust: np.ndarray, usable: np.ndarray, s: np.ndarray,
+                window: int, prm: np.ndarray,
                  x: np.ndarray, t: np.ndarray, gap: np.ndarray, y: np.ndarray, new_t: np.ndarray,
                  in_valley: np.ndarray, stop: np.ndarray) -> None:  # pragma: no cover - compiled
     """:func:`groove_step` for every row of ``x``, ``t``, ``gap``
@@ -724,8 +727,8 @@ def groove_steps(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np
     one, dk, jk, z, level = step_scratch(kb, s.shape[0])
     for r in range(x.shape[0]):
         in_valley[r], stop[r] = groove_step(vs, vorder, vstart, vlo, vcell, vdims, bs, border, bstart, blo, bcell,
-                                            bdims, bnormals, kb, p, normals, kmin, along, usable, s, window, prm, x,
-                                            t, gap, r, y, new_t, one, dk, jk, z, level)
+                                            bdims, bnormals, kb, p, normals, kmin, along, trust, usable, s, window,
+                                            prm, x, t, gap, r, y, new_t, one, dk, jk, z, level)
 
 
 @_compiled("void(f8[:, ::1], i8[::1], f8[:, ::1], f8[:, ::1], i8, f8[:, ::1], f8[:, ::1], f8[::1], i8[::1])")
@@ -963,7 +966,8 @@ def hash_nearest(points: np.ndarray, cell: float, keys: np.ndarray, head: np.nda
 def trace_round(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.ndarray, vcell: float,
                 vdims: np.ndarray, bs: np.ndarray, border: np.ndarray, bstart: np.ndarray, blo: np.ndarray,
                 bcell: float, bdims: np.ndarray, bnormals: np.ndarray, kb: int, p: np.ndarray, normals: np.ndarray,
-                kmin: np.ndarray, along: np.ndarray, usable: np.ndarray, s: np.ndarray, window: int, prm: np.ndarray,
+                kmin: np.ndarray, along: np.ndarray, trust: np.ndarray, usable: np.ndarray, s: np.ndarray,
+                window: int, prm: np.ndarray,
                 seeds: np.ndarray, t0: np.ndarray, ids: np.ndarray, max_steps: int, taken: np.ndarray,
                 tkeys: np.ndarray, thead: np.ndarray, tnxt: np.ndarray) -> tuple:  # pragma: no cover - compiled
     """One round of groove traces, all at once, step by step (see
@@ -1022,7 +1026,7 @@ def trace_round(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np.
                 continue
             any_active = True
             in_valley[r], stop[r] = groove_step(vs, vorder, vstart, vlo, vcell, vdims, bs, border, bstart, blo,
-                                                bcell, bdims, bnormals, kb, p, normals, kmin, along, usable, s,
+                                                bcell, bdims, bnormals, kb, p, normals, kmin, along, trust, usable, s,
                                                 window, prm, x, t, gap, r, y, new_t, one, dk, jk, z, level)
         if not any_active:
             break

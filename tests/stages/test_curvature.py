@@ -124,6 +124,17 @@ def test_groove_curvature_per_vertex_is_the_analytic_one():
     np.testing.assert_allclose(strength[valley], k0, rtol=0.03)
 
 
+def test_the_line_fields_votes_agree_all_along_a_straight_groove():
+    """The coherence (λ₁ − λ₂) / (λ₁ + λ₂) of the line field's tensor: every vote along a
+    straight groove is the same direction (y), so the tensor has rank one there: 1."""
+    lam, amp = 15.0, 1.0
+    pts, tris = wavy(lam, amp)
+    c = vertex_curvature(pts, tris, CurvatureParams())
+    valley, _ = _valleys(pts, lam, 0.5)
+    np.testing.assert_allclose(c.flow_coherence[valley], 1.0, atol=1e-8)
+    assert np.all((c.flow_coherence >= 0.0) & (c.flow_coherence <= 1.0))
+
+
 def test_default_scale_measures_the_groove_not_the_triangles_or_the_noise():
     lam, amp = 15.0, 1.0
     k0 = amp * (2 * np.pi / lam) ** 2

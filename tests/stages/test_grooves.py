@@ -297,7 +297,8 @@ def _numpy_steps(q, x, t, gap, *, step, threshold, max_gap):
         off[in_valley] = snap(y[in_valley], nrm[in_valley], b[in_valley])
     y = y + off[:, None] * b
     a = q.along[j] * np.sign(np.einsum("ij,ij->i", q.along[j], tt))[:, None]
-    new_t = unit(np.where(in_valley[:, None], (1.0 - ALONG) * tt + ALONG * a, tt))
+    wa = (ALONG * q.trust[j])[:, None]
+    new_t = unit(np.where(in_valley[:, None], (1.0 - wa) * tt + wa * a, tt))
     gap = np.where(in_valley, 0.0, gap + step)
     stop = (moved > 3.0) | ~q.usable[j] | (gap > max_gap) | (np.einsum("ij,ij->i", new_t, t) < MAX_TURN_COS)
     return y, new_t, in_valley, stop, gap
@@ -312,6 +313,9 @@ def test_the_compiled_step_is_the_numpy_step(grooved):
     pts, _, curv, _ = grooved
     q = SurfaceQuery(curv)
     rng = np.random.default_rng(7)
+    # every trust in the sculpt's strand direction between none and full (the grooved plane's
+    # own is 1 nearly everywhere)
+    q.trust = rng.uniform(0.0, 1.0, len(q.p))
     x = pts[rng.integers(0, len(pts), 600)] + rng.normal(0.0, 0.4, (600, 3))
     x[:40, 1] = HALF[1] + rng.uniform(-1.0, 4.0, 40)        # at and past the mesh's end
     t = rng.normal(size=(600, 3))
@@ -404,7 +408,10 @@ def test_the_compiled_round_is_the_numpy_round(surface, grooved):
         pts = np.stack([X.ravel(), Y.ravel(), -0.8 * np.cos(2 * np.pi * phase / lam)], 1)
         qd = grid_quads(*X.shape)
         curv = vertex_curvature(pts, np.concatenate([qd[:, [0, 1, 2]], qd[:, [0, 2, 3]]]), CURV, outward=UP)
-    q = SurfaceQuery(curv)
+    q = SurfaceQuery(curv, threshold=CURV.threshold)
+    if surface == "curly":
+        # a curl lowers the coherence: the trust is partial at some of the vertices
+        assert 0.01 < np.mean(q.trust < 1.0) < 0.9
     rng = np.random.default_rng(5)
     seeds = curv.points[rng.choice(np.flatnonzero(curv.k_min < CURV.threshold), 14, replace=False)]
     seeds = np.concatenate([seeds, seeds[:4] + [0.0, 7.0, 0.0]])          # pairs on one valley
@@ -492,3 +499,40 @@ def test_a_fade_shorter_than_the_gap_is_bridged_a_longer_one_is_not():
                    "the side of its groove, on the wall, and never catches it again")
 def test_a_14_mm_fade_is_bridged_by_a_20_mm_gap():
     assert _bridged(14.0, 20.0)
+
+
+def _oblique_interruption(gap: float, slope: float = 0.5, fade: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+    """The grooved plane (valleys along y at x = kλ, 120 mm long) with every groove dying out
+    over ``fade`` mm (a smoothstep) into a flat band ``gap`` mm wide whose edges run
+    obliquely, y = slope x ± gap / 2, and coming back: each groove ends in a cap cut at an
+    angle to it."""
+    x, y = np.arange(-20.0, 20.01, 0.5), np.arange(-60.0, 60.01, 0.5)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    f = np.clip((np.abs(Y - slope * X) - gap / 2) / fade, 0.0, 1.0)
+    z = -AMP * np.cos(2 * np.pi * X / LAM) * f * f * (3.0 - 2.0 * f)
+    q = grid_quads(*X.shape)
+    return np.stack([X.ravel(), Y.ravel(), z.ravel()], 1), np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+
+
+def test_a_trace_goes_straight_on_through_a_groove_cap_cut_at_an_angle():
+    """Where a groove dies out at an angle, the cap's rim votes across the groove and the line
+    field turns (its coherence drops well under the groove's own); a trace that took the
+    line there veered towards the next wall and stopped short of the groove beyond (two
+    guides, one 2 mm off its valley, before the trust). Now the trace trusts the line by its
+    coherence: the middle valley's guide crosses the interruption, within 1.5 mm of it."""
+    from usdhair.stages.grooves import SurfaceQuery
+
+    gap, slope = 6.0, 0.5
+    pts, tris = _oblique_interruption(gap, slope)
+    curv = vertex_curvature(pts, tris, CURV, outward=UP)
+    q = SurfaceQuery(curv, threshold=CURV.threshold)
+    valley = np.abs(pts[:, 0]) < 0.3
+    band = np.abs(pts[:, 1] - slope * pts[:, 0])
+    assert np.all(q.trust[valley & (band > gap / 2 + 10.0) & (np.abs(pts[:, 1]) < 50.0)] == 1.0)
+    assert q.trust[valley & (band > gap / 2) & (band < gap / 2 + 3.0)].min() == 0.0
+    guides = groove_guides(pts, tris, curv, GuidesParams(), threshold=CURV.threshold)
+    mid = [c for c in guides.curves if abs(np.median(c[:, 0])) < 2.0]
+    assert len(mid) == 1
+    c = mid[0]
+    assert c[:, 1].min() < -gap / 2 - 20.0 and c[:, 1].max() > gap / 2 + 20.0
+    assert np.abs(c[:, 0]).max() < 1.5

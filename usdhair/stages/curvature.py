@@ -41,6 +41,8 @@ class Curvature:
     normals : (N, 3) unit normals of the (denoised) surface.
     outer : (N,) bool, vertices whose surface faces away from the head (all True when unknown).
     flow, flow_strength : (N, 3), (N,) the strand-direction line field (see :func:`line_field`).
+    flow_coherence : (N,) how much the line field's votes agree there, in [0, 1] (see
+        :func:`line_field`).
     points : (N, 3) the denoised vertex positions the curvatures were measured on (mm).
     averaging : the (N, N) :func:`umbrella` of the mesh as given (before denoising) when the
         measurement scale built it, for :func:`kept_triangles` to reuse (2 s at 2M triangles).
@@ -58,6 +60,7 @@ class Curvature:
     flow_strength: np.ndarray | None = None
     points: np.ndarray | None = None
     averaging: sparse.csr_matrix | None = None
+    flow_coherence: np.ndarray | None = None
 
     def measure(self, name: str) -> np.ndarray:
         return {"gaussian": self.gaussian, "mean": self.mean, "min_principal": self.k_min}[name]
@@ -162,11 +165,11 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
             tube = np.clip((bend - loose) / (tight - loose), 0.0, 1.0)
             curv = replace(curv, k_min=curv.k_min - hang * tube * bend)
     outer = None if away is None else away > 0.0
-    flow = strength = None
+    flow = strength = coherence = None
     if A is not None:
-        flow, strength = line_field(curv, A, passes_for(FLOW_RADIUS_FACTOR * p.scale, edge))
+        flow, strength, coherence = line_field(curv, A, passes_for(FLOW_RADIUS_FACTOR * p.scale, edge))
     return Curvature(curv.gaussian, curv.mean, curv.k_min, curv.k_max, curv.dir_min, curv.dir_max, curv.normals,
-                     outer, flow, strength, pts, A)
+                     outer, flow, strength, pts, A, coherence)
 
 
 #: the surface is denoised over this share of the curvature scale before it is measured
@@ -260,13 +263,17 @@ def _smooth_normals(nrm: np.ndarray, A: sparse.csr_matrix, passes: int) -> np.nd
 FLOW_RADIUS_FACTOR = 1.0
 
 
-def line_field(curv: Curvature, A: sparse.csr_matrix, passes: int) -> tuple[np.ndarray, np.ndarray]:
+def line_field(curv: Curvature, A: sparse.csr_matrix,
+               passes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The sculpt's strand directions (unsigned) averaged as a structure tensor: where the
     surface is concave across (a groove), the direction along it (the principal direction of
     the larger curvature), weighted by that concavity, summed as ``w a aᵀ`` over the
     neighbourhood (so opposite signs agree), and the tensor's main axis in the tangent plane;
-    the strength is the tensor's anisotropy λ₁ − λ₂ (mm⁻¹). Only concavity votes: a convex
-    bend can be a crest, or a curl or a fold the groove runs round, with opposite directions."""
+    the strength is the tensor's anisotropy λ₁ − λ₂ (mm⁻¹), the coherence (λ₁ − λ₂) / (λ₁ +
+    λ₂), in [0, 1] (0 where nothing votes). Only concavity votes: a convex bend can be a
+    crest, or a curl or a fold the groove runs round, with opposite directions.
+
+    Returns (N, 3) directions, (N,) strengths, (N,) coherences."""
     a = curv.dir_max
     w = np.maximum(-curv.k_min, 0.0)
     T = (w[:, None, None] * a[:, :, None] * a[:, None, :]).reshape(len(a), 9)
@@ -283,7 +290,12 @@ def line_field(curv: Curvature, A: sparse.csr_matrix, passes: int) -> tuple[np.n
     m22 = np.einsum("ni,nij,nj->n", t2, T, t2)
     c, s, strength = _major_axis(m11, m12, m22)
     d = c[:, None] * t1 + s[:, None] * t2
-    return d, strength
+    # where a groove ends in a rounded cap, the cap's rim votes across the groove's own votes:
+    # on the zoo the line there was 20-30° off the strands, its coherence about 0.7 (0.99 along
+    # a straight groove)
+    total = m11 + m22
+    coherence = np.where(total > 0, np.minimum(strength / np.where(total > 0, total, 1.0), 1.0), 0.0)
+    return d, strength, coherence
 
 
 def _major_axis(m11: np.ndarray, m12: np.ndarray, m22: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -64,21 +64,39 @@ BASE_SPACING, BASE_NEIGHBOURS = 1.0, 64
 #: no groove is traced this close to a painted parting (mm): its crease is a valley too
 PARTING_CLEAR = 5.0
 MAX_TURN_COS = np.cos(np.radians(50.0))
+#: how far a valley's new direction trusts the sculpt's strand direction (``ALONG`` times the
+#: trust): fully where the line field's coherence is at least the sculpt's typical one (its
+#: ``TRUST_QUANTILE``-th percentile over the clear groove vertices, those a seed may start
+#: at) less ``TRUST_SPAN[1]``, not at all below that less ``TRUST_SPAN[0]``, linearly between.
+#: Where a groove dies out in a rounded cap, the cap's rim turns the line across the groove
+#: (coherence about 0.7 where a straight groove's is 0.99), and a trace that took it veered
+#: off its groove, and bridged the interruption beside it. Relative to the sculpt's own
+#: coherence: a tight curl lowers it all along (a median 0.72 on the curly test's plane,
+#: 0.95 on the zoo's curly sculpts). Chosen on the tuning seeds (against the same rule at
+#: the 25th percentile less 0.3 and at the median less 0.3: see the README)
+TRUST_QUANTILE, TRUST_SPAN = 25.0, (0.25, 0.125)
 
 
 class SurfaceQuery:
     """Nearest-vertex queries on a mesh's denoised vertices, with their attributes.
 
     ``usable`` is False where no groove may be traced: faces turned towards the head, and the
-    parting's crease (a valley along the part, which the strands leave across).
+    parting's crease (a valley along the part, which the strands leave across). ``trust``
+    (N,) in [0, 1]: how far a trace takes the sculpt's strand direction there (see
+    :data:`TRUST_SPAN`); with ``threshold`` (the curvature across a groove, mm⁻¹) relative
+    to the coherence of the vertices with twice its concavity, else 1 everywhere.
     """
 
-    def __init__(self, curv: Curvature, parting_points: np.ndarray | None = None) -> None:
+    def __init__(self, curv: Curvature, parting_points: np.ndarray | None = None, *,
+                 threshold: float | None = None) -> None:
         self.p = curv.points
         self.n = curv.normals
         self.k = curv.k_min
         self.along = curv.along()[0]
         self.outer = curv.outer if curv.outer is not None else np.ones(len(self.p), dtype=bool)
+        self.trust = np.ones(len(self.p))
+        if threshold is not None and curv.flow_coherence is not None:
+            self.trust = line_trust(curv.flow_coherence, (self.k < 2.0 * threshold) & self.outer)
         self.usable = self.outer.copy()
         if parting_points is not None and len(parting_points):
             # bounded: a parting is a thin strip, and a tree of it answers an unbounded
@@ -159,7 +177,19 @@ class SurfaceQuery:
                         SNAP_SHARP])
         return (v._sorted, v.order, v.cell_start, v.lo, v.cell, v.dims, b._sorted, b.order, b.cell_start, b.lo,
                 b.cell, b.dims, self._sub_n, min(BASE_NEIGHBOURS, len(self._sub_n)), self.p, self.n, self.k,
-                self.along, self.usable, _SNAP_S, _SNAP_W, prm)
+                self.along, kernel_input(self.trust, np.float64), self.usable, _SNAP_S, _SNAP_W, prm)
+
+
+def line_trust(coherence: np.ndarray, grooves: np.ndarray) -> np.ndarray:
+    """(N,) in [0, 1]: the trust in the line field at each vertex from its ``coherence``
+    (N,), relative to the ``TRUST_QUANTILE``-th percentile of the coherence at the vertices
+    ``grooves`` (N,) bool (see :data:`TRUST_SPAN`); all 1 where no vertex is a groove's."""
+    coherence = np.asarray(coherence, dtype=np.float64)
+    if not np.any(grooves):
+        return np.ones(len(coherence))
+    ref = float(np.percentile(coherence[grooves], TRUST_QUANTILE))
+    lo, hi = ref - TRUST_SPAN[0], ref - TRUST_SPAN[1]
+    return np.clip((coherence - lo) / (hi - lo), 0.0, 1.0)
 
 
 #: the samples across a groove, and how many either side of the lowest the parabola takes
@@ -243,7 +273,7 @@ def groove_guides(points: np.ndarray, triangles: np.ndarray, curv: Curvature, pa
     (mm⁻¹, negative); parting_points : the
     painted parting (mm), whose crease is not traced.
     """
-    q = SurfaceQuery(curv, parting_points)
+    q = SurfaceQuery(curv, parting_points, threshold=threshold)
     # seeds where the groove is clear: twice the threshold's concavity
     cand = np.flatnonzero((curv.k_min < 2.0 * threshold) & q.outer)
     order = cand[np.argsort(curv.k_min[cand], kind="stable")]
