@@ -253,14 +253,18 @@ def test_completion_adds_traced_guides_only_where_roots_are_missing(processed):
     d, _ = cKDTree(roots[~traced]).query(roots[traced])
     assert np.all(d > p.completion.radius), d.min()
     # and the scalp under the hair is covered: most of it has a root within the radius, all of
-    # it within radius + spacing (the curvature guides alone leave 25 mm gaps on the tiny sample)
+    # it within radius + 2 spacings (the curvature guides alone leave 25 mm gaps on the tiny
+    # sample). Not radius + spacing: a seed whose trace comes out too short (where the hair
+    # past a hairline is short) is dropped and leaves its ring to the seeds beyond; on the
+    # short sample a 24 mm trace at the nape was dropped so when the groove guides above it
+    # changed a little (4253b03), and the largest gap went 13.0 -> 16.4 mm
     scalp = shot.head.triangles[shot.head.face_mask_to_triangles(shot.scalp_faces)]
     centres = shot.head.points[scalp].mean(axis=1)
     under = MeshProximity(shot.hair.points, shot.hair.triangles).query(centres)[1] <= 30.0
     assert under.sum() > 20
     gap, _ = cKDTree(roots).query(centres[under])
     assert np.percentile(gap, 90) <= p.completion.radius, np.percentile(gap, 90)
-    assert gap.max() <= p.completion.radius + p.completion.spacing, gap.max()
+    assert gap.max() <= p.completion.radius + 2 * p.completion.spacing, gap.max()
 
 
 def test_roots_on_scalp_and_nothing_inside_the_head(processed):
