@@ -400,3 +400,44 @@ def test_the_major_axis_is_the_larger_eigenvalues_eigenvector_without_trigonomet
     # the gap between the eigenvalues, λ₁ − λ₂ (0 on multiples of the identity)
     np.testing.assert_array_equal(gap, np.sqrt((m11 - m22) ** 2 + 4 * m12 ** 2))
     assert np.all(gap[flat] == 0.0)
+
+
+def test_the_averaging_split_over_the_cores_gives_the_same_bits(monkeypatch):
+    """The curvature stage's averaging passes with the rows of its matrix split over threads:
+    each row's sum is the same arithmetic, so every output is the same to the bit as with the
+    whole matrix (here three uneven parts against one)."""
+    import usdhair.stages.curvature as C
+
+    pts, tris = wavy(15.0, 1.0, step=0.5, noise=0.05)
+    fields = ("gaussian", "mean", "k_min", "k_max", "dir_min", "dir_max", "normals", "flow", "flow_strength",
+              "flow_coherence", "points")
+    whole = vertex_curvature(pts, tris, CurvatureParams())
+    n = len(pts)
+    monkeypatch.setattr(C, "core_slices",
+                        lambda n, least=0: [slice(0, n // 5), slice(n // 5, n // 2), slice(n // 2, n)])
+    assert C._RowParts(C.umbrella(pts, tris)).parts is not None and n > 5000
+    split = vertex_curvature(pts, tris, CurvatureParams())
+    for f in fields:
+        np.testing.assert_array_equal(getattr(split, f), getattr(whole, f), err_msg=f)
+
+
+def test_umbrella_measures_each_edge_once_to_the_same_bits():
+    """The averaging matrix from each edge's length measured once and mirrored, against the
+    one from both directions measured (its construction before): the same entries, in the
+    same order, to the bit."""
+    from scipy import sparse
+
+    from usdhair.stages.curvature import umbrella
+
+    pts, tris = wavy(15.0, 1.0, step=0.5, noise=0.05)
+    pts = pts + np.random.default_rng(3).normal(scale=0.1, size=pts.shape)
+    t = np.asarray(tris, dtype=np.int64)
+    e = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    e = np.concatenate([e, e[:, ::-1]])
+    w = 1.0 / np.maximum(np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1), 1e-9)
+    W = sparse.coo_matrix((w, (e[:, 0], e[:, 1])), shape=(len(pts), len(pts))).tocsr()
+    W.sum_duplicates()
+    want = sparse.diags(1.0 / np.maximum(np.asarray(W.sum(axis=1)).ravel(), 1e-30)) @ W
+    got = umbrella(pts, tris)
+    for a in ("indptr", "indices", "data"):
+        np.testing.assert_array_equal(getattr(got, a), getattr(want, a))

@@ -22,6 +22,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy import sparse
 
+from ..geometry import core_slices, on_cores
 from ..mesh import vertex_normals
 from ..params import CurvatureParams
 
@@ -82,12 +83,43 @@ def umbrella(points: np.ndarray, triangles: np.ndarray) -> sparse.csr_matrix:
     n = len(points)
     t = np.asarray(triangles, dtype=np.int64)
     e = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
-    e = np.concatenate([e, e[:, ::-1]])
+    # each edge's length once: the reverse edge's difference is the same one negated, so the
+    # same length to the bit (measuring both took 0.15 s of 0.25 s at 425k triangles)
     w = 1.0 / np.maximum(np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1), 1e-9)
+    e = np.concatenate([e, e[:, ::-1]])
+    w = np.concatenate([w, w])
     W = sparse.coo_matrix((w, (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
     W.sum_duplicates()
     d = np.asarray(W.sum(axis=1)).ravel()
     return sparse.diags(1.0 / np.maximum(d, 1e-30)) @ W
+
+
+class _RowParts:
+    """``A @ x`` for a sparse ``A`` (N, N) with its rows split over the cores (SciPy's product
+    lets go of the GIL): each row's sum is the same arithmetic in the same order as ``A @ x``,
+    so the same bits. The averaging passes of the curvature stage were 0.4 s of its 1.1 s on
+    a 425k-triangle sculpt (zoo139), all on one core."""
+
+    def __init__(self, A: sparse.csr_matrix) -> None:
+        self.A = A
+        self.shape = A.shape
+        self.slices = core_slices(A.shape[0], least=PARALLEL_ROWS)
+        self.parts = [A[s] for s in self.slices] if len(self.slices) > 1 else None
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        if self.parts is None:
+            return self.A @ x
+        out = np.empty((self.A.shape[0],) + np.shape(x)[1:])
+
+        def job(k: int) -> None:
+            out[self.slices[k]] = self.parts[k] @ x
+
+        on_cores(job, range(len(self.parts)), len(self.parts))
+        return out
+
+
+#: rows per core below which the averaging stays on one core (the threads' hand-over costs more)
+PARALLEL_ROWS = 20000
 
 
 def passes_for(radius: float, edge: float) -> int:
@@ -123,24 +155,25 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
     p = params or CurvatureParams()
     pts = np.asarray(points, dtype=np.float64)
     tris = np.asarray(triangles, dtype=np.int64)
-    A = None
+    A = P = None
     if p.scale > 0:
         A = umbrella(pts, tris)
+        P = _RowParts(A)
         e = tris[:, [0, 1]]
         edge = float(np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1).mean())
-        pts = taubin(pts, A, passes_for(DENOISE * p.scale, edge))
+        pts = taubin(pts, P, passes_for(DENOISE * p.scale, edge))
         normals = None
     nrm = vertex_normals(pts, tris) if normals is None else np.asarray(normals, dtype=np.float64)
     acc, wsum = _accumulate(pts, tris, nrm)
     if A is not None:
         k = passes_for(p.scale, edge)
         for _ in range(k):
-            acc = A @ acc
-            wsum = A @ wsum
+            acc = P @ acc
+            wsum = P @ wsum
     if A is not None:
         # the normals the tensors are read in, smoothed like the tensors: the noise of a
         # jittered sculpt tilts per-vertex normals by tens of degrees
-        nrm = _smooth_normals(nrm, A, passes_for(p.scale, edge))
+        nrm = _smooth_normals(nrm, P, passes_for(p.scale, edge))
     away = None
     if outward is not None:
         away = np.einsum("ij,ij->i", nrm, outward(np.asarray(points, dtype=np.float64)))
@@ -167,7 +200,7 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
     outer = None if away is None else away > 0.0
     flow = strength = coherence = None
     if A is not None:
-        flow, strength, coherence = line_field(curv, A, passes_for(FLOW_RADIUS_FACTOR * p.scale, edge))
+        flow, strength, coherence = line_field(curv, P, passes_for(FLOW_RADIUS_FACTOR * p.scale, edge))
     return Curvature(curv.gaussian, curv.mean, curv.k_min, curv.k_max, curv.dir_min, curv.dir_max, curv.normals,
                      outer, flow, strength, pts, A, coherence)
 
