@@ -6,8 +6,8 @@
 Quality: ``usdhair process`` on each sample, guides compared with the ground truth (coverage,
 precision, median direction error, reversed share, guide length percentiles). Speed: the
 short groove style written as a shot at finer resolutions and run through ``usdhair process``
-(USD read and write included), each size in its own process; wall time, per stage and in
-all, and peak RSS (``--usdhair CHECKOUT`` runs another checkout's package, for before and
+(USD read and write included, the head's distance field built: the cache is off), each size in
+its own process; wall time, per stage and in all, and peak RSS (``--usdhair CHECKOUT`` runs another checkout's package, for before and
 after). Prints Markdown tables.
 """
 
@@ -168,7 +168,10 @@ def large(triangles: int, package: Path | None = None) -> dict:
         style = _style_for(gen, triangles)
         path = gen.write_yup(style, Path(tmp), ".usdc")
         cmd = [sys.executable, "-m", "usdhair", "process", str(path), "--json"]
-        env = {**os.environ, "PYTHONPATH": str(package)} if package is not None else None
+        # first runs: the head's distance field built, not read from the cache (usdhair/cache.py)
+        env = {**os.environ, "USDHAIR_CACHE": "off"}
+        if package is not None:
+            env["PYTHONPATH"] = str(package)
         t0 = time.perf_counter()
         # from the package's folder: ``python -m`` puts the working directory first on sys.path
         out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env, cwd=str(package or ROOT))

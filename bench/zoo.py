@@ -15,7 +15,8 @@ meet the fidelity target, and the shots that miss one.
 already there) and ``docs/zoo.png`` (a contact sheet: each shot's guides over its sculpt,
 coloured by kind). Shots already generated are reused;
 ``usdhair process`` runs in a subprocess per shot, so ``wall_s`` is what a user waits for
-(USD read and write included); with ``--jobs 2`` two shots share the two cores.
+(USD read and write included, the head's distance field built: the cache is off); with
+``--jobs 2`` two shots share the two cores.
 """
 
 from __future__ import annotations
@@ -111,7 +112,8 @@ def run_shot(name: str, out: Path, sets: list[str], package: Path | None = None)
     for s in sets:
         cmd += ["--set", s]
     t0 = time.perf_counter()
-    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    # first runs: the head's distance field built, not read from the cache (usdhair/cache.py)
+    env = {**os.environ, "PYTHONHASHSEED": "0", "USDHAIR_CACHE": "off"}
     if package is not None:
         env["PYTHONPATH"] = str(package)
     # run from the package's folder: ``python -m`` puts the working directory first on

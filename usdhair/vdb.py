@@ -330,3 +330,19 @@ def read_grids(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """Read every grid of a .vdb file: ``({name: grid}, file metadata)``."""
     grids, meta = module().readAll(str(path))
     return {g.name: g for g in grids}, dict(meta)
+
+
+def read_grid(path: str | Path, name: str) -> Any:
+    """The grid ``name`` of a .vdb file as it was written: without the ``file_*`` metadata
+    OpenVDB adds when it reads one (the file's bounds, voxel count, compression), which a
+    grid written out again would carry. KeyError when the file has no such grid."""
+    grid = read_grids(path)[0][name]
+    for key in [k for k in grid.metadata if str(k).startswith("file_")]:
+        del grid[key]
+    return grid
+
+
+def library_version() -> str:
+    """The OpenVDB module and library version (a grid it builds may differ from another's)."""
+    vdb = module()
+    return f"{vdb.__name__} {getattr(vdb, 'LIBRARY_VERSION', 'unknown')}"

@@ -15,7 +15,7 @@ import logging
 
 import numpy as np
 
-from .. import vdb
+from .. import cache, vdb
 from ..geometry import MeshProximity, close_holes
 from ..limits import MemoryBudget
 from ..mesh import vertex_normals
@@ -30,6 +30,32 @@ CROP_MARGIN = 40.0
 #: the exact closest points of an array this large or larger are remembered (see
 #: :meth:`HeadSDF._closest`); smaller queries are many and cheap, and not worth a key
 MEMO_POINTS = 10000
+
+
+def _level_set(points: np.ndarray, triangles: np.ndarray, voxel_size: float, half_width: float):
+    """The head's narrow-band level set (``headSdf``): read from the cache (:mod:`usdhair.cache`)
+    when this mesh's was built before at this voxel size and band, else built and cached.
+    The key is the exact arrays OpenVDB is given (float32 points, uint32 triangles), the two
+    parameters and OpenVDB's version, so a cached grid is the grid the build would give."""
+    pts = np.ascontiguousarray(points, dtype=np.float32)
+    tris = np.ascontiguousarray(triangles, dtype=np.uint32)
+    path = cache.path_for("headsdf", cache.digest(pts.tobytes(), str(pts.shape), tris.tobytes(), str(tris.shape),
+                                                  repr(float(voxel_size)), repr(float(half_width)),
+                                                  vdb.library_version()), ".vdb")
+    if path is not None and path.exists():
+        try:
+            grid = vdb.read_grid(path, "headSdf")
+            if vdb.is_level_set(grid) and grid.activeVoxelCount() > 0:
+                cache.touch(path)
+                log.debug("the head's distance field read from %s", path)
+                return grid
+            log.warning("%s is not a head distance field; building it again", path)
+        except Exception as exc:  # a damaged cache file is rebuilt, not an error
+            log.warning("could not read %s (%s); building the head's distance field again", path, exc)
+    grid = vdb.level_set_from_mesh(pts, tris, voxel_size=voxel_size, half_width=half_width, name="headSdf")
+    if path is not None:
+        cache.store(path, lambda tmp: vdb.write_grids(tmp, [grid]))
+    return grid
 
 
 class HeadSDF:
@@ -69,8 +95,7 @@ class HeadSDF:
         band_voxels = area / self.voxel_size ** 2 * (2 * params.half_width + 1)
         budget.check(f"the distance field of {name} ({area / 100.0:.0f} cm² at {self.voxel_size:g} mm)",
                      band_voxels * VDB_BYTES_PER_VOXEL, "check the head's units and size, or raise repulsion.voxel_size")
-        self.grid = vdb.level_set_from_mesh(self.points, self.triangles, voxel_size=self.voxel_size,
-                                            half_width=params.half_width, name="headSdf")
+        self.grid = _level_set(self.points, self.triangles, self.voxel_size, float(params.half_width))
         self._crop(np.asarray(region, dtype=np.float64), budget, name)
         self.proximity = MeshProximity(self.points, self.triangles)
         self.vertex_normals = vertex_normals(self.points, self.triangles)
