@@ -719,7 +719,7 @@ def groove_steps(vs: np.ndarray, vorder: np.ndarray, vstart: np.ndarray, vlo: np
                  vdims: np.ndarray, bs: np.ndarray, border: np.ndarray, bstart: np.ndarray, blo: np.ndarray,
                  bcell: float, bdims: np.ndarray, bnormals: np.ndarray, kb: int, p: np.ndarray, normals: np.ndarray,
                  kmin: np.ndarray, along: np.ndarray, trust: np.ndarray, usable: np.ndarray, s: np.ndarray,
-                window: int, prm: np.ndarray,
+                 window: int, prm: np.ndarray,
                  x: np.ndarray, t: np.ndarray, gap: np.ndarray, y: np.ndarray, new_t: np.ndarray,
                  in_valley: np.ndarray, stop: np.ndarray) -> None:  # pragma: no cover - compiled
     """:func:`groove_step` for every row of ``x``, ``t``, ``gap``

@@ -102,7 +102,6 @@ class _RowParts:
 
     def __init__(self, A: sparse.csr_matrix) -> None:
         self.A = A
-        self.shape = A.shape
         self.slices = core_slices(A.shape[0], least=PARALLEL_ROWS)
         self.parts = [A[s] for s in self.slices] if len(self.slices) > 1 else None
 
