@@ -46,6 +46,9 @@ def test_the_digest_tells_every_input_apart():
     assert cache.digest(b"ab", b"c") != cache.digest(b"a", b"bc")   # not by concatenation
     assert cache.digest(b"ab", "c") == cache.digest(b"ab", b"c")
     assert len({cache.digest(b"x", repr(v)) for v in (1.0, 1.0000001, 2.0)}) == 3
+    a = np.arange(12.0).reshape(4, 3)
+    assert cache.digest(a) == cache.digest(a.tobytes()) == cache.digest(np.asfortranarray(a))
+    assert cache.digest(a) != cache.digest(a[::-1])
 
 
 def test_a_cached_head_field_is_the_built_one_to_the_bit(monkeypatch, tmp_path):

@@ -21,6 +21,8 @@ import tempfile
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 log = logging.getLogger(__name__)
 
 #: the environment variable naming the cache directory
@@ -41,13 +43,19 @@ def directory() -> Path | None:
     return Path(base).expanduser() / "usdhair"
 
 
-def digest(*parts: bytes | str) -> str:
+def digest(*parts: bytes | str | np.ndarray) -> str:
     """A hex digest of ``parts`` (each length-prefixed, so that no two lists of parts
-    collide by concatenation)."""
+    collide by concatenation). An array is hashed by its bytes in C order, read in place
+    (not copied: the exact closest-point memo keys arrays of a million points)."""
     h = hashlib.blake2b(digest_size=20)
     for part in parts:
-        b = part.encode("utf-8") if isinstance(part, str) else bytes(part)
-        h.update(len(b).to_bytes(8, "little"))
+        if isinstance(part, str):
+            b = memoryview(part.encode("utf-8"))
+        elif isinstance(part, np.ndarray):
+            b = memoryview(np.ascontiguousarray(part)).cast("B")
+        else:
+            b = memoryview(part).cast("B")
+        h.update(b.nbytes.to_bytes(8, "little"))
         h.update(b)
     return h.hexdigest()
 

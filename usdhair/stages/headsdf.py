@@ -10,7 +10,6 @@ mesh (libigl) signed by its winding number, so a point anywhere gets a true dist
 
 from __future__ import annotations
 
-import hashlib
 import logging
 
 import numpy as np
@@ -39,7 +38,7 @@ def _level_set(points: np.ndarray, triangles: np.ndarray, voxel_size: float, hal
     parameters and OpenVDB's version, so a cached grid is the grid the build would give."""
     pts = np.ascontiguousarray(points, dtype=np.float32)
     tris = np.ascontiguousarray(triangles, dtype=np.uint32)
-    path = cache.path_for("headsdf", cache.digest(pts.tobytes(), str(pts.shape), tris.tobytes(), str(tris.shape),
+    path = cache.path_for("headsdf", cache.digest(pts, str(pts.shape), tris, str(tris.shape),
                                                   repr(float(voxel_size)), repr(float(half_width)),
                                                   vdb.library_version()), ".vdb")
     if path is not None and path.exists():
@@ -223,8 +222,8 @@ class HeadSDF:
         n[on] = 1.0
         return v / n
 
-    def _key(self, p: np.ndarray) -> tuple:
-        return p.shape, hashlib.blake2b(np.ascontiguousarray(p).view(np.uint8), digest_size=16).digest()
+    def _key(self, p: np.ndarray) -> str:
+        return cache.digest(p, f"{p.shape} {p.dtype}")
 
     def _closest(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``proximity.query(p)``, remembered for the last array of :data:`MEMO_POINTS` points or
