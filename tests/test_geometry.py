@@ -519,3 +519,26 @@ def test_on_cores_runs_every_item_once_even_when_jobs_nest():
     with pytest.raises(ValueError, match="item 3"):
         on_cores(failing, range(6), 6)
     assert sorted(done) == list(range(6))
+
+
+def test_faces_through_a_point_are_every_triangle_it_lies_on():
+    # on an icosphere: a face's centre lies on that face alone, an edge's midpoint on the two
+    # faces sharing it, a vertex on all its faces (5 or 6), whichever of them is given
+    from trimesh.creation import icosphere
+    s = icosphere(subdivisions=2, radius=80.0)
+    V, F = np.asarray(s.vertices), np.asarray(s.faces, dtype=np.int64)
+    prox = MeshProximity(V, F)
+    rng = np.random.default_rng(3)
+    f = rng.choice(len(F), 40, replace=False)
+    centres = V[F[f]].mean(axis=1)
+    got = prox.faces_through(centres, f)
+    assert [sorted(r[r >= 0]) for r in got] == [[i] for i in f]
+    mids = 0.5 * (V[F[f, 0]] + V[F[f, 1]])
+    got = prox.faces_through(mids, f)
+    share = [sorted(np.flatnonzero(np.isin(F, F[i, :2]).sum(axis=1) == 2)) for i in f]
+    assert [sorted(r[r >= 0]) for r in got] == share
+    corner = V[F[f, 2]]
+    got = prox.faces_through(corner, f)
+    ring = [sorted(np.flatnonzero((F == F[i, 2]).any(axis=1))) for i in f]
+    assert [sorted(r[r >= 0]) for r in got] == ring
+    assert {len(r) for r in ring} == {5, 6}

@@ -213,6 +213,7 @@ class MeshProximity:
         self.face_normals = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
         self._build()
         self._winding = None
+        self._vertex_faces: np.ndarray | None = None
 
     def _build(self) -> None:
         """The tree: a complete binary tree over LEAF-triangle leaves, each node's triangles
@@ -255,6 +256,43 @@ class MeshProximity:
         parts = core_slices(len(p), least=CLOSEST_ROWS_PER_CORE)
         on_cores(rows, parts, len(parts))
         return closest, np.sqrt(sq), tri
+
+    def faces_through(self, closest: np.ndarray, triangle: np.ndarray, tolerance: float = 1e-7) -> np.ndarray:
+        """(P, K) the triangles each point of the mesh lies on, within ``tolerance`` mm
+        (padded with -1): one inside a triangle, two or more on an edge or at a vertex.
+
+        Parameters
+        ----------
+        closest : (P, 3) mm, points on the mesh (closest points from :meth:`query`).
+        triangle : (P,) the triangle :meth:`query` gave each (one of those it lies on).
+        """
+        x = np.atleast_2d(np.asarray(closest, dtype=np.float64))
+        if self._vertex_faces is None:
+            t = self.triangles.ravel()
+            order = np.argsort(t, kind="stable")
+            count = np.bincount(t, minlength=len(self.points))
+            start = np.cumsum(count) - count
+            table = np.full((len(self.points), max(1, int(count.max(initial=0)))), -1, dtype=np.int64)
+            table[t[order], np.arange(len(t)) - start[t[order]]] = order // 3
+            self._vertex_faces = table
+        # every triangle sharing a corner with the one given: those are all a point of it can
+        # lie on as well
+        cand = self._vertex_faces[self.triangles[np.asarray(triangle, dtype=np.int64)]].reshape(len(x), -1)
+        cand = np.where(cand >= 0, cand, -1)
+        cand.sort(axis=1)
+        cand[:, 1:][cand[:, 1:] == cand[:, :-1]] = -1
+        ok = cand >= 0
+        c = np.where(ok, cand, 0)
+        corners = self.points[self.triangles[c]]                       # (P, C, 3, 3)
+        n = self.face_normals[c]
+        on = np.abs(np.einsum("pcj,pcj->pc", x[:, None] - corners[:, :, 0], n)) <= tolerance
+        for k in range(3):
+            a, b = corners[:, :, k], corners[:, :, (k + 1) % 3]
+            edge = b - a
+            # the point's distance inside the edge's line, in the triangle's plane
+            inward = np.einsum("pcj,pcj->pc", np.cross(edge, x[:, None] - a), n)
+            on &= inward >= -tolerance * np.linalg.norm(edge, axis=2)
+        return np.where(ok & on, cand, -1)
 
     def winding(self, points: np.ndarray) -> np.ndarray:
         """(P,) generalized winding numbers (about 1 inside a closed mesh, 0 outside)."""

@@ -184,3 +184,30 @@ def test_points_on_the_head_round_a_lump_are_judged_as_the_stray_metric_judges_t
     assert (stray == 0.0).sum() > 100 and (stray > margin).sum() > 100   # both kinds
     clear = (stray == 0.0) | (stray > margin)
     np.testing.assert_array_equal(inside[clear], stray[clear] == 0.0)
+
+
+def test_points_on_a_coarse_head_are_kept_only_where_every_face_under_them_sees_the_hair():
+    # an icosahedral head of 80 faces (about 50 mm edges) under a closed lump of hair on top
+    # (radius 30), and points 0.2 mm off the head all round the lump. Near the mesh's edges
+    # and corners the way off the head is one direction per face there, and beside the hem
+    # the hair is seen at a grazing angle: judged only along the line from the nearest head
+    # point, 38 of these points were kept that the stray metric (judging by one face there)
+    # puts up to 23 mm out. None may be kept past the margin, and nearly every point the
+    # metric puts inside is kept.
+    from usdhair.evaluate import stray_distances
+
+    from ..stagekit import sphere
+    from .conftest import head_sdf
+    pts, tris = sphere(R, 1)
+    sdf = head_sdf(pts, tris)
+    hp, ht = sphere(30.0, 4, centre=(0.0, 95.0, 0.0))
+    vol = HairVolume(hp, ht, closed=True, head=sdf)
+    t, phi = np.meshgrid(np.linspace(0.05, 1.4, 120), np.linspace(0.0, 2 * np.pi, 90, endpoint=False))
+    dirs = np.stack([np.sin(t) * np.cos(phi), np.cos(t), np.sin(t) * np.sin(phi)], -1).reshape(-1, 3)
+    q = sdf.authored.query(R * dirs)[0] + 0.2 * dirs
+    stray = stray_distances(q, hp, ht, sdf.points, sdf.triangles)
+    margin = 4.5
+    inside = vol.contains(q, margin=margin, beside_edge=True)
+    assert (stray == 0.0).sum() > 3000 and (stray > margin).sum() > 3000   # both kinds
+    assert not np.any(inside & (stray > margin))
+    assert np.mean(inside[stray == 0.0]) > 0.98

@@ -63,7 +63,13 @@ SEED_CELL = 5.0
 BASE_SPACING, BASE_NEIGHBOURS = 1.0, 64
 #: no groove is traced this close to a painted parting (mm): its crease is a valley too
 PARTING_CLEAR = 5.0
-MAX_TURN_COS = np.cos(np.radians(50.0))
+#: a trace ends where one step (``guides.groove_step``, 0.75 mm) turns it by more than this:
+#: a groove that turns no tighter than its own half-width (1.5 mm and more) turns at most about
+#: 29° in a step, a trace running onto a cap's rim or a sculpt's edge 45-90°. On the tuning
+#: seeds 35° against 50°: precision better on 18 of 22 (median 0.840 -> 0.851), the flow p90 on
+#: 16, the VDB p90 on 18, coverage lower on 16 (its median the same, 0.943); 30° and 40° less
+#: good for the guides' flow (see the README)
+MAX_TURN_COS = np.cos(np.radians(35.0))
 #: how far a valley's new direction trusts the sculpt's strand direction (``ALONG`` times the
 #: trust): fully where the line field's coherence is at least the sculpt's typical one (its
 #: ``TRUST_QUANTILE``-th percentile over the clear groove vertices, those a seed may start
@@ -158,8 +164,8 @@ class SurfaceQuery:
         -------
         y : (A, 3) the new points (mm); new_t : (A, 3) unit directions; in_valley : (A,) bool;
         stop : (A,) bool, the trace ends here (projected more than 3 mm, on a face that may
-        not be traced, bridged more than ``max_gap`` mm, or turned more than 50°); gap : (A,)
-        mm bridged after the step.
+        not be traced, bridged more than ``max_gap`` mm, or turned more than
+        ``MAX_TURN_COS`` allows); gap : (A,) mm bridged after the step.
         """
         from .. import kernels
 

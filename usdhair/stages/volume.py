@@ -119,13 +119,14 @@ class HairVolume:
         the sculpt (past an open shell's hem, in the gap round a closed one's edge): the hair
         volume as the zoo's stray metric defines it, the head taken as authored (its holes
         open), points within :data:`NEAR_HEAD` of it judged that far off it (by their own
-        nearest head and sculpt points). ``sculpt``: what :meth:`signed_distance` gave for
+        nearest head and sculpt points), along the line from the nearest head point and along
+        the normal of each face that point lies on: inside only when all agree. ``sculpt``: what :meth:`signed_distance` gave for
         these points, when the caller has it already."""
         p = np.atleast_2d(np.asarray(p, dtype=np.float64))
         # beside an edge, the head as authored: past a hem, next to the neck, the nearest head
         # point must be on the neck, not on the patch that closes it
         head = self.head.authored if beside_edge else self.head.proximity
-        c_h, d_h, _ = head.query(p)
+        c_h, d_h, f_h = head.query(p)
         d, c_s, n_s = self.signed_distance(p) if sculpt is None else sculpt
         # where the nearest head and sculpt points are seen from: the point, or for a point on
         # the head, NEAR_HEAD off it (the nearest points stay those of the point itself, as
@@ -146,9 +147,23 @@ class HairVolume:
                     v[flat] = self.head.gradient(p[on][flat])
                 eye = p.copy()
                 eye[on] = c_h[on] + NEAR_HEAD * v
+                # At an edge or a vertex of the head's mesh the way off it is not one
+                # direction: each face there has its own normal, and a sculpt seen at a grazing
+                # angle (beside its edge) can be on the far side of one and not of another
+                # (zoo911: a point 0.2 mm off the head, 6.7 mm from the shell, in by the line
+                # from its nearest point and out by the stray metric's face). A point on the
+                # head is in only when it is between head and sculpt seen from every face
+                # its nearest point lies on, and from that line.
+                faces = head.faces_through(c_h[on], f_h[on])
+                normal = head.face_normals[np.maximum(faces, 0)]
+                normal *= np.where(np.einsum("pkj,pj->pk", normal, v) < 0, -1.0, 1.0)[:, :, None]
+                seen = np.einsum("pkj,pj->pk", normal, c_s[on] - c_h[on]) > NEAR_HEAD
+                by_face = np.all(seen | (faces < 0), axis=1)
         to_s = c_s - eye
         to_h = c_h - eye
         between = np.einsum("ij,ij->i", to_h, to_s) < 0
+        if beside_edge and len(on):
+            between[on] &= by_face
         # and under the sculpt, not beside its edge: seen from the nearest sculpt point, the
         # point lies on the head's side of it, along its normal (a point past an open shell's
         # hem is between the neck and the hem edge, but the hair ends there); a closed
