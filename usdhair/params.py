@@ -222,7 +222,17 @@ class ConnectionParams:
         ``flow`` (beyond the paper: the ends continue each other, tangents within
         ``max_angle`` degrees of each other, of the gap and of the flow there, the root at most
         ``max_offset`` mm (+ 10 % of the gap) to the side of the tip's line; what joins the
-        fragments of a wavy, noisy or interrupted groove).
+        fragments of a wavy, noisy or interrupted groove). 60° by default (30° before): the
+        groove tracer stops where a step turns it by more than 35°, and a groove that bends or
+        jogs there, or at a height extremum the plausibility stage cut, leaves two pieces
+        whose end chords disagree by 40-70° (zoo122: 39° across a cut over the crown, 46-77°
+        from a mid-strand root to the nearest tip); each such piece grew its own root to the
+        scalp from mid-strand (19 of zoo122's 99 groove guides; 10 of 83 at 60°).
+        On the tuning seeds, against 30°: precision better on 17 of 22 (median 0.851 ->
+        0.869), the guides' flow p90 on 16; 45° less (0.853), 75° about as 60° (0.870). A
+        chain this test joined keeps its pieces' points (one spline through it rounded a
+        60° join off the groove: coverage worse on 12 of 22 with the spline, better on 16
+        without it than with it).
     graft_distance : beyond the paper, a root more than this far (mm) from the scalp and this
         close to another guide running the same way (within ``graft_angle`` degrees) is carried
         back along that guide to its root (0: off; see
@@ -239,7 +249,7 @@ class ConnectionParams:
     end_points: int = 10
     max_rms: float = 1.0
     method: str = "flow"
-    max_angle: float = 30.0
+    max_angle: float = 60.0
     max_offset: float = 2.5
     graft_distance: float = 3.0
     graft_angle: float = 60.0

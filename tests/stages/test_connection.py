@@ -141,10 +141,37 @@ def test_flow_limits_the_sideways_offset():
 
 def test_flow_limits_the_angle_between_the_ends():
     a = line([0, 0, 0], [40, 0, 0])
+    for turn, joins in ((40.0, 1), (55.0, 1), (65.0, 0)):      # after a 4 mm gap (the default 60°)
+        t = np.radians(turn)
+        b = line([44, 0, 0], [44 + 40 * np.cos(t), 40 * np.sin(t), 0])
+        assert connect([a, b], FLOW)[1]["connections"] == joins
     t = np.radians(40.0)
-    b = line([44, 0, 0], [44 + 40 * np.cos(t), 40 * np.sin(t), 0])  # turns 40° after a 4 mm gap
-    assert connect([a, b], FLOW)[1]["connections"] == 0
+    b = line([44, 0, 0], [44 + 40 * np.cos(t), 40 * np.sin(t), 0])
+    assert connect([a, b], ConnectionParams(method="flow", max_angle=30.0))[1]["connections"] == 0
     assert connect([a, b], ConnectionParams(method="flow", max_angle=45.0))[1]["connections"] == 1
+
+
+def test_a_chain_the_flow_test_joins_keeps_its_pieces_points():
+    # a groove that turns 50° where its trace broke: the joined guide runs through both pieces
+    # and the 2 mm gap between them, corner and all (one spline through the chain rounded the
+    # corner off its groove); the paper's circle test still refits
+    a = line([0, 0, 0], [40, 0, 0])
+    t = np.radians(50.0)
+    b = line([42, 0, 0], [42 + 40 * np.cos(t), 40 * np.sin(t), 0])
+    out, summary = connect([a, b], FLOW)
+    assert summary["connections"] == 1
+    (joined,) = out.curves
+    path = resample(np.concatenate([a, b]), 0.01)
+    off = cKDTree(path).query(joined)[0]
+    assert off.max() < 0.02
+    np.testing.assert_allclose(joined[[0, -1]], [a[0], b[-1]], atol=1e-9)
+    steps = np.linalg.norm(np.diff(joined, axis=0), axis=1)
+    assert steps.max() <= 2.0 + 1e-9 and steps[:-1].min() > 1.5     # resampled at 2 mm
+    from usdhair.curves import fit_spline
+    fit = fit_spline(np.concatenate([a, b]), order=6, smoothing=0.5).to_polyline(2.0)
+    assert cKDTree(path).query(fit)[0].max() > 0.3                 # what the refit did
+    out, _ = connect([a, b], ConnectionParams(method="circle", max_rms=100.0))
+    assert cKDTree(path).query(out.curves[0])[0].max() > 0.3
 
 
 def test_flow_direction_must_agree_with_the_ends():

@@ -6,6 +6,8 @@ it, a least-squares circle; a candidate whose RMS error is below ``max_rms`` may
 Candidates are taken by increasing error, connecting when neither end is connected yet and
 no loop would form; each chain of connected guides is refitted with one spline and resampled.
 A straight continuation fits a circle of infinite radius: the error is then that of the line.
+With the ``flow`` test (beyond the paper, the default) a chain keeps its pieces' own points,
+joined by the straight gap or the walk that found the join, and is resampled.
 
 Beyond the paper, :func:`graft_roots` carries a root that lies off the scalp beside another
 guide's middle back along that guide to its root.
@@ -52,8 +54,9 @@ def connect_guides(guides: Guides, params: ConnectionParams, *, segment_length: 
     ----------
     guides : polylines (mm), root first, about ``segment_length`` apart.
     params : the candidates' reach and test (see :class:`~usdhair.params.ConnectionParams`).
-    segment_length, order, smoothing : the resampling step and the spline refitted through
-        joined guides.
+    segment_length, order, smoothing : the resampling step, and the spline refitted through
+        guides joined by the paper's ``circle`` test (a chain the ``flow`` test joined keeps
+        its pieces' points).
     flow_direction : callable (P, 3) -> (P, 3) unit (line) directions of the hair flow, for
         the ``flow`` test (ignored without it).
     lines : :class:`~usdhair.stages.flowfield.SculptLines`, the sculpt's own strand lines, for
@@ -91,7 +94,13 @@ def connect_guides(guides: Guides, params: ConnectionParams, *, segment_length: 
                     parts.append(bridges[a, b])
                 parts.append(polylines[b])
             joined = np.concatenate(parts)
-            curves.append(fit_spline(joined, order=order, smoothing=smoothing).to_polyline(segment_length))
+            if params.method == "circle":
+                curves.append(fit_spline(joined, order=order, smoothing=smoothing).to_polyline(segment_length))
+            else:
+                # the pieces' own points, which lie in their grooves: one spline through a
+                # chain rounded each join off its groove (up to the 60° the flow test allows;
+                # on the tuning seeds coverage better on 16 of 22 without it, worse on 4)
+                curves.append(resample(joined, segment_length))
         first.append(chain[0])
         connected.append(len(chain) > 1)
     out = guides.select(np.array(first, dtype=np.int64)).replace(curves=curves,
