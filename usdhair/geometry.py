@@ -278,7 +278,6 @@ class MeshProximity:
         # every triangle sharing a corner with the one given: those are all a point of it can
         # lie on as well
         cand = self._vertex_faces[self.triangles[np.asarray(triangle, dtype=np.int64)]].reshape(len(x), -1)
-        cand = np.where(cand >= 0, cand, -1)
         cand.sort(axis=1)
         cand[:, 1:][cand[:, 1:] == cand[:, :-1]] = -1
         ok = cand >= 0

@@ -120,8 +120,8 @@ class HairVolume:
         volume as the zoo's stray metric defines it, the head taken as authored (its holes
         open), points within :data:`NEAR_HEAD` of it judged that far off it (by their own
         nearest head and sculpt points), along the line from the nearest head point and along
-        the normal of each face that point lies on: inside only when all agree. ``sculpt``: what :meth:`signed_distance` gave for
-        these points, when the caller has it already."""
+        the normal of each face that point lies on: inside only when all agree. ``sculpt``:
+        what :meth:`signed_distance` gave for these points, when the caller has it already."""
         p = np.atleast_2d(np.asarray(p, dtype=np.float64))
         # beside an edge, the head as authored: past a hem, next to the neck, the nearest head
         # point must be on the neck, not on the patch that closes it
@@ -157,6 +157,7 @@ class HairVolume:
                 faces = head.faces_through(c_h[on], f_h[on])
                 normal = head.face_normals[np.maximum(faces, 0)]
                 normal *= np.where(np.einsum("pkj,pj->pk", normal, v) < 0, -1.0, 1.0)[:, :, None]
+                # (seen from NEAR_HEAD off the head along a normal, the sculpt point lies beyond)
                 seen = np.einsum("pkj,pj->pk", normal, c_s[on] - c_h[on]) > NEAR_HEAD
                 by_face = np.all(seen | (faces < 0), axis=1)
         to_s = c_s - eye
