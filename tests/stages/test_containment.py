@@ -162,6 +162,22 @@ def test_points_on_the_head_under_the_hair_are_inside_whichever_way_the_head_fac
     assert not vol.contains((HAIR + 6.0) * dirs, margin=4.5, beside_edge=True).any()
 
 
+def _round_a_lump(sdf, polar_max: float, polars: int, azimuths: int, margin: float):
+    """A closed lump of hair (radius 30) on top of the head of ``sdf``, and points 0.2 mm off
+    the head all round it, on a grid of ``polars`` polar angles to ``polar_max`` (rad) by
+    ``azimuths``: (the volume's test of them beside the edge with ``margin``, the stray
+    metric's distances)."""
+    from usdhair.evaluate import stray_distances
+
+    from ..stagekit import sphere
+    hp, ht = sphere(30.0, 4, centre=(0.0, 95.0, 0.0))
+    vol = HairVolume(hp, ht, closed=True, head=sdf)
+    t, phi = np.meshgrid(np.linspace(0.05, polar_max, polars), np.linspace(0.0, 2 * np.pi, azimuths, endpoint=False))
+    dirs = np.stack([np.sin(t) * np.cos(phi), np.cos(t), np.sin(t) * np.sin(phi)], -1).reshape(-1, 3)
+    q = sdf.authored.query(R * dirs)[0] + 0.2 * dirs
+    return vol.contains(q, margin=margin, beside_edge=True), stray_distances(q, hp, ht, sdf.points, sdf.triangles)
+
+
 def test_points_on_the_head_round_a_lump_are_judged_as_the_stray_metric_judges_them(ball):
     # points 0.2 mm off the sphere head all round a closed lump of hair on top of it (radius
     # 30): inside the volume exactly where the stray metric puts them inside, outside where
@@ -169,18 +185,9 @@ def test_points_on_the_head_round_a_lump_are_judged_as_the_stray_metric_judges_t
     # head and hair points of the point itself (judged from the point re-placed 1 mm off the
     # head, a hem's nearest sculpt point can move round its edge: a tip on the skin 10 mm
     # beside a validation shot's hem counted as inside)
-    from usdhair.evaluate import stray_distances
-
-    from ..stagekit import sphere
     _, _, sdf = ball
-    hp, ht = sphere(30.0, 4, centre=(0.0, 95.0, 0.0))
-    vol = HairVolume(hp, ht, closed=True, head=sdf)
-    t, phi = np.meshgrid(np.linspace(0.05, 1.2, 47), np.linspace(0.0, 2 * np.pi, 24, endpoint=False))
-    dirs = np.stack([np.sin(t) * np.cos(phi), np.cos(t), np.sin(t) * np.sin(phi)], -1).reshape(-1, 3)
-    q = sdf.proximity.query(R * dirs)[0] + 0.2 * dirs
-    stray = stray_distances(q, hp, ht, sdf.points, sdf.triangles)
     margin = 4.5
-    inside = vol.contains(q, margin=margin, beside_edge=True)
+    inside, stray = _round_a_lump(sdf, 1.2, 47, 24, margin)
     assert (stray == 0.0).sum() > 100 and (stray > margin).sum() > 100   # both kinds
     clear = (stray == 0.0) | (stray > margin)
     np.testing.assert_array_equal(inside[clear], stray[clear] == 0.0)
@@ -194,20 +201,11 @@ def test_points_on_a_coarse_head_are_kept_only_where_every_face_under_them_sees_
     # point, 38 of these points were kept that the stray metric (judging by one face there)
     # puts up to 23 mm out. None may be kept past the margin, and nearly every point the
     # metric puts inside is kept.
-    from usdhair.evaluate import stray_distances
-
     from ..stagekit import sphere
     from .conftest import head_sdf
     pts, tris = sphere(R, 1)
-    sdf = head_sdf(pts, tris)
-    hp, ht = sphere(30.0, 4, centre=(0.0, 95.0, 0.0))
-    vol = HairVolume(hp, ht, closed=True, head=sdf)
-    t, phi = np.meshgrid(np.linspace(0.05, 1.4, 120), np.linspace(0.0, 2 * np.pi, 90, endpoint=False))
-    dirs = np.stack([np.sin(t) * np.cos(phi), np.cos(t), np.sin(t) * np.sin(phi)], -1).reshape(-1, 3)
-    q = sdf.authored.query(R * dirs)[0] + 0.2 * dirs
-    stray = stray_distances(q, hp, ht, sdf.points, sdf.triangles)
     margin = 4.5
-    inside = vol.contains(q, margin=margin, beside_edge=True)
+    inside, stray = _round_a_lump(head_sdf(pts, tris), 1.4, 120, 90, margin)
     assert (stray == 0.0).sum() > 3000 and (stray > margin).sum() > 3000   # both kinds
     assert not np.any(inside & (stray > margin))
     assert np.mean(inside[stray == 0.0]) > 0.98

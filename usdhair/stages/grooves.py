@@ -102,7 +102,8 @@ class SurfaceQuery:
         self.outer = curv.outer if curv.outer is not None else np.ones(len(self.p), dtype=bool)
         self.trust = np.ones(len(self.p))
         if threshold is not None and curv.flow_coherence is not None:
-            self.trust = line_trust(curv.flow_coherence, (self.k < 2.0 * threshold) & self.outer)
+            self.trust = kernel_input(line_trust(curv.flow_coherence, (self.k < 2.0 * threshold) & self.outer),
+                                      np.float64)
         self.usable = self.outer.copy()
         if parting_points is not None and len(parting_points):
             # bounded: a parting is a thin strip, and a tree of it answers an unbounded
@@ -183,7 +184,7 @@ class SurfaceQuery:
                         SNAP_SHARP])
         return (v._sorted, v.order, v.cell_start, v.lo, v.cell, v.dims, b._sorted, b.order, b.cell_start, b.lo,
                 b.cell, b.dims, self._sub_n, min(BASE_NEIGHBOURS, len(self._sub_n)), self.p, self.n, self.k,
-                self.along, kernel_input(self.trust, np.float64), self.usable, _SNAP_S, _SNAP_W, prm)
+                self.along, self.trust, self.usable, _SNAP_S, _SNAP_W, prm)
 
 
 def line_trust(coherence: np.ndarray, grooves: np.ndarray) -> np.ndarray:

@@ -133,7 +133,7 @@ class HairVolume:
         # the zoo's stray metric has them: seen from a point re-placed off the head, the hem's
         # nearest sculpt point can move round its edge and let a tip on the skin beside the
         # hem count as under the hair)
-        eye = p
+        eye, by_face = p, None
         if beside_edge:
             on = np.flatnonzero(d_h < NEAR_HEAD)
             if len(on):
@@ -163,7 +163,7 @@ class HairVolume:
         to_s = c_s - eye
         to_h = c_h - eye
         between = np.einsum("ij,ij->i", to_h, to_s) < 0
-        if beside_edge and len(on):
+        if by_face is not None:
             between[on] &= by_face
         # and under the sculpt, not beside its edge: seen from the nearest sculpt point, the
         # point lies on the head's side of it, along its normal (a point past an open shell's
