@@ -127,9 +127,10 @@ def test_process_is_deterministic(tiny, tmp_path):
 
 
 def test_the_written_field_is_the_sculpts_and_the_guides_trace_the_guides_field(tiny, tmp_path):
-    """By default the VDB carries the sculpt's field (the one ``source=sculpt`` traces
-    through, bit for bit) while the guides are those traced through the guides' field (bit
-    for bit those of ``written=source``, whose VDB differs)."""
+    """By default the VDB carries the sculpt's field on 2 mm voxels while the guides are those
+    traced through the guides' field at 3 mm (bit for bit those of ``written=source``, whose
+    VDB is that field). At the traced field's voxel size (``written_voxel_size = 0``) the VDB
+    is bit for bit the field ``source=sculpt`` traces through, and the guides are the same."""
     name, _, default, _ = tiny
     assert default.result.params.flowfield.written == "sculpt"
 
@@ -140,13 +141,17 @@ def test_the_written_field_is_the_sculpts_and_the_guides_trace_the_guides_field(
         return process(folder / name, sets=sets)
 
     same = run_with("same", {"flowfield.written": "source"})
+    coarse = run_with("coarse", {"flowfield.written_voxel_size": 0})
     sculpt = run_with("sculpt", {"flowfield.source": "sculpt", "flowfield.written": "source"})
-    for a, b in zip(default.result.guides.curves, same.result.guides.curves, strict=True):
-        np.testing.assert_array_equal(a, b)
-    np.testing.assert_array_equal(default.result.flow.index, sculpt.result.flow.index)
-    np.testing.assert_array_equal(default.result.flow.directions, sculpt.result.flow.directions)
-    np.testing.assert_array_equal(default.result.flow.index, same.result.flow.index)
-    assert not np.array_equal(default.result.flow.directions, same.result.flow.directions)
+    for other in (same, coarse):
+        for a, b in zip(default.result.guides.curves, other.result.guides.curves, strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert default.result.flow.voxel_size == 2.0 and same.result.flow.voxel_size == 3.0
+    assert len(default.result.flow.index) > 2 * len(same.result.flow.index)
+    np.testing.assert_array_equal(coarse.result.flow.index, sculpt.result.flow.index)
+    np.testing.assert_array_equal(coarse.result.flow.directions, sculpt.result.flow.directions)
+    np.testing.assert_array_equal(coarse.result.flow.index, same.result.flow.index)
+    assert not np.array_equal(coarse.result.flow.directions, same.result.flow.directions)
     assert default.result.summary["flowfield"]["written"] == "sculpt"
     assert same.result.summary["flowfield"]["written"] == "guides"
 
@@ -314,11 +319,15 @@ def test_vdb_output(processed):
     assert set(grids) == {"flow", "headSdf"} and meta["usdhair_version"]
     assert vdb.is_vector_grid(grids["flow"]) and vdb.is_level_set(grids["headSdf"])
     assert grids["flow"].activeVoxelCount() > 0 and grids["headSdf"].activeVoxelCount() > 0
-    # voxel sizes in the Volume's local space, stage units: the parameters' 3 mm and 1 mm
+    # voxel sizes in the Volume's local space, stage units: the parameters' 2 mm (the written
+    # field's, finer than the 3 mm traced one) and 1 mm
     xf = shot.hair_parent_to_world
     scale = np.cbrt(abs(np.linalg.det(xf[:3, :3]))) * shot.mm_per_unit
     p = res.result.params
-    assert grids["flow"].transform.voxelSize()[0] * scale == pytest.approx(p.flowfield.voxel_size, rel=1e-6)
+    assert p.flowfield.written_voxel_size == 2.0 and p.flowfield.voxel_size == 3.0
+    assert grids["flow"].transform.voxelSize()[0] * scale == pytest.approx(p.flowfield.written_voxel_size, rel=1e-6)
+    assert res.result.summary["flowfield"]["written_voxel_size"] == p.flowfield.written_voxel_size
+    assert grids["flow"].activeVoxelCount() == res.result.summary["flowfield"]["written_voxels"]
     assert grids["headSdf"].transform.voxelSize()[0] * scale == pytest.approx(p.repulsion.voxel_size, rel=1e-6)
     # the head SDF is ~0 on the head surface, in local stage units
     dense, lo = vdb.grid_to_dense(grids["headSdf"])

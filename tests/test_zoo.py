@@ -212,14 +212,15 @@ FLOORS = [
     # 0.837; zoo990's coverage 0.808 -> 0.789 and flow median 18.0 -> 19.2 (within the spread
     # of 0.778-0.799 that small changes of the trace give it). A 12 mm guides.groove_gap
     # (instead of 20) took zoo911's coverage to 0.910 (precision 0.850), zoo990's to 0.790
-    # (precision 0.698 -> 0.719, flow median 19.0)
+    # (precision 0.698 -> 0.719, flow median 19.0). The written VDB on 2 mm voxels took the
+    # VDB medians 5.88 -> 5.69 (zoo911) and 5.90 -> 5.98 (zoo990), the guides unchanged
     (911, "open curly bob, centre part, ICT head, n-gons", {
         "truth_coverage_2mm_aligned": 0.90, "curv_precision_2mm": 0.835, "flow_dir_err_deg_median": 19.0,
-        "vdb_flow_dir_err_deg_median": 6.2, "dir_reversed_frac": 0.01, "stray_points_5mm": 0,
+        "vdb_flow_dir_err_deg_median": 5.9, "dir_reversed_frac": 0.01, "stray_points_5mm": 0,
         "roots_on_scalp": 1.0, "points_inside_head": 0}),
     (990, "closed wavy short, crown whorl, procedural head, quads, Z-up cm", {
         "truth_coverage_2mm_aligned": 0.78, "curv_precision_2mm": 0.71, "flow_dir_err_deg_median": 19.5,
-        "vdb_flow_dir_err_deg_median": 7.0, "dir_reversed_frac": 0.01, "stray_points_5mm": 0,
+        "vdb_flow_dir_err_deg_median": 6.2, "dir_reversed_frac": 0.01, "stray_points_5mm": 0,
         "roots_on_scalp": 1.0, "points_inside_head": 0}),
 ]
 HIGHER_IS_BETTER = {"truth_coverage_2mm_aligned", "curv_precision_2mm", "roots_on_scalp"}

@@ -298,6 +298,10 @@ class FlowfieldParams:
     line_weight : in a ``sculpt`` field, the voxels guides pass through take the mean of the
         guide's direction (Eq. 1) and the sculpt's strand line there (signed like it, where
         the sculpt shows one within 45° of it), with this weight on the line (0 = Eq. 1).
+    written_voxel_size : voxel (mm) of the field written, where it is not the traced one: a
+        ``sculpt`` field at this size takes the traced field's directions (at ``voxel_size``,
+        median-filtered already) wherever the sculpt shows no strand. 0: ``voxel_size``, with
+        its own interpolation and median.
     """
 
     voxel_size: float = 3.0
@@ -308,9 +312,12 @@ class FlowfieldParams:
     source: str = "guides"
     written: str = "sculpt"
     line_weight: float = 0.5
+    written_voxel_size: float = 2.0
 
     def __post_init__(self) -> None:
         _require(0.0 <= self.line_weight <= 1.0, "flowfield", "line_weight", "must be in [0, 1]", self.line_weight)
+        _require(self.written_voxel_size >= 0.0, "flowfield", "written_voxel_size",
+                 "must be >= 0 mm (0: voxel_size)", self.written_voxel_size)
         _choice("flowfield", "source", self.source, ("guides", "sculpt", "blend"))
         _choice("flowfield", "written", self.written, ("guides", "sculpt", "blend", "source"))
         _positive("flowfield", self, "voxel_size", "shepard_power", "median_radius", "median_angle")

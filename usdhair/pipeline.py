@@ -9,6 +9,7 @@ summary (``usdhair process --json``). A run that ends with no guide raises
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from contextlib import contextmanager
@@ -196,13 +197,21 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
             # Traced through the sculpt's own directions, guides ran worse (tuning seeds: their
             # flow p90 higher on 17 of 22); written, those directions are the better field
             # (the VDB's median error lower on 18 of 22, its p90 on 19, the guides the same).
+            wvs = p.flowfield.written_voxel_size or p.flowfield.voxel_size
+            # The written field at 2 mm instead of 3: the VDB's median better on 21 of 22
+            # tuning shots (p10 7.13° -> 6.71°), the guides the same. Where the sculpt shows
+            # no strand it takes the traced field, filtered already: its own Shepard sum and
+            # median over 3.4 times the voxels tripled the stage's time for the same figures.
+            finer = wvs != p.flowfield.voxel_size
             written = flow if p.flowfield.written_source == p.flowfield.source else flow_field(
-                prep.points, prep.triangles, curves, p.flowfield, closed=prep.closed, budget=budget, lines=lines,
-                voxels=vox, source=p.flowfield.written_source,
+                prep.points, prep.triangles, curves, dataclasses.replace(p.flowfield, voxel_size=wvs),
+                closed=prep.closed, budget=budget, lines=lines, source=p.flowfield.written_source,
+                voxels=hair_voxels(prep.points, prep.triangles, voxel_size=wvs, closed=prep.closed,
+                                   budget=budget) if finer else vox,
                 # where hair hangs off the head away from every guide, it runs down (for
                 # ``rising`` hair the guides' sign holds everywhere)
                 hangs=reach.held if (reach is not None and p.direction.flow == "falling") else None,
-                down=sculpt.gravity)
+                down=sculpt.gravity, guide_field=flow if finer else None)
         else:
             # no guide to interpolate: comb the sculpt along gravity instead
             flow = written = combing_field(prep.points, prep.triangles, sculpt.gravity, closed=prep.closed,
@@ -211,7 +220,8 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
                             "median_replaced": flow.median_replaced, "sculpt_closed": bool(prep.closed),
                             "source": p.flowfield.source if len(guides) else "combing (no guides)",
                             "written": p.flowfield.written_source if len(guides) else "combing (no guides)",
-                            "written_median_replaced": written.median_replaced}
+                            "written_median_replaced": written.median_replaced,
+                            "written_voxels": int(len(written.index)), "written_voxel_size": float(written.voxel_size)}
     volume = HairVolume(prep.points, prep.triangles, closed=prep.closed, head=sdf, proximity=prep.proximity)
     # containment holds guides to the sculpt as the artist authored it (what the hair volume
     # is): preparation's remesh moves the surface a little, and beside a hem, where two

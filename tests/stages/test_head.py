@@ -512,6 +512,43 @@ def test_a_sculpt_field_turns_the_voxels_guides_pass_through_towards_the_sculpts
         FlowfieldParams(line_weight=1.5)
 
 
+def test_a_finer_sculpt_field_takes_the_guides_field_where_the_sculpt_shows_no_strand():
+    """The written field at 2 mm over the traced one at 3 mm (``guide_field``): where the sculpt
+    shows no strand (20 <= x < 40) each voxel takes the traced field's direction at its
+    centre, unfiltered again; elsewhere the sculpt's line, signed like the traced field; the
+    voxels the guide passes through keep Eq. 1 with the line, as without it."""
+    from usdhair.errors import ParamError
+    from usdhair.limits import MemoryBudget
+    from usdhair.params import FlowfieldParams
+    from usdhair.stages.flowfield import SculptLines, flow_field
+
+    pts, tris, lines = _wavy_sheet()
+    x = pts[:, 0]
+    lines = SculptLines(pts, lines.directions, np.where((x >= 20.0) & (x < 40.0), 0.0, 0.1))
+    guide = resample(np.array([[0.0, 30.0, 0.0], [60.0, 30.0, 0.0]]), 2.0)
+    kw = dict(closed=False, budget=MemoryBudget(4096.0), lines=lines)
+    # the traced field from a guide 20° off the other's, so that taking it shows
+    tilted = resample(np.array([[0.0, 20.0, 0.0], [60.0, 20.0 + 60.0 * np.tan(np.radians(20.0)), 0.0]]), 2.0)
+    traced = flow_field(pts, tris, [tilted], FlowfieldParams(), source="guides", **kw)
+    fine = flow_field(pts, tris, [guide], FlowfieldParams(voxel_size=2.0), source="sculpt", guide_field=traced, **kw)
+    alone = flow_field(pts, tris, [guide], FlowfieldParams(voxel_size=2.0), source="sculpt", **kw)
+    assert fine.voxel_size == 2.0 and fine.median_replaced == 0
+    np.testing.assert_array_equal(fine.index, alone.index)
+    c, d = fine.centres, fine.directions
+    bare = ~fine.known & (c[:, 0] > 23.0) & (c[:, 0] < 37.0)
+    shown = ~fine.known & ((c[:, 0] < 17.0) | (c[:, 0] > 43.0))
+    assert bare.sum() > 100 and shown.sum() > 300
+    np.testing.assert_array_equal(d[bare], traced.sample(c[bare]))
+    np.testing.assert_allclose(alone.directions[bare] @ [1.0, 0.0, 0.0], 1.0, atol=1e-9)  # its own guide's
+    assert np.all(d[bare] @ [1.0, 0.0, 0.0] < np.cos(np.radians(15.0)))
+    _, j = cKDTree(lines.points).query(c[shown])
+    line = lines.directions[j] * np.sign(np.einsum("ij,ij->i", lines.directions[j], traced.sample(c[shown])))[:, None]
+    np.testing.assert_allclose(d[shown], line, atol=1e-12)
+    np.testing.assert_array_equal(d[fine.known], alone.directions[alone.known])
+    with pytest.raises(ParamError, match="written_voxel_size"):
+        FlowfieldParams(written_voxel_size=-1.0)
+
+
 def _grid_sheet(x0, x1, y0, y1, z, spacing=1.5):
     """An open flat sheet at height ``z`` over [x0, x1] × [y0, y1] (mm): points, triangles."""
     gx, gy = np.arange(x0, x1 + 1e-9, spacing), np.arange(y0, y1 + 1e-9, spacing)

@@ -272,7 +272,8 @@ class SculptLines:
 def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list[np.ndarray],
                params: FlowfieldParams, *, closed: bool, budget: MemoryBudget, lines: SculptLines | None = None,
                min_strength: float = 0.02, source: str | None = None,
-               voxels: np.ndarray | None = None, hangs=None, down: np.ndarray | None = None) -> FlowField:
+               voxels: np.ndarray | None = None, hangs=None, down: np.ndarray | None = None,
+               guide_field: FlowField | None = None) -> FlowField:
     """The hair-flow field H of a sculpt and its guides (mm, world space).
 
     Parameters
@@ -291,6 +292,11 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     hangs, down : for ``source = sculpt``: a callable (P, 3) mm -> (P,) bool, the points on hair
         hanging off the head (a tail), and the (3,) unit direction hair hangs along (gravity);
         there, away from every guide, the field runs down (see :func:`_from_sculpt`).
+    guide_field : for ``source = sculpt``, the guides' field already made (at any voxel size,
+        median-filtered): where the sculpt shows no strand the field takes its direction at
+        the voxel's centre, which also signs the sculpt's lines, and nothing is filtered again
+        (the voxels a guide passes through keep Eq. 1 with the line, as without it). None: the
+        guides' Shepard interpolation there, and the median filter over it.
     """
     vs = params.voxel_size
     # the grid spans the guides too (Eq. 1 sets voxels at their points): a guide far outside
@@ -313,16 +319,19 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     interpolated = unknown.copy()
     if (source or params.source) == "sculpt" and lines is not None and len(lines.points):
         from_sculpt = _from_sculpt(allv[unknown] * vs, k_idx * vs, k_dir, lines, params, min_strength,
-                                   hangs=hangs, down=down)
+                                   hangs=hangs, down=down, guide_field=guide_field)
         dirs[unknown] = from_sculpt[0]
         interpolated[np.flatnonzero(unknown)[from_sculpt[1]]] = False
+        if guide_field is not None:
+            interpolated[:] = False
         if params.line_weight > 0 and known.any():
             dirs[known] = _with_sculpt_line(allv[known] * vs, dirs[known], lines, params.line_weight, min_strength)
     elif unknown.any():
         dirs[unknown] = shepard(allv[unknown] * vs, k_idx * vs, k_dir, power=params.shepard_power,
                                 neighbours=params.shepard_neighbours)
+    # nothing interpolated here (``guide_field``): the filter's ball sums would change nothing
     filtered, changed = median_filter(allv, dirs, voxel_size=vs, radius=params.median_radius,
-                                      angle=params.median_angle, only=interpolated)
+                                      angle=params.median_angle, only=interpolated) if interpolated.any() else (dirs, 0)
     if (source or params.source) == "blend" and lines is not None and len(lines.points):
         filtered = _sculpt_axis(allv[unknown] * vs, filtered, unknown, lines, min_strength)
     return FlowField(vs, allv, filtered, known, changed)
@@ -412,20 +421,24 @@ def _nearest_line(centres: np.ndarray, field: np.ndarray, lines: SculptLines, mi
 
 def _from_sculpt(centres: np.ndarray, k_pts: np.ndarray, k_dir: np.ndarray, lines: SculptLines,
                  params: FlowfieldParams, min_strength: float, *, hangs=None,
-                 down: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 down: np.ndarray | None = None, guide_field: FlowField | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Directions of voxels no guide passes through: the groove direction of the nearest
     sculpt point, signed like the guides' field there (Shepard over the 32 nearest known
-    voxels: only the sign is needed); where the sculpt shows no strand, or its direction
-    crosses the guides', the guides' field. Also returns which voxels took the sculpt's.
+    voxels: only the sign is needed; or ``guide_field``'s direction, see :func:`flow_field`);
+    where the sculpt shows no strand, or its direction crosses the guides', the guides' field.
+    Also returns which voxels took the sculpt's.
 
     On hanging hair (``hangs``, see :func:`flow_field`) farther than :data:`HANG_GAP` from
     every voxel a guide passes through, a direction within :data:`HANG_CONE` of ``down`` or of
     its reverse runs down: there the guides' sign is only carried over from other hair, and a
     tail hanging beside hair that rises to its tie took the rising hair's (holdout zoo154: a
     tail no guide reached, all of it reversed in the VDB)."""
-    guide_field = shepard(centres, k_pts, k_dir, power=params.shepard_power, neighbours=min(32, len(k_pts)))
-    line, use = _nearest_line(centres, guide_field, lines, min_strength, 0.3)
-    out = guide_field.copy()
+    if guide_field is not None:
+        guides_there = np.asarray(guide_field.sample(centres), dtype=np.float64).reshape(-1, 3)
+    else:
+        guides_there = shepard(centres, k_pts, k_dir, power=params.shepard_power, neighbours=min(32, len(k_pts)))
+    line, use = _nearest_line(centres, guides_there, lines, min_strength, 0.3)
+    out = guides_there.copy()
     out[use] = line[use]
     if hangs is not None and down is not None and len(k_pts) and len(centres):
         along = out @ np.asarray(down, dtype=np.float64)
