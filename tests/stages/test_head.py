@@ -517,7 +517,7 @@ def test_a_finer_sculpt_field_takes_the_guides_field_where_the_sculpt_shows_no_s
     shows no strand (20 <= x < 40) each voxel takes the traced field's direction at its
     centre, unfiltered again; elsewhere the sculpt's line, signed like the traced field; the
     voxels the guide passes through keep Eq. 1 with the line, as without it."""
-    from usdhair.errors import ParamError
+    from usdhair.errors import ParamError, UsdhairError
     from usdhair.limits import MemoryBudget
     from usdhair.params import FlowfieldParams
     from usdhair.stages.flowfield import SculptLines, flow_field
@@ -545,6 +545,13 @@ def test_a_finer_sculpt_field_takes_the_guides_field_where_the_sculpt_shows_no_s
     line = lines.directions[j] * np.sign(np.einsum("ij,ij->i", lines.directions[j], traced.sample(c[shown])))[:, None]
     np.testing.assert_allclose(d[shown], line, atol=1e-12)
     np.testing.assert_array_equal(d[fine.known], alone.directions[alone.known])
+    # no median runs over it, so its budget holds no grid padded by the median's radius: at
+    # 1 MiB the field is made (34 x 34 x 4 voxels, 0.3 MiB), its own median's grid is refused
+    kw["budget"] = MemoryBudget(1.0)
+    small = flow_field(pts, tris, [guide], FlowfieldParams(voxel_size=2.0), source="sculpt", guide_field=traced, **kw)
+    np.testing.assert_array_equal(small.directions, fine.directions)
+    with pytest.raises(UsdhairError, match="written_voxel_size"):
+        flow_field(pts, tris, [guide], FlowfieldParams(voxel_size=2.0), source="sculpt", **kw)
     with pytest.raises(ParamError, match="written_voxel_size"):
         FlowfieldParams(written_voxel_size=-1.0)
 

@@ -304,9 +304,15 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     ends = [np.asarray(hair_points)] + [np.asarray(g).reshape(-1, 3) for g in guides if len(g)]
     lo = np.min([e.min(axis=0) for e in ends], axis=0)
     hi = np.max([e.max(axis=0) for e in ends], axis=0)
-    span = (hi - lo) / vs + 2 * params.median_radius / vs + 4
+    # the median filter's dense grids are padded by its radius (none runs over a sculpt field
+    # that takes a filtered ``guide_field`` where the sculpt shows no strand)
+    filtered_already = (guide_field is not None and (source or params.source) == "sculpt" and lines is not None
+                        and len(lines.points) > 0)
+    span = (hi - lo) / vs + (0.0 if filtered_already else 2 * params.median_radius / vs) + 4
     budget.check(f"the flow field's voxel grids ({' x '.join(f'{x:.0f}' for x in span)} at {vs:g} mm)",
-                 float(np.prod(span)) * 8.0 * 8, "check the sculpt's units or raise flowfield.voxel_size")
+                 float(np.prod(span)) * 8.0 * 8,
+                 "check the sculpt's units or raise flowfield.voxel_size (flowfield.written_voxel_size for the "
+                 "written VDB)")
     vox = hair_voxels(hair_points, hair_triangles, voxel_size=vs, closed=closed) if voxels is None else voxels
     k_idx, k_dir = known_directions(vox, vs, guides)
     allv, inv = np.unique(np.concatenate([k_idx, vox]), axis=0, return_inverse=True)
