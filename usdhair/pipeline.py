@@ -202,16 +202,16 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
             # tuning shots (p10 7.13° -> 6.71°), the guides the same. Where the sculpt shows
             # no strand it takes the traced field, filtered already: its own Shepard sum and
             # median over 3.4 times the voxels tripled the stage's time for the same figures.
-            finer = wvs != p.flowfield.voxel_size
+            own_voxels = wvs != p.flowfield.voxel_size
             written = flow if p.flowfield.written_source == p.flowfield.source else flow_field(
                 prep.points, prep.triangles, curves, dataclasses.replace(p.flowfield, voxel_size=wvs),
                 closed=prep.closed, budget=budget, lines=lines, source=p.flowfield.written_source,
                 voxels=hair_voxels(prep.points, prep.triangles, voxel_size=wvs, closed=prep.closed,
-                                   budget=budget) if finer else vox,
+                                   budget=budget) if own_voxels else vox,
                 # where hair hangs off the head away from every guide, it runs down (for
                 # ``rising`` hair the guides' sign holds everywhere)
                 hangs=reach.held if (reach is not None and p.direction.flow == "falling") else None,
-                down=sculpt.gravity, guide_field=flow if finer else None)
+                down=sculpt.gravity, guide_field=flow if own_voxels else None)
         else:
             # no guide to interpolate: comb the sculpt along gravity instead
             flow = written = combing_field(prep.points, prep.triangles, sculpt.gravity, closed=prep.closed,
