@@ -329,6 +329,11 @@ class FlowfieldParams:
         """``guides`` or ``sculpt``: the source of the field written."""
         return self.source if self.written == "source" else self.written
 
+    @property
+    def written_voxel(self) -> float:
+        """mm: the voxel of the field written (``written_voxel_size``, 0 meaning ``voxel_size``)."""
+        return self.written_voxel_size or self.voxel_size
+
 
 @dataclass(frozen=True)
 class ScalpParams:

@@ -197,7 +197,7 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
             # Traced through the sculpt's own directions, guides ran worse (tuning seeds: their
             # flow p90 higher on 17 of 22); written, those directions are the better field
             # (the VDB's median error lower on 18 of 22, its p90 on 19, the guides the same).
-            wvs = p.flowfield.written_voxel_size or p.flowfield.voxel_size
+            wvs = p.flowfield.written_voxel
             # The written field at 2 mm instead of 3: the VDB's median better on 21 of 22
             # tuning shots (p10 7.13° -> 6.71°), the guides the same. Where the sculpt shows
             # no strand it takes the traced field, filtered already: its own Shepard sum and

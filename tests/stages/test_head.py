@@ -554,6 +554,7 @@ def test_a_finer_sculpt_field_takes_the_guides_field_where_the_sculpt_shows_no_s
         flow_field(pts, tris, [guide], FlowfieldParams(voxel_size=2.0), source="sculpt", **kw)
     with pytest.raises(ParamError, match="written_voxel_size"):
         FlowfieldParams(written_voxel_size=-1.0)
+    assert FlowfieldParams().written_voxel == 2.0 and FlowfieldParams(written_voxel_size=0.0).written_voxel == 3.0
 
 
 def _grid_sheet(x0, x1, y0, y1, z, spacing=1.5):

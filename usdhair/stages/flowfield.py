@@ -304,10 +304,11 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     ends = [np.asarray(hair_points)] + [np.asarray(g).reshape(-1, 3) for g in guides if len(g)]
     lo = np.min([e.min(axis=0) for e in ends], axis=0)
     hi = np.max([e.max(axis=0) for e in ends], axis=0)
+    source = source or params.source
+    from_lines = lines is not None and len(lines.points) > 0
     # the median filter's dense grids are padded by its radius (none runs over a sculpt field
     # that takes a filtered ``guide_field`` where the sculpt shows no strand)
-    filtered_already = (guide_field is not None and (source or params.source) == "sculpt" and lines is not None
-                        and len(lines.points) > 0)
+    filtered_already = guide_field is not None and source == "sculpt" and from_lines
     span = (hi - lo) / vs + (0.0 if filtered_already else 2 * params.median_radius / vs) + 4
     budget.check(f"the flow field's voxel grids ({' x '.join(f'{x:.0f}' for x in span)} at {vs:g} mm)",
                  float(np.prod(span)) * 8.0 * 8,
@@ -323,12 +324,12 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     dirs[inv[:len(k_idx)]] = k_dir
     unknown = ~known
     interpolated = unknown.copy()
-    if (source or params.source) == "sculpt" and lines is not None and len(lines.points):
+    if source == "sculpt" and from_lines:
         from_sculpt = _from_sculpt(allv[unknown] * vs, k_idx * vs, k_dir, lines, params, min_strength,
                                    hangs=hangs, down=down, guide_field=guide_field)
         dirs[unknown] = from_sculpt[0]
         interpolated[np.flatnonzero(unknown)[from_sculpt[1]]] = False
-        if guide_field is not None:
+        if filtered_already:
             interpolated[:] = False
         if params.line_weight > 0 and known.any():
             dirs[known] = _with_sculpt_line(allv[known] * vs, dirs[known], lines, params.line_weight, min_strength)
@@ -338,7 +339,7 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     # nothing interpolated here (``guide_field``): the filter's ball sums would change nothing
     filtered, changed = median_filter(allv, dirs, voxel_size=vs, radius=params.median_radius,
                                       angle=params.median_angle, only=interpolated) if interpolated.any() else (dirs, 0)
-    if (source or params.source) == "blend" and lines is not None and len(lines.points):
+    if source == "blend" and from_lines:
         filtered = _sculpt_axis(allv[unknown] * vs, filtered, unknown, lines, min_strength)
     return FlowField(vs, allv, filtered, known, changed)
 
