@@ -134,6 +134,22 @@ def test_select_nothing_and_repeats(three):
     assert names(twice) == [1, 1] and twice.get("group").tolist() == [11, 11]
 
 
+def test_put_replaces_rows_in_place_with_their_attributes(three):
+    other = Guides.make([curve(7), curve(8)], ["groove", "groove"], group=[70, 80], rootDistance=[7.5, 8.5])
+    put = three.put([2, 0], other)
+    assert names(put) == [8, 1, 7]
+    assert put.kind.tolist() == ["groove", "groove", "groove"]
+    assert put.get("group").tolist() == [80, 11, 70]
+    np.testing.assert_array_equal(put.get("rootDistance"), [8.5, 1.5, 7.5])
+    # an attribute the new rows lack takes its default there, the others keep theirs
+    np.testing.assert_array_equal(put.get("skinprimuv")[1], [1.0, 1.1])
+    np.testing.assert_array_equal(put.get("skinprimuv")[[0, 2]], Guides.make([curve(0)] * 2, "groove").get("skinprimuv"))
+    assert names(three) == [0, 1, 2]  # the original is untouched
+    assert names(three.put([], three.select([]))) == [0, 1, 2]
+    with pytest.raises(ValueError, match="2 rows to replace but 1"):
+        three.put([0, 1], other.select([0]))
+
+
 def test_concat_fills_defaults_from_attributes(three):
     other = Guides.make([curve(7), curve(8)], "field", connected=[1, 1], rootDistance=[9.0, 8.0])
     both = Guides.concat([three, other])

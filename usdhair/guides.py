@@ -104,8 +104,19 @@ class Guides:
         idx = np.asarray(index)
         if idx.dtype == bool:
             idx = np.flatnonzero(idx)
+        elif not idx.size:
+            idx = idx.astype(np.int64)  # an empty list reads as floats
         return Guides(tuple(self.curves[i] for i in idx), self.kind[idx],
                       {k: v[idx] for k, v in self.attrs.items()})
+
+    def put(self, index: np.ndarray | Sequence[int], other: "Guides") -> "Guides":
+        """These guides with the rows ``index`` (indices) replaced by ``other``'s, in order."""
+        idx = np.asarray(index, dtype=np.int64).reshape(-1)
+        if len(idx) != len(other):
+            raise ValueError(f"{len(idx)} rows to replace but {len(other)} guides to put there")
+        order = np.arange(len(self))
+        order[idx] = len(self) + np.arange(len(other))
+        return Guides.concat([self, other]).select(order)
 
     @staticmethod
     def concat(parts: Iterable["Guides"]) -> "Guides":

@@ -176,7 +176,7 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     from .interop import parting_plane
     from .stages.clearance import clear_head
     from .stages.completion import combing_field, complete_coverage
-    from .stages.containment import contain_guides
+    from .stages.containment import contain_guides, first_outside
     from .stages.flowfield import flow_field, hair_voxels
     from .stages.repulsion import repulse_guides
     from .stages.scalp import connect_to_scalp
@@ -230,20 +230,40 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
             and np.array_equal(prep.points, sculpt.points))
     authored = volume if same else HairVolume(sculpt.points, sculpt.triangles, closed=is_closed(sculpt.triangles),
                                               head=sdf)
+    ungrown = guides
     with timer.stage("scalp"):
         plane = parting_plane(sculpt.parting_points, sculpt.gravity) if p.direction.flow == "falling" else None
         # held to the hair volume that containment holds the guides to
-        guides, conn = connect_to_scalp(guides, sdf=sdf, flow=flow, scalp=scalp, params=p.scalp,
-                                        segment_length=seg, push_offset=p.repulsion.push_offset, parting_plane=plane,
-                                        volume=authored if p.containment.enabled else None,
-                                        margin=p.containment.margin)
+        growth = dict(sdf=sdf, flow=flow, scalp=scalp, params=p.scalp, segment_length=seg,
+                      push_offset=p.repulsion.push_offset, parting_plane=plane,
+                      volume=authored if p.containment.enabled else None, margin=p.containment.margin)
+        guides, conn = connect_to_scalp(guides, **growth)
 
     def clear(g: Guides) -> Guides:
         return clear_head(g, sdf, p.repulsion, segment_length=seg, order=order)[0]
     with timer.stage("clearance"):
         guides, summary["clearance"] = clear_head(guides, sdf, p.repulsion, segment_length=seg, order=order)
+    rescued, cuts = 0, None
+    if p.containment.enabled and len(guides):
+        # a guide whose growth the scalp stage kept, but that leaves the hair once resampled
+        # and cleared off the head, is grown again inside it before containment cuts it
+        # (tuning shot zoo001: nine guides of a swept fringe, 6.6 % of its grooves, shared one
+        # root path whose second point lay 0.17 mm past the margin, beside the hairline)
+        with timer.stage("containment"):
+            cuts = first_outside(list(guides.curves), authored, p.containment.margin)
+        leaving = np.flatnonzero(cuts >= 0)
+        if len(leaving):
+            with timer.stage("scalp"):
+                again, _ = connect_to_scalp(ungrown.select(leaving), **growth, in_hair=True)
+            with timer.stage("clearance"):
+                again = clear(again)
+            with timer.stage("containment"):
+                inside = first_outside(list(again.curves), authored, p.containment.margin) < 0
+            guides = guides.put(leaving[inside], again.select(np.flatnonzero(inside)))
+            cuts[leaving[inside]] = -1
+            rescued = int(inside.sum())
     with timer.stage("containment"):
-        guides, summary["containment"] = contain_guides(guides, authored, p.containment)
+        guides, summary["containment"] = contain_guides(guides, authored, p.containment, cuts=cuts)
     contained = len(guides)
     with timer.stage("completion"):
         guides, summary["completion"] = complete_coverage(
@@ -258,7 +278,8 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
         guides = Guides.concat([guides.select(np.arange(contained)), traced])
     summary["containment"] = {k: v + after[k] for k, v in summary["containment"].items()}
     rd = scalp.distance(guides.roots) if len(guides) else np.zeros(0)
-    summary["scalp"] = {**conn.summary(), "roots_on_scalp": int(np.sum(rd <= p.scalp.attach_distance)),
+    summary["scalp"] = {**conn.summary(), "regrown_for_containment": rescued,
+                        "roots_on_scalp": int(np.sum(rd <= p.scalp.attach_distance)),
                         "roots_on_scalp_share": round(float(np.mean(rd <= p.scalp.attach_distance)) if len(rd) else 0.0, 6)}
     return guides.replace(rootOnScalp=(rd <= p.scalp.attach_distance).astype(np.int64), rootDistance=rd), written
 

@@ -10,7 +10,7 @@ import pytest
 
 from usdhair.guides import Guides
 from usdhair.params import ContainmentParams
-from usdhair.stages.containment import contain_guides
+from usdhair.stages.containment import contain_guides, first_outside
 from usdhair.stages.volume import HairVolume
 
 from ..stagekit import sphere
@@ -66,6 +66,25 @@ def test_a_guide_is_cut_at_its_first_point_past_the_margin(volume):
     assert np.linalg.norm(kept, axis=1).max() <= HAIR + margin + 0.05
     assert out.get("group").tolist() == [7]  # attributes carried with the guide
     assert counts["points_removed"] == len(guide) - first_out
+
+
+def test_first_outside_is_where_containment_cuts(volume):
+    vol, sdf = volume
+    inside = arc(90.0)
+    end = inside[-1] / np.linalg.norm(inside[-1])
+    leaving = np.concatenate([inside, radial(91.5, 130.5, 40, end)])
+    # the root itself out of the volume (on the scalp, where the test is not defined) counts in
+    root_out = np.concatenate([radial(R - 3.0, R, 2)[:1], inside])
+    margin = 2.0
+    at = first_outside([inside, leaving, root_out, np.zeros((0, 3))], vol, margin)
+    radius = np.linalg.norm(leaving, axis=1)
+    assert at.tolist() == [-1, int(np.argmax(radius > HAIR + margin + 0.05)), -1, -1]
+    guides = Guides.make([inside, leaving], "groove")
+    out, counts = contain_guides(guides, vol, ContainmentParams(margin=margin))
+    assert len(out.curves[1]) == at[1] and counts["cut"] == 1
+    # given the cuts already found, containment cuts there
+    again, counts2 = contain_guides(guides, vol, ContainmentParams(margin=margin), cuts=at[:2])
+    assert counts2 == counts and all(np.array_equal(a, b) for a, b in zip(again.curves, out.curves))
 
 
 def test_a_guide_left_too_short_is_dropped(volume):

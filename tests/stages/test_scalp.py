@@ -261,6 +261,18 @@ def test_a_guide_whose_growth_would_leave_the_hair_grows_again_inside_it(head):
     # the guide that stayed in the hair is grown exactly as before
     np.testing.assert_array_equal(held.curves[1], straight.curves[1])
     assert not res.steered[0]
+    # asked to (``in_hair``: containment would cut it once resampled and cleared), that one
+    # too grows inside the hair; the other's growth is the one above
+    both, res2 = connect_to_scalp(guides, **kw, volume=volume, margin=margin, in_hair=True)
+    assert res2.regrown.tolist() == [True, True] and res2.on_scalp.all()
+    np.testing.assert_array_equal(both.curves[0], held.curves[0])
+    assert not np.array_equal(both.curves[1], straight.curves[1])
+    np.testing.assert_array_equal(both.curves[1][-1], first[-1])      # the guide itself is kept
+    along = resample(first, 0.02)
+    on_guide = cKDTree(along).query(both.curves[1])[0]
+    assert on_guide[-int(length(first) / 2.0):].max() < 0.01
+    kept, counts = contain_guides(both, volume, ContainmentParams())
+    assert counts == {"cut": 0, "dropped": 0, "points_removed": 0}
 
 
 # --------------------------------------------------------------------------- clearance

@@ -10,7 +10,9 @@ between the head and the sculpt counting as inside wherever it is, as for the zo
 metric: growth crosses the gap beside a hem on its way to the scalp) it is cut,
 and what is left before the cut is kept when it is at least ``min_length`` mm long, else the
 guide is dropped (the completion stage, run after, traces the region again through the flow
-field, inside the volume). The root (on the scalp, where the volume's test is not defined)
+field, inside the volume). Before it cuts, the pipeline grows such a guide to the scalp again
+inside the hair (:func:`usdhair.stages.scalp.connect_to_scalp`, ``in_hair``) and keeps that
+where it then stays inside: :func:`first_outside` says which. The root (on the scalp, where the volume's test is not defined)
 always counts as inside; other points on the head are judged 1 mm off it, where the test is
 defined (a tip that slid down the neck below the hem is outside).
 """
@@ -40,7 +42,25 @@ def points_inside(lines: list[np.ndarray], volume: HairVolume, margin: float) ->
     return volume.contains(pts, margin=margin, beside_edge=True, sculpt=volume.signed_distance_along(pts, first))
 
 
-def contain_guides(guides: Guides, volume: HairVolume, params: ContainmentParams) -> tuple[Guides, dict]:
+def first_outside(curves: list[np.ndarray], volume: HairVolume, margin: float) -> np.ndarray:
+    """(len(curves),) for polylines root first (mm), the index of the first point more than
+    ``margin`` mm outside the hair volume, where containment cuts it; -1 where none is (the
+    root always counts as inside: see the module docstring)."""
+    out = np.full(len(curves), -1, dtype=np.int64)
+    if not len(curves):
+        return out
+    sizes = np.array([len(c) for c in curves], dtype=np.int64)
+    starts = np.cumsum(sizes) - sizes
+    inside = points_inside(curves, volume, margin)
+    inside[starts[sizes > 0]] = True
+    for i, ok in enumerate(np.split(inside, np.cumsum(sizes)[:-1])):
+        if not ok.all():
+            out[i] = int(np.argmin(ok))
+    return out
+
+
+def contain_guides(guides: Guides, volume: HairVolume, params: ContainmentParams, *,
+                   cuts: np.ndarray | None = None) -> tuple[Guides, dict]:
     """The guides cut where they first leave the hair volume (see the module docstring).
 
     Parameters
@@ -48,6 +68,8 @@ def contain_guides(guides: Guides, volume: HairVolume, params: ContainmentParams
     guides : polylines (mm), root first.
     volume : the hair volume (with the head's distance field).
     params : ``margin`` (mm outside the volume a point may lie), ``min_length`` (mm).
+    cuts : (len(guides),) :func:`first_outside` of these guides at ``params.margin``, when
+        the caller has it already.
 
     Returns
     -------
@@ -57,18 +79,14 @@ def contain_guides(guides: Guides, volume: HairVolume, params: ContainmentParams
     counts = {"cut": 0, "dropped": 0, "points_removed": 0}
     if not params.enabled or not len(guides):
         return guides, counts
-    sizes = np.array([len(c) for c in guides.curves])
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    inside = points_inside(guides.curves, volume, params.margin)
-    # the root is on the scalp, where the volume's test is not defined
-    inside[starts] = True
     keep, curves = [], []
-    for i, (c, ok) in enumerate(zip(guides.curves, np.split(inside, np.cumsum(sizes)[:-1]))):
-        if ok.all():
+    if cuts is None:
+        cuts = first_outside(list(guides.curves), volume, params.margin)
+    for i, (c, cut) in enumerate(zip(guides.curves, cuts)):
+        if cut < 0:
             keep.append(i)
             curves.append(c)
             continue
-        cut = int(np.argmin(ok))
         counts["points_removed"] += len(c) - cut
         if cut >= 2 and length(c[:cut]) >= params.min_length:
             counts["cut"] += 1

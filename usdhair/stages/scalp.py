@@ -231,7 +231,7 @@ class ScalpConnection:
 def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, scalp: Scalp, params: ScalpParams,
                      segment_length: float, push_offset: float,
                      parting_plane: tuple[np.ndarray, np.ndarray] | None = None,
-                     volume=None, margin: float = 0.0) -> tuple[Guides, ScalpConnection]:
+                     volume=None, margin: float = 0.0, in_hair: bool = False) -> tuple[Guides, ScalpConnection]:
     """Grow guides backwards to the scalp (see the module docstring).
 
     Parameters
@@ -247,6 +247,11 @@ def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, sc
     volume, margin : the hair volume (containment's) and how far outside it (mm) a point may
         lie; beyond the paper, a guide whose growth leaves it is grown again inside it (see
         the module docstring). None: growth as the paper's, wherever it goes.
+    in_hair : with ``volume``, every guide not on the scalp yet is grown again inside the hair,
+        not only those whose growth left it: for guides that containment would cut all the
+        same (a point of their growth beyond its margin once resampled and cleared off the
+        head, where the growth's own points were not); each keeps the straight growth where
+        the one inside the hair misses the scalp or leaves the volume too.
     """
     n = len(guides)
     curves = guides.curves
@@ -281,7 +286,7 @@ def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, sc
                 grown[i] = g2.path(k) if ok2[k] else _straight_to_scalp(roots[i], sdf, scalp, params.step, push_offset)
     regrown = np.zeros(n, dtype=bool)
     if volume is not None and flow is not None and len(todo):
-        again = todo[_leaves(volume, [grown[i] for i in todo], margin)]
+        again = todo if in_hair else todo[_leaves(volume, [grown[i] for i in todo], margin)]
         if len(again):
             g3 = grow(roots[again], d0[again], sdf=sdf, flow=flow, scalp=scalp, rate=FLOW_RATE, step=params.step,
                       max_steps=2 * max_steps, barrier=barrier(again), volume=volume)
