@@ -105,3 +105,34 @@ def test_pieces_are_turned_away_from_the_head_and_only_open_ones_ask_the_head():
     out, flipped = orient_outwards(pts, tris[:, ::-1], outward)
     assert flipped == 1 and asked == []
     np.testing.assert_array_equal(out, tris)
+
+
+def test_a_large_open_piece_votes_with_a_sample_of_its_faces_and_all_of_them_when_unclear(monkeypatch):
+    from usdhair.stages.prepare import orient_outwards
+
+    asked = []
+
+    def outward(p):
+        asked.append(len(p))
+        return _outward(p)
+    monkeypatch.setattr(prepare, "VOTE_FACES", 16)
+    cap_pts, cap_tris = _sphere(130.0, 3)
+    cap = cap_tris[np.all(cap_pts[cap_tris][:, :, 2] > 60.0, axis=1)]
+    # facing the head: flipped, from a sample of 16 or so of its faces
+    out, flipped = orient_outwards(cap_pts, cap[:, ::-1], outward)
+    assert flipped == 1 and len(asked) == 1 and 16 <= asked[0] <= 17 < len(cap)
+    np.testing.assert_array_equal(out, cap)
+    # its faces wound either way (one piece still: it shares its vertices), by area almost
+    # evenly: the sample's vote is not clear, and every face votes, as without a sample
+    tri = cap_pts[cap]
+    centre = tri.mean(axis=1)
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    by_x = np.argsort(centre[:, 0])
+    half = by_x[:int(np.searchsorted(np.cumsum(area[by_x]), 0.52 * area.sum()))]
+    mixed = cap.copy()
+    mixed[half] = mixed[half][:, ::-1]
+    p = cap_pts[mixed]
+    exact = np.einsum("ij,ij->", _outward(p.mean(axis=1)), np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    asked.clear()
+    out, flipped = orient_outwards(cap_pts, mixed, outward)
+    assert asked[-1] == len(cap) and flipped == int(exact < 0)

@@ -157,17 +157,53 @@ def orient_outwards(points: np.ndarray, triangles: np.ndarray, outward) -> tuple
     open_edge = counts[inv] == 1
     piece_open = np.bincount(np.tile(lab, 3), weights=open_edge.astype(float), minlength=lab.max() + 1) > 0
     # the head's outward direction only where it is used, on the open pieces' faces (an exact
-    # head query per face: 3.6 s for a closed 2M-triangle sculpt, which needs none); the
-    # per-piece sums are the same, their faces summed in the same order
+    # head query per face: 3.6 s for a closed 2M-triangle sculpt, which needs none)
     facing = np.zeros(len(vol))
-    in_open = piece_open[lab]
-    if in_open.any():
-        facing = np.bincount(lab[in_open], weights=np.einsum("ij,ij->i", outward(centroid[in_open]), cross[in_open]),
-                             minlength=len(vol))
+    if piece_open.any():
+        facing = _facing_votes(lab, piece_open, centroid, cross, outward, len(vol))
     flip = np.where(piece_open, facing < 0, vol < 0)
     sel = flip[lab]
     t[sel] = t[sel][:, ::-1]
     return t, int(flip.sum())
+
+
+#: an open piece's facing is voted by at most this many of its faces, evenly spread through its
+#: face order (an exact head query per face took 0.43 s of the 200k zoo shot zoo007's 6.8 s) ...
+VOTE_FACES = 4096
+#: ... and by all its faces where that vote is not clear: where the area facing away from the
+#: head and the area facing it differ by less than this share of the area voting
+VOTE_CLEAR = 0.2
+
+
+def _facing_votes(lab: np.ndarray, piece_open: np.ndarray, centroid: np.ndarray, cross: np.ndarray, outward,
+                  pieces: int) -> np.ndarray:
+    """(pieces,) per open piece, the sum over its faces of the head's outward direction at the
+    face's centroid dotted with its doubled-area normal ``cross`` (only its sign is used:
+    positive, the piece faces away from the head). A piece votes with a sample of its faces
+    (:data:`VOTE_FACES`), and with all of them where the sample's vote is unclear
+    (:data:`VOTE_CLEAR`), so the sign is the exact sum's wherever the sample leaves doubt."""
+    faces = np.flatnonzero(piece_open[lab])
+    owner = lab[faces]
+    order = np.argsort(owner, kind="stable")
+    faces, owner = faces[order], owner[order]
+    size = np.bincount(owner, minlength=pieces)
+    first = np.cumsum(size) - size
+    rank = np.arange(len(faces)) - first[owner]
+    stride = np.maximum(1, -(-size // VOTE_FACES))
+    take = rank % stride[owner] == 0
+
+    def votes(sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        f = faces[sel]
+        dot = np.einsum("ij,ij->i", outward(centroid[f]), cross[f])
+        return (np.bincount(owner[sel], weights=dot, minlength=pieces),
+                np.bincount(owner[sel], weights=np.abs(dot), minlength=pieces))
+
+    facing, total = votes(take)
+    unclear = piece_open & (stride > 1) & (np.abs(facing) < VOTE_CLEAR * total)
+    if unclear.any():
+        again = unclear[owner]
+        facing[unclear] = votes(again)[0][unclear]
+    return facing
 
 
 def mean_edge(points: np.ndarray, triangles: np.ndarray) -> float:
