@@ -353,3 +353,48 @@ def test_vdb_output(processed):
 
         out = subprocess.run(["vdb_print", str(res.vdb)], capture_output=True, text=True, check=True).stdout
         assert "flow" in out and "headSdf" in out
+
+
+def test_a_guide_containment_would_cut_is_grown_again_inside_the_hair_first(tiny, tmp_path, monkeypatch):
+    """Where containment's test finds a guide leaving the hair after clearance (here: told so
+    of a guide the scalp stage grew, at its second point, as on tuning shot zoo001, where a
+    resampled root path's point lay 0.17 mm past the margin), the pipeline grows that guide
+    alone to the scalp again, inside the hair. On this sample that growth leaves the sheet too
+    (the unit test in ``test_scalp`` has one that does not), so the guide is not kept grown
+    again, and containment cuts it where it was found leaving, without judging it again:
+    dropped, with no other guide changed."""
+    from usdhair.stages import containment, scalp
+
+    name, _, default, _ = tiny
+    n = len(default.result.extracted)
+    # a guide the scalp stage grew (its root was off the scalp)
+    grown = [length(a) - length(b) for a, b in zip(default.result.guides.curves[:n], default.result.extracted.curves)]
+    k = int(np.argmax(grown))
+    assert grown[k] > 5.0
+    real, grow = containment.first_outside, scalp.connect_to_scalp
+    judged, asked = [], []
+
+    def first_outside(curves, volume, margin):
+        out = real(curves, volume, margin)
+        if not judged:
+            out[k] = 1
+        judged.append(len(curves))
+        return out
+
+    def connect_to_scalp(guides, **kw):
+        out = grow(guides, **kw)
+        asked.append((len(guides), kw.get("in_hair", False), out[1].regrown.tolist()))
+        return out
+    monkeypatch.setattr(containment, "first_outside", first_outside)
+    monkeypatch.setattr(scalp, "connect_to_scalp", connect_to_scalp)
+    src = tmp_path / name
+    shutil.copy(SAMPLES / name, src)
+    res = process(src)
+    assert asked[:2] == [(n, False, [False] * n), (1, True, [False])]
+    assert judged[:2] == [n, 1]
+    summary, before = res.result.summary, default.result.summary
+    assert summary["scalp"]["regrown_for_containment"] == 0
+    assert summary["containment"]["dropped"] == before["containment"]["dropped"] + 1
+    got, was = res.result.guides.curves, default.result.guides.curves
+    for a, b in zip(got[:n - 1], [c for i, c in enumerate(was[:n]) if i != k], strict=True):
+        np.testing.assert_array_equal(a, b)

@@ -254,11 +254,12 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
         leaving = np.flatnonzero(cuts >= 0)
         if len(leaving):
             with timer.stage("scalp"):
-                again, _ = connect_to_scalp(ungrown.select(leaving), **growth, in_hair=True)
+                again, regrowth = connect_to_scalp(ungrown.select(leaving), **growth, in_hair=True)
             with timer.stage("clearance"):
                 again = clear(again)
             with timer.stage("containment"):
-                inside = first_outside(list(again.curves), authored, p.containment.margin) < 0
+                # (a guide not grown again is the one containment judged already)
+                inside = regrowth.regrown & (first_outside(list(again.curves), authored, p.containment.margin) < 0)
             guides = guides.put(leaving[inside], again.select(np.flatnonzero(inside)))
             cuts[leaving[inside]] = -1
             rescued = int(inside.sum())
