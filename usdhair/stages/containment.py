@@ -12,9 +12,10 @@ and what is left before the cut is kept when it is at least ``min_length`` mm lo
 guide is dropped (the completion stage, run after, traces the region again through the flow
 field, inside the volume). Before it cuts, the pipeline grows such a guide to the scalp again
 inside the hair (:func:`usdhair.stages.scalp.connect_to_scalp`, ``in_hair``) and keeps that
-where it then stays inside: :func:`first_outside` says which. The root (on the scalp, where the volume's test is not defined)
-always counts as inside; other points on the head are judged 1 mm off it, where the test is
-defined (a tip that slid down the neck below the hem is outside).
+where it then stays inside: :func:`first_outside` says which. The root (on the scalp, where
+the volume's test is not defined) always counts as inside; other points on the head are judged
+1 mm off it, where the test is defined (a tip that slid down the neck below the hem is
+outside).
 """
 
 from __future__ import annotations

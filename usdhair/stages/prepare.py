@@ -199,7 +199,8 @@ def _facing_votes(lab: np.ndarray, piece_open: np.ndarray, centroid: np.ndarray,
                 np.bincount(owner[sel], weights=np.abs(dot), minlength=pieces))
 
     facing, total = votes(take)
-    unclear = piece_open & (stride > 1) & (np.abs(facing) < VOTE_CLEAR * total)
+    # (only an open piece has faces here, so only an open one has a stride)
+    unclear = (stride > 1) & (np.abs(facing) < VOTE_CLEAR * total)
     if unclear.any():
         again = unclear[owner]
         facing[unclear] = votes(again)[0][unclear]
