@@ -302,6 +302,11 @@ class FlowfieldParams:
         ``sculpt`` field at this size takes the traced field's directions (at ``voxel_size``,
         median-filtered already) wherever the sculpt shows no strand. 0: ``voxel_size``, with
         its own interpolation and median.
+    comb_distance : beyond the paper: farther than this (mm) from every voxel a guide passes
+        through, the interpolated field turns towards gravity combed along the sculpt (its part
+        in the tangent plane of the nearest sculpt face), wholly at twice this distance: there
+        the guides' interpolation only carries over the direction of guides far away (a smooth
+        shell with a few grooves on its crown, whose long hair hangs down the back). 0: off.
     """
 
     voxel_size: float = 3.0
@@ -313,8 +318,11 @@ class FlowfieldParams:
     written: str = "sculpt"
     line_weight: float = 0.5
     written_voxel_size: float = 2.0
+    comb_distance: float = 30.0
 
     def __post_init__(self) -> None:
+        _require(math.isfinite(self.comb_distance) and self.comb_distance >= 0.0, "flowfield", "comb_distance",
+                 "must be >= 0 (mm; 0: off)", self.comb_distance)
         _require(0.0 <= self.line_weight <= 1.0, "flowfield", "line_weight", "must be in [0, 1]", self.line_weight)
         _require(self.written_voxel_size >= 0.0, "flowfield", "written_voxel_size",
                  "must be >= 0 mm (0: voxel_size)", self.written_voxel_size)
@@ -380,6 +388,12 @@ class CompletionParams:
         of it later, is cut where the loop began (0: never): sculpted hair does not come back
         to where it was, and such a trace went round a vortex of the interpolated flow (a
         crown, a tie), running against the strands from there on.
+    hang_angle : beyond ``max_outward_angle``, a step within this angle (degrees) of straight
+        down goes on however far it turns away from the head where the sculpt reaches 40 mm
+        below it (:data:`usdhair.stages.completion.HANG_DEPTH`), and so does the rest of that
+        trace down to 10 mm above where the sculpt ends below it: hair that hangs off the head
+        (long hair down the back, below the occiput and the neck) falls away from it (0: every
+        step is held to ``max_outward_angle``).
     """
 
     enabled: bool = True
@@ -392,9 +406,12 @@ class CompletionParams:
     max_outward_angle: float = 30.0
     overhang: float = 4.0
     loop_radius: float = 2.0
+    hang_angle: float = 45.0
 
     def __post_init__(self) -> None:
         _positive("completion", self, "radius", "spacing", "max_length", "min_length", "min_cut_length", "overhang")
+        _require(0.0 <= self.hang_angle <= 90.0, "completion", "hang_angle", "must be in [0, 90] (degrees)",
+                 self.hang_angle)
         _require(math.isfinite(self.loop_radius) and self.loop_radius >= 0, "completion", "loop_radius",
                  "must be >= 0 (mm; 0 = never)", self.loop_radius)
         for key in ("exit_angle", "max_outward_angle"):

@@ -192,8 +192,10 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
             curves = list(guides.curves)
             vox = hair_voxels(prep.points, prep.triangles, voxel_size=p.flowfield.voxel_size, closed=prep.closed,
                               budget=budget)
+            # far from every guide, hair is combed along gravity (up for rising hair)
+            comb = sculpt.gravity * (-1.0 if p.direction.flow == "rising" else 1.0)
             flow = flow_field(prep.points, prep.triangles, curves, p.flowfield, closed=prep.closed,
-                              budget=budget, lines=lines, voxels=vox)
+                              budget=budget, lines=lines, voxels=vox, comb=comb, proximity=prep.proximity)
             # Traced through the sculpt's own directions, guides ran worse (tuning seeds: their
             # flow p90 higher on 17 of 22); written, those directions are the better field
             # (the VDB's median error lower on 18 of 22, its p90 on 19, the guides the same).
@@ -211,7 +213,7 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
                 # where hair hangs off the head away from every guide, it runs down (for
                 # ``rising`` hair the guides' sign holds everywhere)
                 hangs=reach.held if (reach is not None and p.direction.flow == "falling") else None,
-                down=sculpt.gravity, guide_field=flow if own_voxels else None)
+                down=sculpt.gravity, guide_field=flow if own_voxels else None, comb=comb, proximity=prep.proximity)
         else:
             # no guide to interpolate: comb the sculpt along gravity instead
             flow = written = combing_field(prep.points, prep.triangles, sculpt.gravity, closed=prep.closed,
@@ -270,7 +272,7 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
         guides, summary["completion"] = complete_coverage(
             guides, flow=flow, sdf=sdf, volume=volume, scalp=scalp, params=p.completion, step=p.scalp.step, segment_length=seg,
             push_offset=p.repulsion.push_offset, attach_distance=p.scalp.attach_distance, clear=clear,
-            lines=lines)
+            lines=lines, down=sculpt.gravity)
     with timer.stage("containment"):
         # what completion traced and cleared (after the guides it was given) is held to the
         # same bound; the guides before it are contained already

@@ -635,3 +635,66 @@ def test_along_sculpt_takes_the_mean_signed_line_of_the_near_points_that_show_on
     np.testing.assert_allclose(along_sculpt(np.array([[13.6, 0.5, 0.0]]), field[:1], lines, reach=6.0,
                                             max_angle=45.0, min_strength=0.02, neighbours=4, min_count=1),
                                -d30[None], atol=1e-12)
+
+
+def test_far_from_the_guides_the_interpolated_field_is_combed_along_the_sculpt():
+    """The mix of :func:`combed_far_from_guides`, on a flat sculpt (z = 0) with the field along
+    +x and the comb 45° into the sculpt: within ``distance`` of the guides' voxels the field
+    is kept, beyond twice that it is the comb's part in the sculpt's plane (unit: straight
+    down), between them the unit mean weighted by the share of the way; where the comb lies
+    across the sculpt (along its normal) the field is kept however far it is."""
+    from usdhair.geometry import MeshProximity
+    from usdhair.stages.flowfield import combed_far_from_guides
+
+    pts, tris = _grid_sheet(-100.0, 100.0, -100.0, 100.0, 0.0, spacing=10.0)
+    prox = MeshProximity(pts, tris)
+    known = np.array([[0.0, 0.0, 1.0]])
+    centres = np.array([[10.0, 0.0, 1.0], [0.0, 30.0, 1.0], [0.0, 45.0, 1.0], [60.0, 0.0, 1.0], [0.0, 90.0, 1.0]])
+    field = np.tile([1.0, 0.0, 0.0], (len(centres), 1))
+    comb = np.array([0.0, -1.0, -1.0]) / np.sqrt(2.0)
+    got = combed_far_from_guides(centres, field, known, comb, distance=30.0, proximity=prox)
+    gap = np.linalg.norm(centres - known, axis=1)
+    w = np.clip(gap / 30.0 - 1.0, 0.0, 1.0)
+    along = np.array([0.0, -1.0, 0.0]) / np.sqrt(2.0)
+    want = (1.0 - w)[:, None] * field + w[:, None] * along
+    want /= np.linalg.norm(want, axis=1, keepdims=True)
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    np.testing.assert_array_equal(got[:2], field[:2])
+    np.testing.assert_allclose(got[3:], np.tile([0.0, -1.0, 0.0], (2, 1)), atol=1e-12)
+    np.testing.assert_allclose(got[2], np.array([1.0, -1.0 / np.sqrt(2.0), 0.0]) / np.sqrt(1.5), atol=1e-12)
+    across = combed_far_from_guides(centres, field, known, np.array([0.0, 0.0, -1.0]), distance=30.0, proximity=prox)
+    np.testing.assert_allclose(across, field, atol=1e-12)
+
+
+def test_a_smooth_shell_far_below_its_only_guide_is_combed_down_not_along_it():
+    """A smooth hanging sheet 200 mm tall (z = 0), its only guide running across its top (+x):
+    Shepard's sum carries that guide's direction down the whole sheet. With the comb (gravity)
+    and ``comb_distance`` 30 mm the voxels farther than 60 mm from the guide's voxels, and the
+    median's 30 mm beyond, run straight down; those within 15 mm are the plain field's; and
+    the farther a voxel, the nearer down."""
+    from usdhair.geometry import MeshProximity
+    from usdhair.limits import MemoryBudget
+    from usdhair.params import FlowfieldParams
+    from usdhair.stages.flowfield import flow_field
+
+    pts, tris = _grid_sheet(0.0, 90.0, 0.0, 200.0, 0.0, spacing=3.0)
+    guide = resample(np.array([[5.0, 190.0, 0.0], [85.0, 190.0, 0.0]]), 2.0)
+    kw = dict(closed=False, budget=MemoryBudget(4096.0), source="guides")
+    down = np.array([0.0, -1.0, 0.0])
+    plain = flow_field(pts, tris, [guide], FlowfieldParams(), **kw)
+    combed = flow_field(pts, tris, [guide], FlowfieldParams(comb_distance=30.0), comb=down,
+                        proximity=MeshProximity(pts, tris), **kw)
+    np.testing.assert_array_equal(plain.index, combed.index)
+    np.testing.assert_array_equal(plain.known, combed.known)
+    c = combed.centres
+    gap = cKDTree(c[combed.known]).query(c)[0]
+    far, near = gap > 90.0, (gap > 0) & (gap < 15.0)
+    assert far.sum() >= 300 and near.sum() >= 50
+    assert np.all(plain.directions[far] @ np.array([1.0, 0.0, 0.0]) > 0.99)
+    np.testing.assert_allclose(combed.directions[far], np.tile(down, (far.sum(), 1)), atol=1e-9)
+    np.testing.assert_array_equal(combed.directions[near], plain.directions[near])
+    band = [(combed.directions[(gap >= lo) & (gap < lo + 15.0)] @ down).mean() for lo in (15.0, 30.0, 45.0, 60.0)]
+    assert np.all(np.diff(band) > 0)
+    off = flow_field(pts, tris, [guide], FlowfieldParams(comb_distance=0.0), comb=down,
+                     proximity=MeshProximity(pts, tris), **kw)
+    np.testing.assert_array_equal(off.directions, plain.directions)

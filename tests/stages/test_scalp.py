@@ -13,8 +13,8 @@ from usdhair.curves import length, resample
 from usdhair.guides import Guides
 from usdhair.params import CompletionParams, ContainmentParams, RepulsionParams, ScalpParams
 from usdhair.stages.clearance import clear_head
-from usdhair.stages.completion import (LOOP_ARC, bare_seeds, combing_field, complete_coverage, first_loop, first_loops,
-                                      trace_from_scalp)
+from usdhair.stages.completion import (HANG_DEPTH, HANG_END, LOOP_ARC, bare_seeds, combing_field, complete_coverage,
+                                      first_loop, first_loops, trace_from_scalp)
 from usdhair.stages.containment import contain_guides
 from usdhair.stages.flowfield import FlowField
 from usdhair.stages.scalp import Scalp, connect_to_scalp
@@ -606,3 +606,89 @@ def test_completion_adds_field_guides_where_no_root_is(head, hair):
                                      params=CompletionParams(enabled=False), step=2.0, segment_length=2.0,
                                      push_offset=0.2, attach_distance=1.0, clear=clear)
     assert off is existing and summary["traced"] == 0
+
+
+def _hanging_hair(bottom: float = -150.0) -> tuple[np.ndarray, np.ndarray]:
+    """An open shell: :func:`hair_cap`'s cap (radius ``HAIR_R``, to its rim at ``HAIR_RIM``)
+    and, from its rim down to ``bottom`` (mm), a vertical cylinder of the rim's radius: long
+    hair hanging past the sphere head, below it. Faces away from the head."""
+    hp, quads = hair_cap(HAIR_R, 40)
+    rim_r, rim_y = HAIR_R * np.sin(HAIR_RIM), HAIR_R * np.cos(HAIR_RIM)
+    ph = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    ys = np.linspace(rim_y, bottom, 60)[1:]
+    Y, P = np.meshgrid(ys, ph, indexing="ij")
+    cyl = np.stack([rim_r * np.cos(P), Y, rim_r * np.sin(P)], -1).reshape(-1, 3)
+    pts = np.concatenate([hp, cyl])
+    g = np.concatenate([np.arange(len(hp) - 40, len(hp))[None], len(hp) + np.arange(len(cyl)).reshape(len(ys), 40)])
+    nxt = list(range(1, 40)) + [0]
+    skirt = np.stack([g[:-1].ravel(), g[:-1][:, nxt].ravel(), g[1:][:, nxt].ravel(), g[1:].ravel()], axis=1)
+    quads = np.concatenate([quads, skirt])
+    tris = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    c = pts[tris].mean(axis=1)
+    out = c - np.array([0.0, 1.0, 0.0]) * np.minimum(c[:, 1], 0.0)[:, None]
+    n = np.cross(pts[tris[:, 1]] - pts[tris[:, 0]], pts[tris[:, 2]] - pts[tris[:, 0]])
+    flip = np.einsum("ij,ij->i", n, out) < 0
+    tris[flip] = tris[flip][:, ::-1]
+    return pts, tris
+
+
+def test_a_trace_goes_on_down_hair_that_hangs_off_the_head(head, hair):
+    """Hair combed down a cap and a skirt hanging 70 mm below the sphere head. Below the head's
+    widest part the hair falls away from it: held to ``max_outward_angle`` (30°) alone, every
+    trace ends where the head's outward direction turns 30° below the horizontal (at the
+    skirt, 2.5 mm inside it, a height of -86 / √3 mm). With ``hang_angle`` 45° a step within
+    45° of straight down goes on where the sculpt reaches ``HANG_DEPTH`` (40 mm) below it, and
+    every trace runs down to the skirt's hem. A skirt ending 30 mm below that height (a hem)
+    holds them as before; so does a flow turned 40° away from the head on the cap (no step
+    within 45° of down)."""
+    sdf, _, scalp = head
+    hp, ht = _hanging_hair(-150.0)
+    flow = combing_field(hp, ht, G, closed=False, voxel_size=3.0, flow="falling")
+    volume = HairVolume(hp, ht, closed=False, head=sdf)
+    seeds = bare_seeds(scalp.points, np.zeros((0, 3)), spacing=15.0, radius=10.0)
+    seeds = seeds[np.degrees(np.arccos(seeds[:, 1] / np.linalg.norm(seeds, axis=1))) > 15.0]
+    kw = dict(flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=600.0, min_length=5.0, min_cut_length=5.0,
+              push_offset=0.2, segment_length=2.0, **TRACE_ENDS)
+    held = trace_from_scalp(seeds, **kw)
+    hung = trace_from_scalp(seeds, **kw, down=G, hang_angle=45.0)
+    assert len(seeds) >= 20 and len(held.guides) == len(hung.guides) == len(seeds)
+    depth_r = HAIR_R * np.sin(HAIR_RIM) - 2.5
+    tips_held = np.array([g[-1, 1] for g in held.guides])
+    tips_hung = np.array([g[-1, 1] for g in hung.guides])
+    assert np.all(np.abs(tips_held + depth_r / np.sqrt(3.0)) < 4.0)
+    # ... to HANG_END above the hem (where less than that of the sculpt lies below a trace)
+    assert np.all((tips_hung < -150.0 + HANG_END + 3.0) & (tips_hung > -150.0 + HANG_END - 3.0))
+    # the same path down to where the held trace ended (both resampled to 2 mm from the same
+    # steps: within half a segment)
+    for a, b in zip(held.guides, hung.guides):
+        assert cKDTree(b).query(a)[0].max() <= 1.0
+    hp, ht = _hanging_hair(-80.0)
+    short = dict(kw, flow=combing_field(hp, ht, G, closed=False, voxel_size=3.0, flow="falling"),
+                 volume=HairVolume(hp, ht, closed=False, head=sdf))
+    hem = trace_from_scalp(seeds, **short, down=G, hang_angle=45.0)
+    assert HANG_DEPTH > 80.0 - depth_r / np.sqrt(3.0)
+    np.testing.assert_array_equal(np.concatenate(hem.guides), np.concatenate(trace_from_scalp(seeds, **short).guides))
+    assert np.all(np.abs(np.array([g[-1, 1] for g in hem.guides]) + depth_r / np.sqrt(3.0)) < 4.0)
+    _, _, _, cap = hair
+    across = trace_from_scalp(seeds, **{**kw, "flow": tilted_flow(40.0), "volume": cap, "exit_angle": 90.0},
+                              down=G, hang_angle=45.0)
+    polar = [np.degrees(np.arccos(g[[0, -1], 1] / np.linalg.norm(g[[0, -1]], axis=1))) for g in across.guides]
+    assert all(tip - root < 8.0 for root, tip in polar)
+
+
+def test_hair_below_is_the_lowest_vertex_near_the_line_down_through_a_point():
+    """A wall of vertices from y = 0 down to y = -100 (x = 0), gravity along -y: from a point
+    1 mm beside it at -30 it reaches 70 mm down, from -70 only 30; from 15 mm beside it (the
+    cell centres 15 mm apart, within the 20 mm radius) as far; from 30 mm beside it (beyond
+    the radius) not at all; and with gravity along +z none of it lies below a point past it."""
+    from usdhair.stages.completion import HairBelow
+
+    y, z = np.meshgrid(np.linspace(0.0, -100.0, 101), np.linspace(-50.0, 50.0, 51), indexing="ij")
+    wall = np.stack([np.zeros(y.size), y.ravel(), z.ravel()], 1)
+    q = np.array([[1.0, -30.0, 0.0], [1.0, -70.0, 0.0], [15.0, -30.0, 0.0], [30.0, -30.0, 0.0]])
+    below = HairBelow(wall, G)
+    assert below._cell == 5.0
+    for depth, want in [(40.0, [1, 0, 1, 0]), (30.0, [1, 1, 1, 0]), (69.5, [1, 0, 1, 0]), (70.5, [0, 0, 0, 0])]:
+        np.testing.assert_array_equal(below.reaches(q, depth=depth, radius=20.0), np.array(want, dtype=bool))
+    assert not HairBelow(wall, np.array([0.0, 0.0, 1.0])).reaches(np.array([[1.0, -30.0, 60.0]]), depth=1.0,
+                                                                  radius=20.0).any()

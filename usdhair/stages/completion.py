@@ -65,7 +65,8 @@ class Traces:
 def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume: HairVolume, step: float,
                      max_length: float, min_length: float, min_cut_length: float, push_offset: float,
                      segment_length: float, exit_angle: float, max_outward_angle: float, overhang: float,
-                     loop_radius: float = 0.0, lines: SculptLines | None = None) -> Traces:
+                     loop_radius: float = 0.0, lines: SculptLines | None = None,
+                     down: np.ndarray | None = None, hang_angle: float = 0.0) -> Traces:
     """Trace every root through ``flow`` inside the hair volume (all at once, ``step`` mm a
     step).
 
@@ -80,19 +81,22 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
     removed, so the trace slides along the sculpt's surface instead of leaving it. The trace
     ends where the flow leaves the hair at more than ``exit_angle`` degrees to its surface
     (the strands end there), where a step in the hair turns away from the head by more than
-    ``max_outward_angle`` degrees, where the nearest sculpt surface faces the head from more
-    than ``overhang`` mm farther off it than the sculpt lies over the scalp at the roots (the
-    median: under a curl or a hem's fold, where the sculpted strands run back), in a closed
-    sculpt where the nearest surface is a side (neither top nor underside: a hem's rim, where
-    the strands that show turn under or end), or where a step would leave the volume. It
-    never jumps: every point is one step from the last. A trace that comes back within
-    ``loop_radius`` mm of its own path, more than :data:`LOOP_ARC` mm of it later, is cut
-    where it began the loop (see :func:`first_loop`; 0: never). Traces shorter than
-    ``min_length`` are dropped, and those that an overhang ended (*cut*; in a closed sculpt
-    also while climbing) shorter than ``min_cut_length``, or a rim within :data:`RIM_STUB` mm
-    of their getting under the top side, where the rim lies farther off the head than the
-    overhang bound: such a stub rose from the scalp under a curl or into a hem's fold and runs
-    against the strands there.
+    ``max_outward_angle`` degrees (unless it lies within ``hang_angle`` of ``down``, the (3,)
+    unit direction hair hangs along, and the sculpt reaches :data:`HANG_DEPTH` mm below it, or
+    did at such a step before and still reaches :data:`HANG_END` mm below: long hair falls away
+    from the head below it, where a hem folds under), where the nearest sculpt surface faces
+    the head from more than ``overhang`` mm farther off it than the sculpt lies over the scalp
+    at the roots (the median: under a curl or a hem's fold, where the sculpted strands run
+    back), in a closed sculpt where the nearest surface is a side (neither top nor underside:
+    a hem's rim, where the strands that show turn under or end), or where a step would leave
+    the volume. It never jumps: every point is one step from the last. A trace that comes
+    back within ``loop_radius`` mm of its own path, more than :data:`LOOP_ARC` mm of it
+    later, is cut where it began the loop (see :func:`first_loop`; 0: never). Traces
+    shorter than ``min_length`` are dropped, and those that an overhang ended (*cut*; in a
+    closed sculpt also while climbing) shorter than ``min_cut_length``, or a rim within
+    :data:`RIM_STUB` mm of their getting under the top side, where the rim lies farther off
+    the head than the overhang bound: such a stub rose from the scalp under a curl or into a
+    hem's fold and runs against the strands there.
     """
     roots = np.atleast_2d(np.asarray(roots, dtype=np.float64))
     n = len(roots)
@@ -107,6 +111,8 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
     reached = np.zeros(n, dtype=bool)
     cut = np.zeros(n, dtype=bool)
     in_hair = np.zeros(n)  # mm each trace has run in the hair
+    hanging = np.zeros(n, dtype=bool)  # found falling off the head with hair below (``hang_angle``)
+    below = None
     # the sculpt's signed distance, closest point and normal at each trace's point: the
     # end-of-step test computes them for the next step
     here_d, here_c, here_n = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
@@ -117,6 +123,7 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
     # curl's underside nearest, and its trace enters the hair there).
     off_head = overhang + (float(np.median(sdf.proximity.query(here_c)[1])) if n else 0.0)
     exit_cos, outward_sin = np.cos(np.radians(exit_angle)), np.sin(np.radians(max_outward_angle))
+    hang_cos = np.cos(np.radians(hang_angle)) if (down is not None and hang_angle > 0) else None
     for s_i in range(steps):
         idx = np.flatnonzero(active)
         if len(idx) == 0:
@@ -143,7 +150,23 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
             # sculpt's own strand lines near the trace carry them (the field gives the sign)
             h[~rise] = along_sculpt(pa[~rise], h[~rise], lines, reach=LINE_REACH, max_angle=LINE_ANGLE,
                                     min_strength=LINE_STRENGTH, neighbours=LINE_NEIGHBOURS, min_count=LINE_MIN)
-        d, ends = _trace_direction(h, rise, ds, nu, away, exit_cos=exit_cos, outward_sin=outward_sin)
+        d, ends, falling = _trace_direction(h, rise, ds, nu, away, exit_cos=exit_cos, outward_sin=outward_sin,
+                                            down=down, hang_cos=hang_cos)
+        if falling.any():
+            # hair hanging off the head goes on far below, where a hem that folds under or a
+            # curl's roll ends within a few cm; a trace found hanging hangs on to the hair's
+            # end. (A straight look ahead is no test: the layer of an open shell is thin and
+            # curved, and 40 mm on along the step only 29 % of valid_white_f1's falling steps
+            # were in it.)
+            f = np.flatnonzero(falling)
+            if below is None:
+                below = HairBelow(volume.sculpt.points, down)
+            ask = f[~hanging[idx[f]]]
+            if len(ask):
+                hanging[idx[ask]] = below.reaches(pa[ask], depth=HANG_DEPTH, radius=HANG_RADIUS)
+            # ... and the last HANG_END mm above where the sculpt ends below it are held to the
+            # rule again: a hem there folds under, turning the strands
+            ends[f] = ~(hanging[idx[f]] & below.reaches(pa[f], depth=HANG_END, radius=HANG_RADIUS))
         q = pa + step * d
         # keep the depth: a trace runs DEPTH mm inside the nearest sculpt surface, so traces
         # neither pile up against the surface nor sag to the scalp
@@ -245,14 +268,17 @@ def first_loops(lines: list[np.ndarray], radius: float, min_arc: float) -> np.nd
 
 
 def _trace_direction(h: np.ndarray, rise: np.ndarray, ds: np.ndarray, nu: np.ndarray, away: np.ndarray, *,
-                     exit_cos: float, outward_sin: float) -> tuple[np.ndarray, np.ndarray]:
+                     exit_cos: float, outward_sin: float, down: np.ndarray | None = None,
+                     hang_cos: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(P, 3) unit step directions of the traces (flow ``h``; ``ds``, ``nu``: signed distance to
     and normal of the nearest sculpt surface; ``away``: the head's outward direction there) and
     (P,) whether each trace ends:
     rising traces leave the scalp at a shallow angle along the flow; traces in the hair lose
     the outward part of the flow near the boundary, and end where less than ``exit_cos`` of it
     is left (the flow points out of the hair: the strands end there) or where the step's
-    part away from the head exceeds ``outward_sin``."""
+    part away from the head exceeds ``outward_sin``; and (P,) which of those last ends fall
+    (``hang_cos``: their part along ``down`` is at least that; none without it), for the
+    caller to judge."""
     d = h.copy()
     if rise.any():
         d[rise] = RISE * away[rise] + h[rise]
@@ -267,9 +293,13 @@ def _trace_direction(h: np.ndarray, rise: np.ndarray, ds: np.ndarray, nu: np.nda
     # sculpted strands turn back or end: on the zoo, such steps were where traced guides ran
     # against the sculpt.
     going = np.flatnonzero(~rise & ~ends)
+    falling = np.zeros(len(d), dtype=bool)
     if len(going):
-        ends[going] = np.einsum("ij,ij->i", unit[going], away[going]) > outward_sin
-    return unit, ends
+        turned = np.einsum("ij,ij->i", unit[going], away[going]) > outward_sin
+        ends[going] = turned
+        if hang_cos is not None:
+            falling[going[turned]] = unit[going[turned]] @ np.asarray(down, dtype=np.float64) >= hang_cos
+    return unit, ends, falling
 
 
 def _facing(normals: np.ndarray, away: np.ndarray) -> np.ndarray:
@@ -299,8 +329,61 @@ LINE_NEIGHBOURS, LINE_MIN = 8, 2
 LINE_REACH, LINE_ANGLE, LINE_STRENGTH = 6.0, 45.0, 0.02
 #: mm: a trace that a closed sculpt's rim ends this soon after it is under the top side is a stub
 RIM_STUB = 10.0
+#: mm: a falling step that turns away from the head goes on where the sculpt reaches this far
+#: below it (along ``down``), within HANG_RADIUS of the line down through it: long hair hangs
+#: on below the occiput; a hem that folds under or a curl's roll ends within a few cm
+HANG_DEPTH, HANG_RADIUS = 40.0, 20.0
+#: mm: ... until the sculpt reaches less than this far below it
+HANG_END = 10.0
 #: a trace that comes back near its own path from this far along it (mm) has looped
 LOOP_ARC = 30.0
+
+
+class HairBelow:
+    """How far down a sculpt reaches below points: its vertices (V, 3) mm seen along ``down``
+    (3,) unit, as the lowest of them in each ``cell`` mm square of a plane across it."""
+
+    def __init__(self, points: np.ndarray, down: np.ndarray, *, cell: float = 5.0) -> None:
+        g = np.asarray(down, dtype=np.float64)
+        g = g / np.linalg.norm(g)
+        a = np.eye(3)[int(np.argmin(np.abs(g)))]
+        u = np.cross(g, a)
+        u /= np.linalg.norm(u)
+        self._basis = np.stack([u, np.cross(g, u)], axis=1)
+        self._down = g
+        self._cell = float(cell)
+        pts = np.asarray(points, dtype=np.float64)
+        self._flat = pts @ self._basis
+        self._depth = pts @ g
+        self._grids: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def _grid(self, radius: float) -> tuple[np.ndarray, np.ndarray]:
+        """The lowest vertex depth of the cells whose centres lie within ``radius`` of each
+        cell's centre (a grid padded by that reach), and the grid's corner on the plane."""
+        from scipy.ndimage import maximum_filter
+
+        if radius not in self._grids:
+            k = int(np.ceil(radius / self._cell))
+            lo = self._flat.min(axis=0) - k * self._cell
+            ij = np.floor((self._flat - lo) / self._cell).astype(np.int64)
+            lowest = np.full(ij.max(axis=0) + k + 1, -np.inf)
+            np.maximum.at(lowest, (ij[:, 0], ij[:, 1]), self._depth)
+            off = np.arange(-k, k + 1) * self._cell
+            disc = np.hypot(off[:, None], off[None, :]) <= radius + 1e-9
+            self._grids[radius] = (maximum_filter(lowest, footprint=disc, mode="constant", cval=-np.inf), lo)
+        return self._grids[radius]
+
+    def reaches(self, points: np.ndarray, *, depth: float, radius: float) -> np.ndarray:
+        """(P,) bool: a sculpt vertex lies ``depth`` mm or more below each point, in a cell
+        whose centre is within ``radius`` mm of that of the point's cell (so up to a cell's
+        diagonal farther from the line down through the point)."""
+        p = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        low, lo = self._grid(float(radius))
+        ij = np.floor((p @ self._basis - lo) / self._cell).astype(np.int64)
+        inside = np.all((ij >= 0) & (ij < np.array(low.shape)), axis=1)
+        out = np.zeros(len(p), dtype=bool)
+        out[inside] = low[ij[inside, 0], ij[inside, 1]] >= p[inside] @ self._down + depth
+        return out
 
 
 def bare_seeds(scalp_points: np.ndarray, roots: np.ndarray, *, spacing: float, radius: float) -> np.ndarray:
@@ -315,7 +398,7 @@ def bare_seeds(scalp_points: np.ndarray, roots: np.ndarray, *, spacing: float, r
 def complete_coverage(guides: Guides, *, flow: FlowField, sdf: HeadSDF, volume: HairVolume, scalp: Scalp,
                       params: CompletionParams,
                       step: float, segment_length: float, push_offset: float, attach_distance: float,
-                      clear, lines: SculptLines | None = None) -> tuple[Guides, dict]:
+                      clear, lines: SculptLines | None = None, down: np.ndarray | None = None) -> tuple[Guides, dict]:
     """``guides`` followed by guides traced from the bare scalp (kind ``field``).
 
     step, segment_length, push_offset : the tracing step, the resampling step and the distance
@@ -323,6 +406,8 @@ def complete_coverage(guides: Guides, *, flow: FlowField, sdf: HeadSDF, volume: 
     clear : callable Guides -> Guides, the clearance every guide gets (roots kept).
     lines : the sculpt's strand lines, which the traces follow in the hair (None: the field
         alone).
+    down : (3,) the unit direction hair hangs along (gravity), for ``params.hang_angle`` (None:
+        every step is held to ``params.max_outward_angle``).
     """
     if not params.enabled:
         return guides, {"bare_seeds": 0, "traced": 0, "dropped_short": 0, "dropped_inside": 0, "cut_at_loops": 0}
@@ -331,7 +416,8 @@ def complete_coverage(guides: Guides, *, flow: FlowField, sdf: HeadSDF, volume: 
                               min_length=params.min_length, min_cut_length=params.min_cut_length,
                               push_offset=push_offset, segment_length=segment_length,
                               exit_angle=params.exit_angle, max_outward_angle=params.max_outward_angle,
-                              overhang=params.overhang, loop_radius=params.loop_radius, lines=lines)
+                              overhang=params.overhang, loop_radius=params.loop_radius, lines=lines,
+                              down=down, hang_angle=params.hang_angle)
     new = Guides.make(traced.guides, "field")
     dropped_inside = 0
     if len(new):

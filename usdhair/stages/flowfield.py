@@ -37,7 +37,7 @@ from scipy.spatial import cKDTree
 
 from .. import kernels, vdb
 from ..curves import chord_tangents
-from ..geometry import core_slices, kernel_input, on_cores, query_workers
+from ..geometry import MeshProximity, core_slices, kernel_input, on_cores, query_workers
 from ..limits import MemoryBudget
 from ..mesh import referenced_points
 from ..params import FlowfieldParams
@@ -273,7 +273,8 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
                params: FlowfieldParams, *, closed: bool, budget: MemoryBudget, lines: SculptLines | None = None,
                min_strength: float = 0.02, source: str | None = None,
                voxels: np.ndarray | None = None, hangs=None, down: np.ndarray | None = None,
-               guide_field: FlowField | None = None) -> FlowField:
+               guide_field: FlowField | None = None, comb: np.ndarray | None = None,
+               proximity: MeshProximity | None = None) -> FlowField:
     """The hair-flow field H of a sculpt and its guides (mm, world space).
 
     Parameters
@@ -297,6 +298,10 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
         the voxel's centre, which also signs the sculpt's lines, and nothing is filtered again
         (the voxels a guide passes through keep Eq. 1 with the line, as without it). None: the
         guides' Shepard interpolation there, and the median filter over it.
+    comb, proximity : for ``source = guides`` and ``blend``: the (3,) unit direction hair is
+        combed along far from every guide (gravity; up for rising hair) and the sculpt's
+        :class:`~usdhair.geometry.MeshProximity`, for :func:`combed_far_from_guides` beyond
+        ``params.comb_distance`` (None: the guides' interpolation everywhere).
     """
     vs = params.voxel_size
     # the grid spans the guides too (Eq. 1 sets voxels at their points): a guide far outside
@@ -336,12 +341,48 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     elif unknown.any():
         dirs[unknown] = shepard(allv[unknown] * vs, k_idx * vs, k_dir, power=params.shepard_power,
                                 neighbours=params.shepard_neighbours)
+        if comb is not None and proximity is not None and params.comb_distance > 0 and known.any():
+            u = np.flatnonzero(unknown)
+            dirs[u] = combed_far_from_guides(allv[u] * vs, dirs[u], allv[known] * vs, comb,
+                                             distance=params.comb_distance, proximity=proximity)
     # nothing interpolated here (``guide_field``): the filter's ball sums would change nothing
     filtered, changed = median_filter(allv, dirs, voxel_size=vs, radius=params.median_radius,
                                       angle=params.median_angle, only=interpolated) if interpolated.any() else (dirs, 0)
     if source == "blend" and from_lines:
         filtered = _sculpt_axis(allv[unknown] * vs, filtered, unknown, lines, min_strength)
     return FlowField(vs, allv, filtered, known, changed)
+
+
+def combed_far_from_guides(centres: np.ndarray, field: np.ndarray, known_centres: np.ndarray, comb: np.ndarray, *,
+                           distance: float, proximity: MeshProximity) -> np.ndarray:
+    """(P, 3) the interpolated directions ``field`` (P, 3, unit) at voxel centres ``centres``
+    (mm) turned towards ``comb`` (3,) combed along the sculpt, by how far each lies from the
+    nearest voxel a guide passes through (``known_centres``, (K, 3) mm): not at all within
+    ``distance`` mm, wholly at twice that. Combed along the sculpt is ``comb``'s part in the
+    plane of the nearest sculpt face, unnormalised, so that where that face lies across it (the
+    crown's top, for gravity) the guides' direction still leads.
+
+    Shepard's sum carries the direction of the nearest guides however far they are: on a
+    smooth real shell (valid_white_f1: 10 groove guides on its crown) the field down the long
+    hair at its back was that of the crown's few grooves, running round the head, and the
+    guides traced through it ended within a hand's width of the scalp."""
+    out = np.array(field, dtype=np.float64, copy=True)
+    if not len(centres) or not len(known_centres):
+        return out
+    gap, _ = cKDTree(known_centres).query(centres, workers=query_workers(len(centres)))
+    w = np.clip(gap / distance - 1.0, 0.0, 1.0)
+    far = np.flatnonzero(w > 0.0)
+    if not len(far):
+        return out
+    _, _, tri = proximity.query(centres[far])
+    n = proximity.face_normals[tri]
+    g = np.asarray(comb, dtype=np.float64)
+    along = g[None, :] - (n @ g)[:, None] * n
+    mix = (1.0 - w[far])[:, None] * out[far] + w[far][:, None] * along
+    size = np.linalg.norm(mix, axis=1)
+    ok = size > 1e-9
+    out[far[ok]] = mix[ok] / size[ok, None]
+    return out
 
 
 #: ``blend`` takes the sculpt's strand line where it lies within this angle (degrees) of the
