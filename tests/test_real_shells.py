@@ -40,7 +40,7 @@ def test_real_shell_is_covered(shell):
     d, _ = cKDTree(guides.roots).query(p.mean(axis=1))
     # makehuman_short02 has few grooves, and its traced guides follow the field of those few:
     # small changes of the groove trace move this share between 0.883 and 0.909 (measured);
-    # valid_white_f1: 0.885 (0.755 when the traces down its long hair ended below the crown)
+    # valid_white_f1: 0.882 (0.755 when the traces down its long hair ended below the crown)
     assert area[d <= 10.0].sum() / area.sum() >= 0.88
     body = np.concatenate([c[1:] for c in guides.curves])
     assert res.result.sdf.distance(body).min() >= 0.0
@@ -73,7 +73,7 @@ def test_long_real_hair_is_guided_down_to_its_ends(shell):
     and shows no grooves there (its ten groove guides lie on the crown). The traced guides run
     down it: the lowest guide point is within 15 mm of the wig's lowest point (a trace stops
     ``HANG_END``, 10 mm, above where the sculpt ends below it), and most of the
-    wig below the scalp is within 10 mm of a guide (72 %; 23 % when the traces ended within a
+    wig below the scalp is within 10 mm of a guide (75 %; 23 % when the traces ended within a
     hand's width of the scalp, where they turned away from the head, in a field that carried
     the crown's grooves round the head)."""
     _, shot, res = shell

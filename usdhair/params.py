@@ -304,9 +304,10 @@ class FlowfieldParams:
         its own interpolation and median.
     comb_distance : beyond the paper: farther than this (mm) from every voxel a guide passes
         through, the interpolated field turns towards gravity combed along the sculpt (its part
-        in the tangent plane of the nearest sculpt face), wholly at twice this distance: there
-        the guides' interpolation only carries over the direction of guides far away (a smooth
-        shell with a few grooves on its crown, whose long hair hangs down the back). 0: off.
+        in the tangent plane of the nearest sculpt face, weighed by its size: on a flat crown
+        the guides lead), up to wholly at twice this distance: there the guides' interpolation
+        only carries over the direction of guides far away (a smooth shell with a few grooves on
+        its crown, whose long hair hangs down the back). 0: off.
     """
 
     voxel_size: float = 3.0

@@ -272,7 +272,7 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
         guides, summary["completion"] = complete_coverage(
             guides, flow=flow, sdf=sdf, volume=volume, scalp=scalp, params=p.completion, step=p.scalp.step, segment_length=seg,
             push_offset=p.repulsion.push_offset, attach_distance=p.scalp.attach_distance, clear=clear,
-            lines=lines, down=sculpt.gravity)
+            lines=lines, down=sculpt.gravity if p.direction.flow == "falling" else None)
     with timer.stage("containment"):
         # what completion traced and cleared (after the guides it was given) is held to the
         # same bound; the guides before it are contained already

@@ -638,11 +638,13 @@ def test_along_sculpt_takes_the_mean_signed_line_of_the_near_points_that_show_on
 
 
 def test_far_from_the_guides_the_interpolated_field_is_combed_along_the_sculpt():
-    """The mix of :func:`combed_far_from_guides`, on a flat sculpt (z = 0) with the field along
-    +x and the comb 45° into the sculpt: within ``distance`` of the guides' voxels the field
-    is kept, beyond twice that it is the comb's part in the sculpt's plane (unit: straight
-    down), between them the unit mean weighted by the share of the way; where the comb lies
-    across the sculpt (along its normal) the field is kept however far it is."""
+    """:func:`combed_far_from_guides` on a flat sculpt (z = 0), the field along +x. With the comb
+    in the sculpt's plane (straight down, -y): within ``distance`` of the guides' voxels the
+    field is kept, at twice that and beyond it is the comb, between them the unit mean by the
+    share of the way (at 1.5 times: 45° between the two). With the comb 45° into the sculpt its
+    part in the plane weighs by its size, sin 45°: at twice the distance the field keeps 1 − sin
+    45° of its weight. Nearly along the sculpt's normal (5.7° off it) the field leads however
+    far; exactly along it, the field is kept."""
     from usdhair.geometry import MeshProximity
     from usdhair.stages.flowfield import combed_far_from_guides
 
@@ -651,19 +653,23 @@ def test_far_from_the_guides_the_interpolated_field_is_combed_along_the_sculpt()
     known = np.array([[0.0, 0.0, 1.0]])
     centres = np.array([[10.0, 0.0, 1.0], [0.0, 30.0, 1.0], [0.0, 45.0, 1.0], [60.0, 0.0, 1.0], [0.0, 90.0, 1.0]])
     field = np.tile([1.0, 0.0, 0.0], (len(centres), 1))
-    comb = np.array([0.0, -1.0, -1.0]) / np.sqrt(2.0)
-    got = combed_far_from_guides(centres, field, known, comb, distance=30.0, proximity=prox)
-    gap = np.linalg.norm(centres - known, axis=1)
-    w = np.clip(gap / 30.0 - 1.0, 0.0, 1.0)
-    along = np.array([0.0, -1.0, 0.0]) / np.sqrt(2.0)
-    want = (1.0 - w)[:, None] * field + w[:, None] * along
-    want /= np.linalg.norm(want, axis=1, keepdims=True)
-    np.testing.assert_allclose(got, want, atol=1e-12)
-    np.testing.assert_array_equal(got[:2], field[:2])
-    np.testing.assert_allclose(got[3:], np.tile([0.0, -1.0, 0.0], (2, 1)), atol=1e-12)
-    np.testing.assert_allclose(got[2], np.array([1.0, -1.0 / np.sqrt(2.0), 0.0]) / np.sqrt(1.5), atol=1e-12)
-    across = combed_far_from_guides(centres, field, known, np.array([0.0, 0.0, -1.0]), distance=30.0, proximity=prox)
-    np.testing.assert_allclose(across, field, atol=1e-12)
+    down = np.array([0.0, -1.0, 0.0])
+
+    def comb(c):
+        return combed_far_from_guides(centres, field, known, np.asarray(c, dtype=float), distance=30.0, proximity=prox)
+    flat = comb(down)
+    np.testing.assert_array_equal(flat[:2], field[:2])
+    np.testing.assert_allclose(flat[2], np.array([1.0, -1.0, 0.0]) / np.sqrt(2.0), atol=1e-12)
+    np.testing.assert_allclose(flat[3:], np.tile(down, (2, 1)), atol=1e-12)
+    tilted = comb(np.array([0.0, -1.0, -1.0]) / np.sqrt(2.0))
+    s = 1.0 / np.sqrt(2.0)
+    np.testing.assert_array_equal(tilted[:2], field[:2])
+    np.testing.assert_allclose(tilted[3], np.array([1.0 - s, -s, 0.0]) / np.hypot(1.0 - s, s), atol=1e-12)
+    np.testing.assert_allclose(tilted[2], np.array([1.0 - s / 2, -s / 2, 0.0]) / np.hypot(1.0 - s / 2, s / 2),
+                               atol=1e-12)
+    steep = comb(np.array([0.0, -0.1, -1.0]) / np.hypot(0.1, 1.0))
+    assert np.all(np.degrees(np.arccos(steep[3:] @ field[0])) < 6.5)
+    np.testing.assert_allclose(comb([0.0, 0.0, -1.0]), field, atol=1e-12)
 
 
 def test_a_smooth_shell_far_below_its_only_guide_is_combed_down_not_along_it():

@@ -692,3 +692,4 @@ def test_hair_below_is_the_lowest_vertex_near_the_line_down_through_a_point():
         np.testing.assert_array_equal(below.reaches(q, depth=depth, radius=20.0), np.array(want, dtype=bool))
     assert not HairBelow(wall, np.array([0.0, 0.0, 1.0])).reaches(np.array([[1.0, -30.0, 60.0]]), depth=1.0,
                                                                   radius=20.0).any()
+    np.testing.assert_array_equal(HairBelow(np.zeros((0, 3)), G).reaches(q, depth=1.0, radius=20.0), [False] * 4)

@@ -124,6 +124,8 @@ def trace_from_scalp(roots: np.ndarray, *, flow: FlowField, sdf: HeadSDF, volume
     off_head = overhang + (float(np.median(sdf.proximity.query(here_c)[1])) if n else 0.0)
     exit_cos, outward_sin = np.cos(np.radians(exit_angle)), np.sin(np.radians(max_outward_angle))
     hang_cos = np.cos(np.radians(hang_angle)) if (down is not None and hang_angle > 0) else None
+    if hang_cos is not None:
+        down = np.asarray(down, dtype=np.float64) / np.linalg.norm(down)
     for s_i in range(steps):
         idx = np.flatnonzero(active)
         if len(idx) == 0:
@@ -378,6 +380,8 @@ class HairBelow:
         whose centre is within ``radius`` mm of that of the point's cell (so up to a cell's
         diagonal farther from the line down through the point)."""
         p = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        if not len(self._depth):
+            return np.zeros(len(p), dtype=bool)
         low, lo = self._grid(float(radius))
         ij = np.floor((p @ self._basis - lo) / self._cell).astype(np.int64)
         inside = np.all((ij >= 0) & (ij < np.array(low.shape)), axis=1)
@@ -407,7 +411,8 @@ def complete_coverage(guides: Guides, *, flow: FlowField, sdf: HeadSDF, volume: 
     lines : the sculpt's strand lines, which the traces follow in the hair (None: the field
         alone).
     down : (3,) the unit direction hair hangs along (gravity), for ``params.hang_angle`` (None:
-        every step is held to ``params.max_outward_angle``).
+        every step is held to ``params.max_outward_angle``; the pipeline gives None for
+        ``rising`` hair, whose falling steps run against it).
     """
     if not params.enabled:
         return guides, {"bare_seeds": 0, "traced": 0, "dropped_short": 0, "dropped_inside": 0, "cut_at_loops": 0}

@@ -298,10 +298,11 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
         the voxel's centre, which also signs the sculpt's lines, and nothing is filtered again
         (the voxels a guide passes through keep Eq. 1 with the line, as without it). None: the
         guides' Shepard interpolation there, and the median filter over it.
-    comb, proximity : for ``source = guides`` and ``blend``: the (3,) unit direction hair is
-        combed along far from every guide (gravity; up for rising hair) and the sculpt's
-        :class:`~usdhair.geometry.MeshProximity`, for :func:`combed_far_from_guides` beyond
-        ``params.comb_distance`` (None: the guides' interpolation everywhere).
+    comb, proximity : the (3,) unit direction hair is combed along far from every guide
+        (gravity; up for rising hair) and the sculpt's :class:`~usdhair.geometry.MeshProximity`,
+        for :func:`combed_far_from_guides` beyond ``params.comb_distance``, wherever the field
+        interpolates the guides (``guides``, ``blend``, and ``sculpt`` without ``guide_field``;
+        None: the guides' interpolation everywhere).
     """
     vs = params.voxel_size
     # the grid spans the guides too (Eq. 1 sets voxels at their points): a guide far outside
@@ -331,7 +332,7 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     interpolated = unknown.copy()
     if source == "sculpt" and from_lines:
         from_sculpt = _from_sculpt(allv[unknown] * vs, k_idx * vs, k_dir, lines, params, min_strength,
-                                   hangs=hangs, down=down, guide_field=guide_field)
+                                   hangs=hangs, down=down, guide_field=guide_field, comb=comb, proximity=proximity)
         dirs[unknown] = from_sculpt[0]
         interpolated[np.flatnonzero(unknown)[from_sculpt[1]]] = False
         if filtered_already:
@@ -356,18 +357,22 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
 def combed_far_from_guides(centres: np.ndarray, field: np.ndarray, known_centres: np.ndarray, comb: np.ndarray, *,
                            distance: float, proximity: MeshProximity) -> np.ndarray:
     """(P, 3) the interpolated directions ``field`` (P, 3, unit) at voxel centres ``centres``
-    (mm) turned towards ``comb`` (3,) combed along the sculpt, by how far each lies from the
-    nearest voxel a guide passes through (``known_centres``, (K, 3) mm): not at all within
-    ``distance`` mm, wholly at twice that. Combed along the sculpt is ``comb``'s part in the
-    plane of the nearest sculpt face, unnormalised, so that where that face lies across it (the
-    crown's top, for gravity) the guides' direction still leads.
+    (mm) turned towards ``comb`` (3, unit) combed along the sculpt, by how far each lies from
+    the nearest voxel a guide passes through (``known_centres``, (K, 3) mm): not at all within
+    ``distance`` mm (> 0), up to wholly at twice that. Combed along the sculpt is the unit
+    direction of ``comb``'s part in the plane of the nearest sculpt face, and it weighs by that
+    part's size too, ``s = sin`` of the comb's angle to the face's normal: the result is the
+    unit mean ``(1 − w s) f + w s c``. Where the face lies across the comb (the crown's top,
+    for gravity) the guides' direction leads however far they are: there gravity says nothing
+    about which way hair lies, and its tiny part in the plane, made unit, would point away
+    from the crown's highest point (a sunburst).
 
     Shepard's sum carries the direction of the nearest guides however far they are: on a
     smooth real shell (valid_white_f1: 10 groove guides on its crown) the field down the long
     hair at its back was that of the crown's few grooves, running round the head, and the
     guides traced through it ended within a hand's width of the scalp."""
     out = np.array(field, dtype=np.float64, copy=True)
-    if not len(centres) or not len(known_centres):
+    if not len(centres) or not len(known_centres) or not distance > 0:
         return out
     gap, _ = cKDTree(known_centres).query(centres, workers=query_workers(len(centres)))
     w = np.clip(gap / distance - 1.0, 0.0, 1.0)
@@ -377,8 +382,11 @@ def combed_far_from_guides(centres: np.ndarray, field: np.ndarray, known_centres
     _, _, tri = proximity.query(centres[far])
     n = proximity.face_normals[tri]
     g = np.asarray(comb, dtype=np.float64)
+    g = g / np.linalg.norm(g)
     along = g[None, :] - (n @ g)[:, None] * n
-    mix = (1.0 - w[far])[:, None] * out[far] + w[far][:, None] * along
+    s = np.linalg.norm(along, axis=1)
+    ws = w[far] * s
+    mix = (1.0 - ws)[:, None] * out[far] + w[far][:, None] * along  # w s c = w along
     size = np.linalg.norm(mix, axis=1)
     ok = size > 1e-9
     out[far[ok]] = mix[ok] / size[ok, None]
@@ -469,10 +477,13 @@ def _nearest_line(centres: np.ndarray, field: np.ndarray, lines: SculptLines, mi
 
 def _from_sculpt(centres: np.ndarray, k_pts: np.ndarray, k_dir: np.ndarray, lines: SculptLines,
                  params: FlowfieldParams, min_strength: float, *, hangs=None,
-                 down: np.ndarray | None = None, guide_field: FlowField | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 down: np.ndarray | None = None, guide_field: FlowField | None = None,
+                 comb: np.ndarray | None = None, proximity: MeshProximity | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Directions of voxels no guide passes through: the groove direction of the nearest
     sculpt point, signed like the guides' field there (Shepard over the 32 nearest known
-    voxels: only the sign is needed; or ``guide_field``'s direction, see :func:`flow_field`);
+    voxels, combed far from them as :func:`combed_far_from_guides` with ``comb`` and
+    ``proximity``: only the sign is needed; or ``guide_field``'s direction, see
+    :func:`flow_field`);
     where the sculpt shows no strand, or its direction crosses the guides', the guides' field.
     Also returns which voxels took the sculpt's.
 
@@ -485,6 +496,9 @@ def _from_sculpt(centres: np.ndarray, k_pts: np.ndarray, k_dir: np.ndarray, line
         guides_there = np.asarray(guide_field.sample(centres), dtype=np.float64).reshape(-1, 3)
     else:
         guides_there = shepard(centres, k_pts, k_dir, power=params.shepard_power, neighbours=min(32, len(k_pts)))
+        if comb is not None and proximity is not None and params.comb_distance > 0:
+            guides_there = combed_far_from_guides(centres, guides_there, k_pts, comb, distance=params.comb_distance,
+                                                  proximity=proximity)
     line, use = _nearest_line(centres, guides_there, lines, min_strength, 0.3)
     out = guides_there.copy()
     out[use] = line[use]
