@@ -98,6 +98,10 @@ class CurvatureParams:
         head, its base bending across the groove by more than 1/40-1/25 mm⁻¹ (both ramped; see
         :data:`usdhair.stages.curvature.HANGING`); the shells lying on the head keep their own
         curvature. 0: nowhere. ``relief`` > 0 takes it off everywhere instead.
+    hanging_scale : beyond the paper, where the hanging relief applies (by its weight), the
+        minimum curvature is measured at this finer scale (mm): a tail's grooves narrow where
+        its strands bunch, at the tie and towards the tip, and ``scale`` flattens them. 0, or
+        not under ``scale``: ``scale`` everywhere.
     """
 
     measure: str = "min_principal"
@@ -107,6 +111,7 @@ class CurvatureParams:
     kept: str = "majority"
     relief: float = 0.0
     hanging_relief: float = 12.0
+    hanging_scale: float = 1.0
 
     def __post_init__(self) -> None:
         _choice("curvature", "measure", self.measure, ("gaussian", "mean", "min_principal"))
@@ -117,6 +122,8 @@ class CurvatureParams:
                  self.relief)
         _require(math.isfinite(self.hanging_relief) and self.hanging_relief >= 0, "curvature", "hanging_relief",
                  "must be >= 0 (mm; 0: nowhere)", self.hanging_relief)
+        _require(math.isfinite(self.hanging_scale) and self.hanging_scale >= 0, "curvature", "hanging_scale",
+                 "must be >= 0 (mm; 0: the scale everywhere)", self.hanging_scale)
 
 
 @dataclass(frozen=True)

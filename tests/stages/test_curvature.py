@@ -267,8 +267,9 @@ def test_the_hanging_relief_is_taken_off_only_where_a_tube_hangs_off_the_head():
     tube_p, tube_t, bottom = grooved_tube(radius, n, amp)
     (near, far), (loose, tight) = HANGING
     off = lambda d: (lambda q: np.full(len(q), d))  # noqa: E731
-    hanging = CurvatureParams()
-    assert hanging.hanging_relief == 12.0 and hanging.relief == 0.0
+    # (measured at the sculpt's scale throughout: the finer one where it hangs has its own test)
+    hanging = CurvatureParams(hanging_scale=0.0)
+    assert CurvatureParams().hanging_relief == 12.0 and hanging.relief == 0.0
     raw = vertex_curvature(tube_p, tube_t, CurvatureParams(hanging_relief=0.0)).k_min
     everywhere = vertex_curvature(tube_p, tube_t, CurvatureParams(relief=12.0, hanging_relief=0.0)).k_min
     # over the relief's radius the tube's base bends across by more than half its 1/12 mm⁻¹
@@ -285,6 +286,47 @@ def test_the_hanging_relief_is_taken_off_only_where_a_tube_hangs_off_the_head():
     flat_p, flat_t = wavy(2 * np.pi * radius / n, amp)
     np.testing.assert_array_equal(vertex_curvature(flat_p, flat_t, hanging, off_head=off(far + 20.0)).k_min,
                                   vertex_curvature(flat_p, flat_t, CurvatureParams(hanging_relief=0.0)).k_min)
+
+
+def test_narrow_grooves_on_a_hanging_tube_are_measured_at_the_hanging_scale():
+    """``curvature.hanging_scale``: where the hanging relief applies, the minimum curvature is
+    measured at the finer scale by the relief's own weight (wholly far off the head, half way
+    up its distance ramp half), and nowhere else. Twelve grooves round a 12 mm tube, 6.3 mm
+    apart (a tail's grooves where its strands bunch), meshed at 1.2 mm."""
+    from usdhair.stages.curvature import HANGING
+
+    tube_p, tube_t, bottom = grooved_tube(12.0, 12, 0.8, step=1.2)
+    (near, far), _ = HANGING
+    off = lambda d: (lambda q: np.full(len(q), d))  # noqa: E731
+    default, single = CurvatureParams(), CurvatureParams(hanging_scale=0.0)
+    assert default.hanging_scale == 1.0 and default.scale == 1.5
+    coarse = vertex_curvature(tube_p, tube_t, CurvatureParams(hanging_relief=0.0)).k_min[bottom]
+    fine = vertex_curvature(tube_p, tube_t, CurvatureParams(scale=1.0, hanging_relief=0.0)).k_min[bottom]
+    hung = vertex_curvature(tube_p, tube_t, default, off_head=off(far + 20.0)).k_min[bottom]
+    hung_single = vertex_curvature(tube_p, tube_t, single, off_head=off(far + 20.0)).k_min[bottom]
+    # the same base bending taken off either way: what differs is the scale measured at
+    np.testing.assert_allclose(hung - hung_single, fine - coarse, rtol=1e-9, atol=1e-12)
+    # and the sculpt's scale flattens these grooves to under half of what the finer one sees
+    assert np.all(hung < -0.03) and hung.mean() < 2.0 * hung_single.mean()
+    half = vertex_curvature(tube_p, tube_t, default, off_head=off(0.5 * (near + far))).k_min[bottom]
+    half_single = vertex_curvature(tube_p, tube_t, single, off_head=off(0.5 * (near + far))).k_min[bottom]
+    np.testing.assert_allclose(half - half_single, 0.5 * (fine - coarse), rtol=1e-9, atol=1e-12)
+    for lying in (off(near), None):
+        np.testing.assert_array_equal(vertex_curvature(tube_p, tube_t, default, off_head=lying).k_min,
+                                      vertex_curvature(tube_p, tube_t, single, off_head=lying).k_min)
+
+
+def test_the_finer_scale_is_measured_on_the_part_of_the_mesh_within_reach_as_on_the_whole():
+    from usdhair.stages.curvature import _k_min_at_scale, umbrella
+
+    pts, tris, _ = grooved_tube(12.0, 12, 0.8, step=1.2)
+    # a band across the tube's middle: the part measured ends some 15 rings beyond it
+    band = np.abs(pts[:, 2]) < 6.0
+    edge = float(np.linalg.norm(pts[tris[:, 0]] - pts[tris[:, 1]], axis=1).mean())
+    got = _k_min_at_scale(pts, tris, umbrella(pts, tris), 1.0, edge, band)
+    whole = vertex_curvature(pts, tris, CurvatureParams(scale=1.0, hanging_relief=0.0)).k_min
+    np.testing.assert_allclose(got[band], whole[band], rtol=0, atol=1e-12)
+    assert np.all(got[~band] == 0.0)
 
 
 def test_relief_of_a_sphere_is_flat_across_and_sheets_facing_apart_stay_apart():

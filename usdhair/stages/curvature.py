@@ -195,7 +195,18 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
         if hang.any():
             bend = _base_bend(pts, acc, wsum, p.hanging_relief, away, curv.dir_min)
             tube = np.clip((bend - loose) / (tight - loose), 0.0, 1.0)
-            curv = replace(curv, k_min=curv.k_min - hang * tube * bend)
+            w = hang * tube
+            k_min = curv.k_min
+            if A is not None and 0.0 < p.hanging_scale < p.scale and w.any():
+                # A tail's grooves narrow where its strands bunch, towards the tie and the tip,
+                # to 3 mm or less across (the zoo's tubes: as many grooves round the tie as round
+                # the widest part); the sculpt's scale flattens them (zoo123's tail: the groove
+                # bottoms' minimum curvature -0.028 mm⁻¹, a median, at 1.5 mm, -0.128 at 1 mm,
+                # the head's grooves -0.097 and -0.146). The finer scale everywhere made
+                # precision worse on 16 of 22 tuning shots; on the tube only it covers the tails.
+                fine = _k_min_at_scale(q, tris, A, p.hanging_scale, edge, w > 0.0)
+                k_min = k_min + w * (fine - k_min)
+            curv = replace(curv, k_min=k_min - w * bend)
     outer = None if away is None else away > 0.0
     flow = strength = coherence = None
     if A is not None:
@@ -214,6 +225,36 @@ HANGING = ((25.0, 35.0), (1.0 / 40.0, 1.0 / 25.0))
 #: the hanging test asks every PROBE-th vertex first, and the rest only where one of those lies
 #: within PROBE_SLACK mm of the nearer distance (a part that hangs has hundreds of vertices)
 PROBE, PROBE_SLACK = 16, 10.0
+
+
+def _k_min_at_scale(points: np.ndarray, triangles: np.ndarray, A: sparse.csr_matrix, scale: float, edge: float,
+                    where: np.ndarray) -> np.ndarray:
+    """(N,) the minimum principal curvature (mm⁻¹) measured at ``scale`` mm, as
+    :func:`vertex_curvature` measures it on a mesh of mean ``edge`` (its passes), at the
+    vertices ``where`` (N,) bool; 0 at the others. Only the part of the mesh within reach of
+    them is measured: each averaging pass reaches one ring of neighbours (``A``, the mesh's
+    :func:`umbrella`), so the vertices within as many rings as the passes take, and a margin,
+    give ``where`` what the whole mesh would (a tail is a tenth of a sculpt)."""
+    denoise, passes = passes_for(DENOISE * scale, edge), passes_for(scale, edge)
+    reach = np.asarray(where, dtype=bool).copy()
+    # denoising's pairs of steps, the normals, the face tensors, then the averaging passes
+    for _ in range(2 * denoise + passes + 4):
+        reach |= (A @ reach.astype(np.float64)) > 0.0
+    sub = np.flatnonzero(reach)
+    remap = np.full(len(points), -1, dtype=np.int64)
+    remap[sub] = np.arange(len(sub))
+    tris = remap[triangles[reach[triangles].all(axis=1)]]
+    P = _RowParts(umbrella(points[sub], tris))
+    pts = taubin(points[sub], P, denoise)
+    nrm = vertex_normals(pts, tris)
+    acc, wsum = _accumulate(pts, tris, nrm)
+    for _ in range(passes):
+        acc = P @ acc
+        wsum = P @ wsum
+    nrm = _smooth_normals(nrm, P, passes)
+    out = np.zeros(len(points))
+    out[sub] = _principal(acc.reshape(len(sub), 3, 3) / np.maximum(wsum, 1e-30)[:, None, None], nrm).k_min
+    return np.where(where, out, 0.0)
 
 
 def _base_bend(points: np.ndarray, acc: np.ndarray, wsum: np.ndarray, radius: float, away: np.ndarray | None,
