@@ -292,7 +292,9 @@ def test_narrow_grooves_on_a_hanging_tube_are_measured_at_the_hanging_scale():
     """``curvature.hanging_scale``: where the hanging relief applies, the minimum curvature is
     measured at the finer scale by the relief's own weight (wholly far off the head, half way
     up its distance ramp half), and nowhere else. Twelve grooves round a 12 mm tube, 6.3 mm
-    apart (a tail's grooves where its strands bunch), meshed at 1.2 mm."""
+    apart (a tail's grooves where its strands bunch), meshed at 1.2 mm: the sculpt's scale
+    still sees them concave across. (Narrower ones it turns convex, and there the weight, read
+    along its least bending, is 0: see the README's validation notes.)"""
     from usdhair.stages.curvature import HANGING
 
     tube_p, tube_t, bottom = grooved_tube(12.0, 12, 0.8, step=1.2)
@@ -317,16 +319,20 @@ def test_narrow_grooves_on_a_hanging_tube_are_measured_at_the_hanging_scale():
 
 
 def test_the_finer_scale_is_measured_on_the_part_of_the_mesh_within_reach_as_on_the_whole():
-    from usdhair.stages.curvature import _k_min_at_scale, umbrella
+    from usdhair.stages.curvature import _k_min_at_scale, passes_for, umbrella
 
-    pts, tris, _ = grooved_tube(12.0, 12, 0.8, step=1.2)
-    # a band across the tube's middle: the part measured ends some 15 rings beyond it
+    pts, tris, _ = grooved_tube(12.0, 12, 0.8, step=0.5)
+    # a band across the tube's middle, and several passes: what is measured ends as many rings
+    # beyond it as they reach, and two more
     band = np.abs(pts[:, 2]) < 6.0
     edge = float(np.linalg.norm(pts[tris[:, 0]] - pts[tris[:, 1]], axis=1).mean())
-    got = _k_min_at_scale(pts, tris, umbrella(pts, tris), 1.0, edge, band)
+    assert passes_for(1.0, edge) >= 6
+    A = umbrella(pts, tris)
+    got = _k_min_at_scale(pts, tris, A, 1.0, edge, band)
     whole = vertex_curvature(pts, tris, CurvatureParams(scale=1.0, hanging_relief=0.0)).k_min
-    np.testing.assert_allclose(got[band], whole[band], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[band], whole[band], rtol=0, atol=1e-13)
     assert np.all(got[~band] == 0.0)
+    assert not _k_min_at_scale(pts, tris, A, 1.0, edge, np.zeros(len(pts), dtype=bool)).any()
 
 
 def test_relief_of_a_sphere_is_flat_across_and_sheets_facing_apart_stay_apart():

@@ -37,7 +37,9 @@ class Curvature:
     mean : (N,) mm⁻¹.
     k_min, k_max : (N,) principal curvatures, mm⁻¹; with ``CurvatureParams.relief`` (and
         where a tube hangs off the head, ``hanging_relief``), k_min is the relief's: the
-        bending across the groove less its base shape's (see :func:`base_tensors`).
+        bending across the groove less its base shape's (see :func:`base_tensors`); where a
+        tube hangs, k_min is measured at ``hanging_scale`` (by the relief's weight), while
+        k_max, the directions, normals, points and line field stay at ``scale``.
     dir_min, dir_max : (N, 3) their unit directions (tangent).
     normals : (N, 3) unit normals of the (denoised) surface.
     outer : (N,) bool, vertices whose surface faces away from the head (all True when unknown).
@@ -235,9 +237,13 @@ def _k_min_at_scale(points: np.ndarray, triangles: np.ndarray, A: sparse.csr_mat
     them is measured: each averaging pass reaches one ring of neighbours (``A``, the mesh's
     :func:`umbrella`), so the vertices within as many rings as the passes take, and a margin,
     give ``where`` what the whole mesh would (a tail is a tenth of a sculpt)."""
+    where = np.asarray(where, dtype=bool)
+    if not where.any():
+        return np.zeros(len(points))
     denoise, passes = passes_for(DENOISE * scale, edge), passes_for(scale, edge)
-    reach = np.asarray(where, dtype=bool).copy()
-    # denoising's pairs of steps, the normals, the face tensors, then the averaging passes
+    reach = where.copy()
+    # denoising's pairs of steps, the normals and the face tensors, then the averaging passes
+    # (the smoothed normals take as many), and a margin of two
     for _ in range(2 * denoise + passes + 4):
         reach |= (A @ reach.astype(np.float64)) > 0.0
     sub = np.flatnonzero(reach)
