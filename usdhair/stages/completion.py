@@ -22,7 +22,7 @@ from ..curves import arc_length, length, resample
 from ..geometry import MeshProximity, blue_noise
 from ..guides import Guides
 from ..params import CompletionParams
-from .flowfield import FlowField, SculptLines, along_sculpt, hair_voxels
+from .flowfield import FlowField, SculptLines, along_nearest_face, along_sculpt, hair_voxels
 from .headsdf import HeadSDF
 from .repulsion import push_out
 from .scalp import Scalp
@@ -34,11 +34,8 @@ def combing_field(hair_points: np.ndarray, hair_triangles: np.ndarray, gravity: 
     """The field hair would follow with no guide to go by: gravity projected on the tangent
     plane of the nearest sculpt surface (reversed for ``rising`` hair)."""
     vox = hair_voxels(hair_points, hair_triangles, voxel_size=voxel_size, closed=closed)
-    prox = MeshProximity(hair_points, hair_triangles)
-    _, _, tri = prox.query(vox * voxel_size)
-    n = prox.face_normals[tri]
     g = np.asarray(gravity, dtype=np.float64) * (-1.0 if flow == "rising" else 1.0)
-    d = g[None, :] - (n @ g)[:, None] * n
+    d, n = along_nearest_face(vox * voxel_size, g, MeshProximity(hair_points, hair_triangles))
     norm = np.linalg.norm(d, axis=1, keepdims=True)
     # where the surface faces straight up or down, comb away from the sculpt's centre
     flat = norm[:, 0] < 0.2

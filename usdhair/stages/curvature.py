@@ -162,19 +162,10 @@ def vertex_curvature(points: np.ndarray, triangles: np.ndarray, params: Curvatur
         P = _RowParts(A)
         e = tris[:, [0, 1]]
         edge = float(np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1).mean())
-        pts = taubin(pts, P, passes_for(DENOISE * p.scale, edge))
-        normals = None
-    nrm = vertex_normals(pts, tris) if normals is None else np.asarray(normals, dtype=np.float64)
-    acc, wsum = _accumulate(pts, tris, nrm)
-    if A is not None:
-        k = passes_for(p.scale, edge)
-        for _ in range(k):
-            acc = P @ acc
-            wsum = P @ wsum
-    if A is not None:
-        # the normals the tensors are read in, smoothed like the tensors: the noise of a
-        # jittered sculpt tilts per-vertex normals by tens of degrees
-        nrm = _smooth_normals(nrm, P, passes_for(p.scale, edge))
+        pts, acc, wsum, nrm = _measured(pts, tris, P, p.scale, edge)
+    else:
+        nrm = vertex_normals(pts, tris) if normals is None else np.asarray(normals, dtype=np.float64)
+        acc, wsum = _accumulate(pts, tris, nrm)
     away = None
     if outward is not None:
         away = np.einsum("ij,ij->i", nrm, outward(np.asarray(points, dtype=np.float64)))
@@ -229,6 +220,23 @@ HANGING = ((25.0, 35.0), (1.0 / 40.0, 1.0 / 25.0))
 PROBE, PROBE_SLACK = 16, 10.0
 
 
+def _measured(points: np.ndarray, triangles: np.ndarray, P, scale: float,
+              edge: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The measurement at ``scale`` mm on a mesh of mean ``edge``: the points denoised, the
+    vertex tensor sums (N, 9) and weights (N,) averaged over the scale, and the unit normals
+    they are read in; ``P`` averages over the mesh's :func:`umbrella`."""
+    passes = passes_for(scale, edge)
+    pts = taubin(points, P, passes_for(DENOISE * scale, edge))
+    nrm = vertex_normals(pts, triangles)
+    acc, wsum = _accumulate(pts, triangles, nrm)
+    for _ in range(passes):
+        acc = P @ acc
+        wsum = P @ wsum
+    # the normals the tensors are read in, smoothed like the tensors: the noise of a jittered
+    # sculpt tilts per-vertex normals by tens of degrees
+    return pts, acc, wsum, _smooth_normals(nrm, P, passes)
+
+
 def _k_min_at_scale(points: np.ndarray, triangles: np.ndarray, A: sparse.csr_matrix, scale: float, edge: float,
                     where: np.ndarray) -> np.ndarray:
     """(N,) the minimum principal curvature (mm⁻¹) measured at ``scale`` mm, as
@@ -250,14 +258,7 @@ def _k_min_at_scale(points: np.ndarray, triangles: np.ndarray, A: sparse.csr_mat
     remap = np.full(len(points), -1, dtype=np.int64)
     remap[sub] = np.arange(len(sub))
     tris = remap[triangles[reach[triangles].all(axis=1)]]
-    P = _RowParts(umbrella(points[sub], tris))
-    pts = taubin(points[sub], P, denoise)
-    nrm = vertex_normals(pts, tris)
-    acc, wsum = _accumulate(pts, tris, nrm)
-    for _ in range(passes):
-        acc = P @ acc
-        wsum = P @ wsum
-    nrm = _smooth_normals(nrm, P, passes)
+    _, acc, wsum, nrm = _measured(points[sub], tris, _RowParts(umbrella(points[sub], tris)), scale, edge)
     out = np.zeros(len(points))
     out[sub] = _principal(acc.reshape(len(sub), 3, 3) / np.maximum(wsum, 1e-30)[:, None, None], nrm).k_min
     return np.where(where, out, 0.0)

@@ -342,7 +342,7 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     elif unknown.any():
         dirs[unknown] = shepard(allv[unknown] * vs, k_idx * vs, k_dir, power=params.shepard_power,
                                 neighbours=params.shepard_neighbours)
-        if comb is not None and proximity is not None and params.comb_distance > 0 and known.any():
+        if comb is not None and proximity is not None:
             u = np.flatnonzero(unknown)
             dirs[u] = combed_far_from_guides(allv[u] * vs, dirs[u], allv[known] * vs, comb,
                                              distance=params.comb_distance, proximity=proximity)
@@ -352,6 +352,14 @@ def flow_field(hair_points: np.ndarray, hair_triangles: np.ndarray, guides: list
     if source == "blend" and from_lines:
         filtered = _sculpt_axis(allv[unknown] * vs, filtered, unknown, lines, min_strength)
     return FlowField(vs, allv, filtered, known, changed)
+
+
+def along_nearest_face(points: np.ndarray, direction: np.ndarray, proximity: MeshProximity) -> tuple[np.ndarray, np.ndarray]:
+    """(P, 3) the part of ``direction`` (3,) in the plane of the sculpt face nearest each of
+    ``points`` (P, 3) mm (not made unit), and (P, 3) those faces' unit normals."""
+    _, _, tri = proximity.query(points)
+    n = proximity.face_normals[tri]
+    return direction[None, :] - (n @ direction)[:, None] * n, n
 
 
 def combed_far_from_guides(centres: np.ndarray, field: np.ndarray, known_centres: np.ndarray, comb: np.ndarray, *,
@@ -379,11 +387,8 @@ def combed_far_from_guides(centres: np.ndarray, field: np.ndarray, known_centres
     far = np.flatnonzero(w > 0.0)
     if not len(far):
         return out
-    _, _, tri = proximity.query(centres[far])
-    n = proximity.face_normals[tri]
     g = np.asarray(comb, dtype=np.float64)
-    g = g / np.linalg.norm(g)
-    along = g[None, :] - (n @ g)[:, None] * n
+    along, _ = along_nearest_face(centres[far], g / np.linalg.norm(g), proximity)
     s = np.linalg.norm(along, axis=1)
     ws = w[far] * s
     mix = (1.0 - ws)[:, None] * out[far] + w[far][:, None] * along  # w s c = w along
@@ -496,7 +501,7 @@ def _from_sculpt(centres: np.ndarray, k_pts: np.ndarray, k_dir: np.ndarray, line
         guides_there = np.asarray(guide_field.sample(centres), dtype=np.float64).reshape(-1, 3)
     else:
         guides_there = shepard(centres, k_pts, k_dir, power=params.shepard_power, neighbours=min(32, len(k_pts)))
-        if comb is not None and proximity is not None and params.comb_distance > 0:
+        if comb is not None and proximity is not None:
             guides_there = combed_far_from_guides(centres, guides_there, k_pts, comb, distance=params.comb_distance,
                                                   proximity=proximity)
     line, use = _nearest_line(centres, guides_there, lines, min_strength, 0.3)
