@@ -159,7 +159,7 @@ def test_metrics_score_the_truth_perfectly_and_known_bad_guides_badly(small_shot
     assert good["curv_precision_2mm"] == 1.0
     assert good["flow_dir_err_deg_median"] < 1.0
     assert good["dir_reversed_frac"] == 0.0
-    assert good["stray_points_5mm"] == 0
+    assert good["stray_points_5mm"] == 0 and good["off_sheet_points_8mm"] == 0
     # (a whole strand's straight root segment may cut the head's curve: the visible pieces,
     # on the sculpt, never enter it)
     vis = zoo_metrics(truth.visible, np.array(["shortest"] * len(truth.visible)), truth, hair_points=hair.points,
@@ -189,6 +189,37 @@ def test_metrics_score_the_truth_perfectly_and_known_bad_guides_badly(small_shot
     through = [np.linspace(truth.head_points.mean(axis=0) - 30, truth.head_points.mean(axis=0) + 30, 20)]
     inside = zoo_metrics(through, kinds[:1], truth, hair_points=hair.points, hair_triangles=hair.triangles)
     assert inside["points_inside_head"] > 0
+
+
+def test_off_sheet_distance_is_the_depth_under_an_open_shell_beyond_the_scalp():
+    # a sphere head (radius 80) with its scalp above 0.8 rad from the top, under an open cap
+    # of radius 95 down to 1.2 rad: beyond the scalp a point's distance from the sheet is
+    # 95 less its radius (to the cap's facets' sag); over the scalp, on the head, or under a
+    # closed sculpt it is not judged (0)
+    from usdhair.evaluate import OFF_SHEET, off_sheet_distances
+
+    from .stagekit import hair_cap, sphere
+    hp, ht = sphere(80.0, 4)
+    c = hp[ht].mean(axis=1)
+    scalp = c[:, 1] / np.linalg.norm(c, axis=1) > np.cos(0.8)
+    cap, quads = hair_cap(95.0, 60)
+    tris = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+
+    def at(theta, radius, phi=0.7):
+        return radius * np.array([np.sin(theta) * np.cos(phi), np.cos(theta), np.sin(theta) * np.sin(phi)])
+    # growth from the sheet beyond the scalp straight to the scalp's edge: through the air
+    fan = np.linspace(at(1.15, 94.0), at(0.8, 80.0), 40)
+    q = np.array([at(1.0, 84.0), at(1.0, 90.0), at(0.4, 84.0), at(1.0, 80.5), *fan])
+    off = off_sheet_distances(q, cap, tris, hp, ht, scalp)
+    r = np.linalg.norm(q, axis=1)
+    theta = np.arccos(q[:, 1] / r)
+    # beyond the scalp (past 0.8 rad, but for the head's facets near that edge) and off the head
+    judged = (theta > 0.83) & (r > 81.0)
+    np.testing.assert_allclose(off[judged], 95.0 - r[judged], atol=0.3)
+    assert np.all(off[theta < 0.77] == 0.0) and off[3] == 0.0
+    assert off[0] > OFF_SHEET > off[1] > 0.0 and np.sum(off[4:] > OFF_SHEET) >= 5
+    closed, closed_tris = sphere(95.0, 4)
+    assert np.all(off_sheet_distances(q, closed, closed_tris, hp, ht, scalp) == 0.0)
 
 
 def test_is_a_truth_record():

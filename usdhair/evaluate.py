@@ -27,6 +27,12 @@ Metrics of :func:`zoo_metrics` (one shot):
   the shell (a point whose nearest head point and nearest shell point lie on opposite sides of
   it, tested 1 mm off the head for a point on it); the gap between the scalp and the sculpt
   counts as inside for both.
+* ``off_sheet_points_8mm``, ``max_off_sheet_mm`` (an open shell only; 0 for a closed one):
+  guide points (as written) beyond the scalp (their nearest head point off it, more than 1 mm
+  off the head) that lie more than :data:`OFF_SHEET` mm from the shell, and the largest such
+  distance. Beyond the scalp an open shell's hair is the sheet itself (long hair, a bob's
+  flare): the stray metric's layer between head and shell also takes in the air under the
+  hanging sheet, where growth from the sheet to the scalp crosses it unseen by that metric.
 * ``roots_on_scalp``: share of guide roots within 1 mm of a scalp triangle;
   ``points_inside_head``: guide points inside the head (winding number ≥ ½, more than
   0.01 mm from its surface); ``guides_by_kind``.
@@ -42,6 +48,9 @@ from scipy.spatial import cKDTree
 from .curves import length, resample, resampled_with_tangents
 from .geometry import is_closed
 
+#: mm: beyond the scalp, a guide point farther than this from an open shell is off the sheet
+#: (the zoo's hair lies a median 8-14 mm over the scalp; hanging hair is thinner than that)
+OFF_SHEET = 8.0
 #: strategies whose guides come from curvature analysis of the sculpt
 CURVATURE_KINDS = frozenset({"shortest", "skeleton", "groove", "joined"})
 STEP = 0.5  # mm: guides and truth are compared densely resampled at this spacing
@@ -171,6 +180,28 @@ def stray_distances(points: np.ndarray, hair_points: np.ndarray, hair_triangles:
     return np.where(inside, 0.0, d_hair)
 
 
+def off_sheet_distances(points: np.ndarray, hair_points: np.ndarray, hair_triangles: np.ndarray,
+                        head_points: np.ndarray, head_triangles: np.ndarray,
+                        scalp_triangles: np.ndarray) -> np.ndarray:
+    """(P,) mm from an open shell of the points beyond the scalp (see the module docstring);
+    0 over the scalp (the nearest head point on it, within 0.5 mm), within 1 mm of the head,
+    and everywhere for a closed sculpt (its inside is the hair: the stray metric judges it).
+
+    ``scalp_triangles``: (M,) bool over ``head_triangles``.
+    """
+    p = np.atleast_2d(np.asarray(points, dtype=np.float64))
+    out = np.zeros(len(p))
+    if not len(p) or is_closed(hair_triangles):
+        return out
+    d_head, _ = closest(head_points, head_triangles, p)
+    scalp = np.asarray(head_triangles)[np.asarray(scalp_triangles, dtype=bool)]
+    d_scalp = closest(head_points, scalp, p)[0] if len(scalp) else np.full(len(p), np.inf)
+    beyond = np.flatnonzero((d_scalp > d_head + 0.5) & (d_head > 1.0))
+    if len(beyond):
+        out[beyond] = closest(hair_points, hair_triangles, p[beyond])[0]
+    return out
+
+
 def _field_metrics(flow_sampler, vp: np.ndarray, vt: np.ndarray) -> dict:
     """The flow field's angle to the visible strands' tangents ``vt`` at their points ``vp``
     (degrees; 90 where the field is not defined)."""
@@ -231,6 +262,10 @@ def zoo_metrics(curves: list[np.ndarray], kinds: np.ndarray, truth: Truth, *, ha
     stray = stray_distances(written, hair_points, hair_triangles, truth.head_points, truth.head_triangles)
     out["stray_points_5mm"] = int(np.sum(stray > 5.0))
     out["max_stray_mm"] = float(stray.max()) if len(stray) else 0.0
+    off = off_sheet_distances(written, hair_points, hair_triangles, truth.head_points, truth.head_triangles,
+                              truth.scalp_triangles)
+    out["off_sheet_points_8mm"] = int(np.sum(off > OFF_SHEET))
+    out["max_off_sheet_mm"] = float(off.max()) if len(off) else 0.0
     roots = np.array([c[0] for c in curves]) if curves else np.zeros((0, 3))
     scalp = truth.head_triangles[np.asarray(truth.scalp_triangles, dtype=bool)]
     d_root, _ = closest(truth.head_points, scalp, roots)
