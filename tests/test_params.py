@@ -90,6 +90,8 @@ def test_set_options_are_typed_and_frozen():
     ("flowfield.voxel_size=0", r"flowfield\.voxel_size = 0.0: must be a finite number > 0"),
     ("flowfield.written=vdb", "must be one of guides, sculpt, blend, source"),
     ("connection.trace=-1", r"connection\.trace = -1.0: must be >= 0 \(0: off\)"),
+    ("containment.sheet_depth=-1", r"containment\.sheet_depth = -1.0: must be >= 0 \(times the sculpt's median"),
+    ("containment.sheet_depth=inf", r"containment\.sheet_depth = inf: must be >= 0"),
     # a renamed key is checked under its new name
     ("guides.complete=maybe", r"completion\.enabled = 'maybe': expected a bool"),
 ])

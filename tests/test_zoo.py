@@ -244,11 +244,15 @@ FLOORS = [
     # of 0.778-0.799 that small changes of the trace give it). A 12 mm guides.groove_gap
     # (instead of 20) took zoo911's coverage to 0.910 (precision 0.850), zoo990's to 0.790
     # (precision 0.698 -> 0.719, flow median 19.0). The written VDB on 2 mm voxels took the
-    # VDB medians 5.88 -> 5.69 (zoo911) and 5.90 -> 5.98 (zoo990), the guides unchanged
+    # VDB medians 5.88 -> 5.69 (zoo911) and 5.90 -> 5.98 (zoo990), the guides unchanged.
+    # Holding an open shell's hair to its sheet beyond the scalp (containment.sheet_depth), its
+    # growths climbing back up the sheet instead of crossing the air under the bob's flare,
+    # took zoo911's farthest guide point off the sheet 23.0 -> 15.1 mm (the new floor) and its
+    # coverage 0.928 -> 0.933, its precision 0.839 -> 0.833 (the climbs run between grooves)
     (911, "open curly bob, centre part, ICT head, n-gons", {
-        "truth_coverage_2mm_aligned": 0.90, "curv_precision_2mm": 0.835, "flow_dir_err_deg_median": 19.0,
+        "truth_coverage_2mm_aligned": 0.90, "curv_precision_2mm": 0.83, "flow_dir_err_deg_median": 19.0,
         "vdb_flow_dir_err_deg_median": 5.9, "dir_reversed_frac": 0.01, "stray_points_5mm": 0,
-        "roots_on_scalp": 1.0, "points_inside_head": 0}),
+        "max_off_sheet_mm": 16.0, "roots_on_scalp": 1.0, "points_inside_head": 0}),
     (990, "closed wavy short, crown whorl, procedural head, quads, Z-up cm", {
         "truth_coverage_2mm_aligned": 0.78, "curv_precision_2mm": 0.71, "flow_dir_err_deg_median": 19.5,
         "vdb_flow_dir_err_deg_median": 6.2, "dir_reversed_frac": 0.01, "stray_points_5mm": 0,

@@ -434,14 +434,25 @@ class ContainmentParams:
     enabled : off keeps every guide as grown and traced.
     margin : how far outside the hair volume (mm) a guide point may lie before it is cut.
     min_length : a guide cut shorter than this (mm) is dropped.
+    sheet_depth : beyond the scalp an open shell's hair is the sheet itself (long hair, a bob's
+        flare): a point there lying more than this many times the sculpt's median height over
+        the scalp under the shell is outside the hair volume (the air between a hanging sheet
+        and the neck), and growth to the scalp climbs back up the sheet instead of crossing
+        that air (see :class:`usdhair.stages.volume.HairVolume` and
+        :func:`usdhair.stages.scalp.grow`; 0: the whole layer between head and shell, as
+        before). On validation the farthest guide point off a long or bob sheet went from
+        31-40 mm to 14-21 mm.
     """
 
     enabled: bool = True
     margin: float = 4.5
     min_length: float = 20.0
+    sheet_depth: float = 1.5
 
     def __post_init__(self) -> None:
         _positive("containment", self, "margin", "min_length")
+        _require(math.isfinite(self.sheet_depth) and self.sheet_depth >= 0, "containment", "sheet_depth",
+                 "must be >= 0 (times the sculpt's median height over the scalp; 0: off)", self.sheet_depth)
 
 
 @dataclass(frozen=True)

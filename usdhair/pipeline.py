@@ -181,7 +181,7 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
     from .stages.repulsion import repulse_guides
     from .stages.scalp import connect_to_scalp
     from .geometry import is_closed
-    from .stages.volume import HairVolume
+    from .stages.volume import HairVolume, sheet_depth
 
     seg, order = p.plausibility.segment_length, p.guides.spline_order
     with timer.stage("repulsion"):
@@ -224,14 +224,18 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
                             "written": p.flowfield.written_source if len(guides) else "combing (no guides)",
                             "written_median_replaced": written.median_replaced,
                             "written_voxels": int(len(written.index)), "written_voxel_size": float(written.voxel_size)}
-    volume = HairVolume(prep.points, prep.triangles, closed=prep.closed, head=sdf, proximity=prep.proximity)
+    # beyond the scalp an open shell's hair is its sheet, as deep as the hair stands on the head
+    depth = sheet_depth(sculpt.points, sdf, scalp, p.containment.sheet_depth) if not prep.closed else None
+    summary["sheet_depth_mm"] = depth
+    volume = HairVolume(prep.points, prep.triangles, closed=prep.closed, head=sdf, proximity=prep.proximity,
+                        sheet_depth=depth, scalp=scalp)
     # containment holds guides to the sculpt as the artist authored it (what the hair volume
     # is): preparation's remesh moves the surface a little, and beside a hem, where two
     # folds lie almost equally far, the nearest of them can change with it
     same = (prep.triangles.shape == sculpt.triangles.shape and np.array_equal(prep.triangles, sculpt.triangles)
             and np.array_equal(prep.points, sculpt.points))
     authored = volume if same else HairVolume(sculpt.points, sculpt.triangles, closed=is_closed(sculpt.triangles),
-                                              head=sdf)
+                                              head=sdf, sheet_depth=depth, scalp=scalp)
     ungrown = guides
     with timer.stage("scalp"):
         plane = parting_plane(sculpt.parting_points, sculpt.gravity) if p.direction.flow == "falling" else None

@@ -17,7 +17,7 @@ from usdhair.stages.completion import (HANG_DEPTH, HANG_END, LOOP_ARC, bare_seed
                                       first_loop, first_loops, trace_from_scalp)
 from usdhair.stages.containment import contain_guides
 from usdhair.stages.flowfield import FlowField
-from usdhair.stages.scalp import Scalp, connect_to_scalp
+from usdhair.stages.scalp import SHEET_KEEP, Scalp, connect_to_scalp
 from usdhair.stages.volume import HairVolume
 
 from ..stagekit import hair_cap
@@ -693,3 +693,65 @@ def test_hair_below_is_the_lowest_vertex_near_the_line_down_through_a_point():
     assert not HairBelow(wall, np.array([0.0, 0.0, 1.0])).reaches(np.array([[1.0, -30.0, 60.0]]), depth=1.0,
                                                                   radius=20.0).any()
     np.testing.assert_array_equal(HairBelow(np.zeros((0, 3)), G).reaches(q, depth=1.0, radius=20.0), [False] * 4)
+
+
+def _polar(theta, radius, phi=0.4):
+    theta, radius = np.broadcast_arrays(np.asarray(theta, dtype=np.float64), np.asarray(radius, dtype=np.float64))
+    return np.stack([radius * np.sin(theta) * np.cos(phi), radius * np.cos(theta),
+                     radius * np.sin(theta) * np.sin(phi)], axis=-1)
+
+
+def test_beyond_the_scalp_an_open_sheets_hair_reaches_its_sheet_depth_under_it(head, hair):
+    # the cap (radius 95) over the sphere head (80), the scalp above 0.896 rad from the top:
+    # beyond the scalp a point deeper than the sheet depth under the cap is outside (air under
+    # hanging hair); over the scalp the whole layer is hair; without a sheet depth, as before
+    from usdhair.stages.volume import sheet_depth
+    sdf, _, scalp = head
+    hp, ht, _, plain = hair
+    vol = HairVolume(hp, ht, closed=False, head=sdf, sheet_depth=5.0, scalp=scalp)
+    beyond = _polar(1.05, [92.0, 88.0, 84.0])        # 3, 7 and 11 mm under the sheet
+    over = _polar(0.5, [92.0, 88.0, 84.0])
+    assert vol.contains(beyond).tolist() == [True, False, False]
+    assert vol.contains(beyond, margin=3.0).tolist() == [True, True, False]
+    assert vol.contains(over).all() and plain.contains(beyond).all()
+    assert vol.beyond_scalp(beyond).all() and not vol.beyond_scalp(over).any()
+    # the sheet stands 15 mm over the scalp (to the head's and the cap's facets)
+    assert sheet_depth(hp, sdf, scalp, 1.5) == pytest.approx(22.5, abs=0.3)
+    assert sheet_depth(hp, sdf, scalp, 0.0) is None
+    assert HairVolume(hp, ht, closed=True, head=sdf, sheet_depth=5.0, scalp=scalp).sheet_depth is None
+
+
+def test_growth_from_a_hanging_sheet_beyond_the_scalp_climbs_the_sheet(head, hair):
+    """A groove guide on the sheet beyond the scalp, running down it: straight for the nearest
+    scalp point its growth crosses 8 mm under the sheet (the fans through the air behind the
+    ears of a long shell), which the layer between head and shell lets through. With the
+    hair held to the sheet (5 mm under it) beyond the scalp, it grows again back up the sheet,
+    never deeper than that there, and lands on the scalp; containment keeps all of it."""
+    sdf, _, scalp = head
+    hp, ht, flow, plain = hair
+    sheet = HairVolume(hp, ht, closed=False, head=sdf, sheet_depth=5.0, scalp=scalp)
+    guide = _polar(np.linspace(1.05, 1.18, 14), HAIR_R - SHEET_KEEP)
+    guides = Guides.make([guide], "groove")
+    kw = dict(sdf=sdf, flow=flow, scalp=scalp, params=ScalpParams(), segment_length=2.0, push_offset=0.2)
+    margin = ContainmentParams().margin
+
+    def under_sheet_beyond_scalp(curve):
+        c = np.asarray(curve)[1:]          # (the root, on the scalp, is not judged)
+        depth = HAIR_R - np.linalg.norm(c, axis=1)
+        return depth[sheet.beyond_scalp(c) & (sdf.proximity.query(c)[1] > 1.0)]
+    straight, res0 = connect_to_scalp(guides, **kw, volume=plain, margin=margin)
+    assert res0.on_scalp.all() and not res0.regrown.any()
+    assert under_sheet_beyond_scalp(straight.curves[0]).max() > 7.0       # the case: through the air
+    held, res = connect_to_scalp(guides, **kw, volume=sheet, margin=margin)
+    assert res.on_scalp.all() and res.regrown.tolist() == [True] and not res.steered.any()
+    assert under_sheet_beyond_scalp(held.curves[0]).max() <= 5.0
+    # ... held SHEET_KEEP under it, as traced guides run, not sliding along the depth's bound
+    grown = held.curves[0][cKDTree(resample(guide, 0.05)).query(held.curves[0])[0] > 0.5]
+    depth = under_sheet_beyond_scalp(np.concatenate([grown[:1], grown]))
+    assert len(depth) >= 5 and abs(np.median(depth) - SHEET_KEEP) < 0.5, depth
+    np.testing.assert_array_equal(held.curves[0][-1], guide[-1])          # the guide itself is kept
+    kept, counts = contain_guides(held, sheet, ContainmentParams())
+    assert counts == {"cut": 0, "dropped": 0, "points_removed": 0}
+    # up the sheet: the growth reaches the scalp's edge along the guide's own meridian
+    theta = np.arccos(grown[:, 1] / np.linalg.norm(grown, axis=1))
+    assert theta.min() < np.arccos(CAP_Y / R) and np.abs(grown[:, 2] / grown[:, 0] - np.tan(0.4)).max() < 0.05

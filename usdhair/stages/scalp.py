@@ -97,7 +97,11 @@ def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | 
     ``barrier`` = (point, unit normal, (n,) side ±1) a guide may not cross that plane (the
     parting): a step that would is put back 0.5 mm on its side and loses its crossing component.
     With ``volume`` (:class:`~usdhair.stages.volume.HairVolume`), beyond the paper, a step near
-    the hair's boundary loses its outward part: growth stays in the hair on its way down.
+    the hair's boundary loses its outward part: growth stays in the hair on its way down. Where
+    that volume holds an open shell's hair to its sheet beyond the scalp (its ``sheet_depth``),
+    growth there climbs back up the sheet: against the flow, along the sheet, held
+    :data:`SHEET_KEEP` mm under it, each step keeping :data:`SHEET_MOMENTUM` of the last one's
+    direction; and a step deeper than the sheet's depth loses its part towards the head.
     """
     n = len(starts)
     p = starts.copy()
@@ -113,6 +117,8 @@ def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | 
             break
         pa = p[idx]
         S = _toward_scalp(pa, scalp, trees, None if barrier is None else barrier[2][idx], barrier)
+        if volume is not None:
+            before = d[idx].copy()
         target = S - 0.5 * flow.sample(pa) if (flow is not None and rate < 1.0) else S
         d[idx] = _unit(rate * target + (1.0 - rate) * d[idx])
         if volume is not None:
@@ -120,6 +126,20 @@ def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | 
             near = ds > -1.0
             out_part = np.maximum(np.einsum("ij,ij->i", d[idx], nu), 0.0) * near
             d[idx] = _unit(d[idx] - out_part[:, None] * nu)
+            if volume.sheet_depth is not None:
+                beyond = volume.beyond_scalp(pa)
+                b = np.flatnonzero(beyond)
+                if len(b) and flow is not None:
+                    # beyond the scalp the hair is the sheet: straight for the scalp crosses the
+                    # air under it (zoo102: 32 groove guides fanned out behind the ears, up to
+                    # 37 mm off the sheet); back up the sheet instead, against the flow
+                    back = -flow.sample(pa[b])
+                    back -= np.einsum("ij,ij->i", back, nu[b])[:, None] * nu[b]
+                    back += (SHEET_GAIN * (-SHEET_KEEP - ds[b]) / step)[:, None] * nu[b]
+                    d[idx[b]] = _unit((1.0 - SHEET_MOMENTUM) * _unit(back) + SHEET_MOMENTUM * before[b])
+                deep = beyond & (ds < -(volume.sheet_depth - 1.0))
+                in_part = np.minimum(np.einsum("ij,ij->i", d[idx], nu), 0.0) * deep
+                d[idx] = _unit(d[idx] - in_part[:, None] * nu)
         q = pa + step * d[idx]
         if barrier is not None:
             q = _keep_side(q, idx, d, barrier)
@@ -311,6 +331,13 @@ def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, sc
 #: the flow converges there (tuning shot zoo019); at 0.6 it runs down into the tie and to the
 #: scalp under it, and the tuning seeds' coverage gains the same (zoo019 0.885 -> 0.919)
 FLOW_RATE = 0.6
+#: growth back up an open sheet beyond the scalp runs this deep (mm) under it, as traced guides
+#: run (:data:`usdhair.stages.completion.DEPTH`), corrects this share of its depth's error per
+#: mm of step, and keeps this share of its last step's direction: the flow interpolated from
+#: guides on a curly sheet turns from voxel to voxel, and without the momentum (and with half
+#: the error corrected a step) the climb zig-zagged (zoo102: the flow median 7.8° -> 11.3°, 9.7°
+#: with them)
+SHEET_KEEP, SHEET_GAIN, SHEET_MOMENTUM = 2.5, 0.15, 0.7
 
 
 def _leaves(volume, paths: list[np.ndarray], margin: float) -> np.ndarray:

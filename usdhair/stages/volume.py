@@ -3,7 +3,10 @@
 A closed sculpt's volume is its inside; an open sculpt's is the layer between the head and the
 shell. For both, the gap between the scalp and the sculpt counts as inside (a guide grown to
 the scalp crosses it). A point is in the layer when its nearest head point and its nearest
-sculpt point lie on opposite sides of it and the sculpt is above it (not past its edge). Distances are exact (libigl): the signed distance to
+sculpt point lie on opposite sides of it and the sculpt is above it (not past its edge). Beyond
+the scalp (the nearest head point off it) an open shell's hair is the sheet itself: with a
+``sheet_depth``, a point there deeper than that under the shell is outside (the air between long
+hair hanging off the head and the neck lies between head and shell too). Distances are exact (libigl): the signed distance to
 the sculpt is negative on the inner side of its surface (inside a closed sculpt, under an open
 one), signed by the normal of the nearest face (the sculpt is oriented away from the head by
 :mod:`usdhair.stages.prepare`).
@@ -23,6 +26,9 @@ UNDER = 0.3
 #: head's outward direction: on the head the nearest head point is the point itself, and
 #: whether it lies between head and sculpt is not defined there (the zoo's metric does the same)
 NEAR_HEAD = 1.0
+#: mm: a point whose nearest scalp point is farther than its nearest head point by more than
+#: this lies beyond the scalp
+BEYOND_SCALP = 0.5
 
 
 def _stays_on_one_side(d_a: np.ndarray, d_b: np.ndarray, length: np.ndarray) -> np.ndarray:
@@ -44,13 +50,28 @@ class HairVolume:
     head : the head's distance field.
     proximity : the sculpt's :class:`MeshProximity`, when one is built already (of these
         points and triangles).
+    sheet_depth, scalp : for an open sculpt, how deep (mm) under the shell the hair reaches
+        beyond the scalp (see :func:`sheet_depth`; None: down to the head), and the scalp
+        (anything with ``distance(points)``, exact mm) that says where that is.
     """
 
     def __init__(self, points: np.ndarray, triangles: np.ndarray, *, closed: bool, head: HeadSDF,
-                 proximity: MeshProximity | None = None) -> None:
+                 proximity: MeshProximity | None = None, sheet_depth: float | None = None,
+                 scalp=None) -> None:
         self.closed = closed
         self.head = head
         self.sculpt = proximity if proximity is not None else MeshProximity(points, triangles)
+        self.sheet_depth = None if (closed or sheet_depth is None or scalp is None) else float(sheet_depth)
+        self.scalp = scalp
+
+    def beyond_scalp(self, p: np.ndarray, head_distance: np.ndarray | None = None) -> np.ndarray:
+        """(P,) bool: the nearest head point of each point lies off the scalp (False without a
+        scalp). ``head_distance``: the points' exact distance to the head, when known."""
+        p = np.atleast_2d(np.asarray(p, dtype=np.float64))
+        if self.scalp is None or not len(p):
+            return np.zeros(len(p), dtype=bool)
+        d_h = self.head.proximity.query(p)[1] if head_distance is None else head_distance
+        return self.scalp.distance(p) > d_h + BEYOND_SCALP
 
     def signed_distance(self, p: np.ndarray, *, came_from: np.ndarray | None = None,
                         came_from_distance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -175,4 +196,26 @@ class HairVolume:
             between &= under | (np.abs(d) <= margin)
         if self.closed:
             return (d <= margin) | between
+        if self.sheet_depth is not None:
+            # beyond the scalp the hair is the sheet: deeper under it is the air under hanging hair
+            deep = np.flatnonzero(between & (d < -(self.sheet_depth + margin)))
+            if len(deep):
+                between[deep[self.beyond_scalp(p[deep], d_h[deep])]] = False
         return between | ((d <= margin) & (d >= -margin))
+
+
+def sheet_depth(points: np.ndarray, head: HeadSDF, scalp, factor: float) -> float | None:
+    """How deep (mm) an open shell's hair reaches under it beyond the scalp: ``factor`` times
+    the median distance to the head of the sculpt's vertices over the scalp (their nearest
+    head point on it), how high the hair stands where it lies on the head. None for
+    ``factor`` 0 or where no vertex lies over the scalp.
+
+    points : (N, 3) the sculpt's vertices, mm; head : its distance field; scalp : anything with
+    ``distance(points)`` (exact mm to the scalp).
+    """
+    p = np.atleast_2d(np.asarray(points, dtype=np.float64))
+    if factor <= 0 or not len(p):
+        return None
+    d_h = head.proximity.query(p)[1]
+    over = scalp.distance(p) <= d_h + BEYOND_SCALP
+    return float(factor * np.median(d_h[over])) if over.any() else None
