@@ -196,6 +196,7 @@ def off_sheet_distances(points: np.ndarray, hair_points: np.ndarray, hair_triang
     d_head, _ = closest(head_points, head_triangles, p)
     scalp = np.asarray(head_triangles)[np.asarray(scalp_triangles, dtype=bool)]
     d_scalp = closest(head_points, scalp, p)[0] if len(scalp) else np.full(len(p), np.inf)
+    # (the pipeline's volume has its own test: the metric shares none of its code)
     beyond = np.flatnonzero((d_scalp > d_head + 0.5) & (d_head > 1.0))
     if len(beyond):
         out[beyond] = closest(hair_points, hair_triangles, p[beyond])[0]

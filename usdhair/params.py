@@ -439,9 +439,9 @@ class ContainmentParams:
         the scalp under the shell is outside the hair volume (the air between a hanging sheet
         and the neck), and growth to the scalp climbs back up the sheet instead of crossing
         that air (see :class:`usdhair.stages.volume.HairVolume` and
-        :func:`usdhair.stages.scalp.grow`; 0: the whole layer between head and shell, as
-        before). On validation the farthest guide point off a long or bob sheet went from
-        31-40 mm to 14-21 mm.
+        :func:`usdhair.stages.scalp.grow`; traced guides stop there too; 0: the whole layer
+        between head and shell, as before). On validation the farthest guide point off a long
+        or bob sheet went from 28-40 mm to 14-21 mm.
     """
 
     enabled: bool = True

@@ -225,8 +225,9 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
                             "written_median_replaced": written.median_replaced,
                             "written_voxels": int(len(written.index)), "written_voxel_size": float(written.voxel_size)}
     # beyond the scalp an open shell's hair is its sheet, as deep as the hair stands on the head
+    # (both volumes: containment and growth hold guides to it, completion's traces stop at it)
     depth = sheet_depth(sculpt.points, sdf, scalp, p.containment.sheet_depth) if not prep.closed else None
-    summary["sheet_depth_mm"] = depth
+    summary["sheet_depth_mm"] = None if depth is None else round(depth, 3)
     volume = HairVolume(prep.points, prep.triangles, closed=prep.closed, head=sdf, proximity=prep.proximity,
                         sheet_depth=depth, scalp=scalp)
     # containment holds guides to the sculpt as the artist authored it (what the hair volume

@@ -752,6 +752,13 @@ def test_growth_from_a_hanging_sheet_beyond_the_scalp_climbs_the_sheet(head, hai
     np.testing.assert_array_equal(held.curves[0][-1], guide[-1])          # the guide itself is kept
     kept, counts = contain_guides(held, sheet, ContainmentParams())
     assert counts == {"cut": 0, "dropped": 0, "points_removed": 0}
+    # a guide 4 mm under the sheet: its climb rises towards SHEET_KEEP on its way up
+    deeper = _polar(np.linspace(1.05, 1.18, 14), HAIR_R - 4.0)
+    held2, res2 = connect_to_scalp(Guides.make([deeper], "groove"), **kw, volume=sheet, margin=margin)
+    assert res2.regrown.tolist() == [True] and res2.on_scalp.all()
+    up = held2.curves[0][cKDTree(resample(deeper, 0.05)).query(held2.curves[0])[0] > 0.5]
+    d2 = under_sheet_beyond_scalp(np.concatenate([up[:1], up]))[::-1]   # from the guide upwards
+    assert len(d2) >= 5 and d2.max() <= 4.05 and d2[-1] < d2[0] - 0.3, d2
     # up the sheet: the growth reaches the scalp's edge along the guide's own meridian
     theta = np.arccos(grown[:, 1] / np.linalg.norm(grown, axis=1))
     assert theta.min() < np.arccos(CAP_Y / R) and np.abs(grown[:, 2] / grown[:, 0] - np.tan(0.4)).max() < 0.05

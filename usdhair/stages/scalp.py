@@ -101,7 +101,8 @@ def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | 
     that volume holds an open shell's hair to its sheet beyond the scalp (its ``sheet_depth``),
     growth there climbs back up the sheet: against the flow, along the sheet, held
     :data:`SHEET_KEEP` mm under it, each step keeping :data:`SHEET_MOMENTUM` of the last one's
-    direction; and a step deeper than the sheet's depth loses its part towards the head.
+    direction; and a step there deeper than the sheet's depth less 1 mm loses its part towards
+    the head.
     """
     n = len(starts)
     p = starts.copy()
@@ -117,8 +118,8 @@ def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | 
             break
         pa = p[idx]
         S = _toward_scalp(pa, scalp, trees, None if barrier is None else barrier[2][idx], barrier)
-        if volume is not None:
-            before = d[idx].copy()
+        sheet = volume is not None and volume.sheet_depth is not None
+        before = d[idx].copy() if sheet else None
         target = S - 0.5 * flow.sample(pa) if (flow is not None and rate < 1.0) else S
         d[idx] = _unit(rate * target + (1.0 - rate) * d[idx])
         if volume is not None:
@@ -126,7 +127,7 @@ def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | 
             near = ds > -1.0
             out_part = np.maximum(np.einsum("ij,ij->i", d[idx], nu), 0.0) * near
             d[idx] = _unit(d[idx] - out_part[:, None] * nu)
-            if volume.sheet_depth is not None:
+            if sheet:
                 beyond = volume.beyond_scalp(pa)
                 b = np.flatnonzero(beyond)
                 if len(b) and flow is not None:
@@ -137,7 +138,7 @@ def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | 
                     back -= np.einsum("ij,ij->i", back, nu[b])[:, None] * nu[b]
                     back += (SHEET_GAIN * (-SHEET_KEEP - ds[b]) / step)[:, None] * nu[b]
                     d[idx[b]] = _unit((1.0 - SHEET_MOMENTUM) * _unit(back) + SHEET_MOMENTUM * before[b])
-                deep = beyond & (ds < -(volume.sheet_depth - 1.0))
+                deep = beyond & (ds < -max(volume.sheet_depth - 1.0, 0.0))
                 in_part = np.minimum(np.einsum("ij,ij->i", d[idx], nu), 0.0) * deep
                 d[idx] = _unit(d[idx] - in_part[:, None] * nu)
         q = pa + step * d[idx]
@@ -332,11 +333,12 @@ def connect_to_scalp(guides: Guides, *, sdf: HeadSDF, flow: FlowField | None, sc
 #: scalp under it, and the tuning seeds' coverage gains the same (zoo019 0.885 -> 0.919)
 FLOW_RATE = 0.6
 #: growth back up an open sheet beyond the scalp runs this deep (mm) under it, as traced guides
-#: run (:data:`usdhair.stages.completion.DEPTH`), corrects this share of its depth's error per
-#: mm of step, and keeps this share of its last step's direction: the flow interpolated from
-#: guides on a curly sheet turns from voxel to voxel, and without the momentum (and with half
-#: the error corrected a step) the climb zig-zagged (zoo102: the flow median 7.8° -> 11.3°, 9.7°
-#: with them)
+#: run (:data:`usdhair.stages.completion.DEPTH`): each step's direction gets SHEET_GAIN of its
+#: depth's error (over the step's length) towards that depth, then keeps SHEET_MOMENTUM of the
+#: last step's direction (so some 5 % of the error is corrected a step): the flow interpolated
+#: from guides on a curly sheet turns from voxel to voxel, and with half the error corrected a
+#: step and no momentum the climb zig-zagged (zoo102: the flow median 7.8° -> 11.3°, 9.7° with
+#: these)
 SHEET_KEEP, SHEET_GAIN, SHEET_MOMENTUM = 2.5, 0.15, 0.7
 
 

@@ -71,7 +71,7 @@ class HairVolume:
         if self.scalp is None or not len(p):
             return np.zeros(len(p), dtype=bool)
         d_h = self.head.proximity.query(p)[1] if head_distance is None else head_distance
-        return self.scalp.distance(p) > d_h + BEYOND_SCALP
+        return _beyond(self.scalp.distance(p), d_h)
 
     def signed_distance(self, p: np.ndarray, *, came_from: np.ndarray | None = None,
                         came_from_distance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -204,6 +204,11 @@ class HairVolume:
         return between | ((d <= margin) & (d >= -margin))
 
 
+def _beyond(scalp_distance: np.ndarray, head_distance: np.ndarray) -> np.ndarray:
+    """(P,) bool: a point's nearest head point lies off the scalp, by their exact distances."""
+    return scalp_distance > head_distance + BEYOND_SCALP
+
+
 def sheet_depth(points: np.ndarray, head: HeadSDF, scalp, factor: float) -> float | None:
     """How deep (mm) an open shell's hair reaches under it beyond the scalp: ``factor`` times
     the median distance to the head of the sculpt's vertices over the scalp (their nearest
@@ -217,5 +222,5 @@ def sheet_depth(points: np.ndarray, head: HeadSDF, scalp, factor: float) -> floa
     if factor <= 0 or not len(p):
         return None
     d_h = head.proximity.query(p)[1]
-    over = scalp.distance(p) <= d_h + BEYOND_SCALP
+    over = ~_beyond(scalp.distance(p), d_h)
     return float(factor * np.median(d_h[over])) if over.any() else None
