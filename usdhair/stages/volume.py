@@ -5,11 +5,11 @@ shell. For both, the gap between the scalp and the sculpt counts as inside (a gu
 the scalp crosses it). A point is in the layer when its nearest head point and its nearest
 sculpt point lie on opposite sides of it and the sculpt is above it (not past its edge). Beyond
 the scalp (the nearest head point off it) an open shell's hair is the sheet itself: with a
-``sheet_depth``, a point there deeper than that under the shell is outside (the air between long
-hair hanging off the head and the neck lies between head and shell too). Distances are exact (libigl): the signed distance to
-the sculpt is negative on the inner side of its surface (inside a closed sculpt, under an open
-one), signed by the normal of the nearest face (the sculpt is oriented away from the head by
-:mod:`usdhair.stages.prepare`).
+``sheet_depth``, a point there deeper than that under the shell is outside (the air between
+long hair hanging off the head and the neck lies between head and shell too). Distances are
+exact (libigl): the signed distance to the sculpt is negative on the inner side of its surface
+(inside a closed sculpt, under an open one), signed by the normal of the nearest face (the
+sculpt is oriented away from the head by :mod:`usdhair.stages.prepare`).
 """
 
 from __future__ import annotations
