@@ -762,3 +762,30 @@ def test_growth_from_a_hanging_sheet_beyond_the_scalp_climbs_the_sheet(head, hai
     # up the sheet: the growth reaches the scalp's edge along the guide's own meridian
     theta = np.arccos(grown[:, 1] / np.linalg.norm(grown, axis=1))
     assert theta.min() < np.arccos(CAP_Y / R) and np.abs(grown[:, 2] / grown[:, 0] - np.tan(0.4)).max() < 0.05
+
+
+def test_the_sheet_climb_keeps_its_heading_through_a_noisy_flow(head, hair):
+    """The flow interpolated from guides on a curly sheet turns from voxel to voxel: here the
+    combing field's directions are turned 40° one way and the other on alternate voxels. The
+    climb keeps SHEET_MOMENTUM of its last direction, so its steps turn by some 20° at most
+    (60° and more without it) and it still reaches the scalp."""
+    sdf, _, scalp = head
+    hp, ht, flow, _ = hair
+    radial = flow.centres / np.linalg.norm(flow.centres, axis=1, keepdims=True)
+    turn = np.radians(40.0) * np.where(flow.index.sum(axis=1) % 2 == 0, 1.0, -1.0)
+    side = np.cross(radial, flow.directions)
+    dirs = np.cos(turn)[:, None] * flow.directions + np.sin(turn)[:, None] * side
+    noisy = FlowField(flow.voxel_size, flow.index, dirs / np.linalg.norm(dirs, axis=1, keepdims=True), flow.known)
+    sheet = HairVolume(hp, ht, closed=False, head=sdf, sheet_depth=5.0, scalp=scalp)
+    guide = _polar(np.linspace(1.05, 1.18, 14), HAIR_R - SHEET_KEEP)
+    held, res = connect_to_scalp(Guides.make([guide], "groove"), sdf=sdf, flow=noisy, scalp=scalp,
+                                 params=ScalpParams(), segment_length=2.0, push_offset=0.2, volume=sheet,
+                                 margin=ContainmentParams().margin)
+    assert res.regrown.tolist() == [True] and res.on_scalp.all()
+    c = held.curves[0]
+    up = c[cKDTree(resample(guide, 0.05)).query(c)[0] > 0.5]
+    up = up[sheet.beyond_scalp(up) & (sdf.proximity.query(up)[1] > 1.0)]
+    steps = np.diff(up, axis=0)
+    steps /= np.linalg.norm(steps, axis=1, keepdims=True)
+    turns = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", steps[1:], steps[:-1]), -1.0, 1.0)))
+    assert len(turns) >= 3 and turns.max() < 30.0, turns
