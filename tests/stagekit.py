@@ -23,13 +23,20 @@ def grid_quads(nu: int, nv: int) -> np.ndarray:
     return np.stack([g[:-1, :-1].ravel(), g[1:, :-1].ravel(), g[1:, 1:].ravel(), g[:-1, 1:].ravel()], axis=1)
 
 
+def polar(theta, radius=1.0, phi=0.0) -> np.ndarray:
+    """(..., 3) points at polar angle ``theta`` from +y (rad), ``radius`` (mm) and azimuth
+    ``phi`` from +x towards +z (rad), the three broadcast together: the sphere heads' frame."""
+    theta, radius, phi = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (theta, radius, phi)))
+    return np.stack([radius * np.sin(theta) * np.cos(phi), radius * np.cos(theta),
+                     radius * np.sin(theta) * np.sin(phi)], axis=-1)
+
+
 def hair_cap(radius: float = 100.0, n: int = 24) -> tuple[np.ndarray, np.ndarray]:
     """An open spherical cap of quads over the top of the head (y > 0), mm."""
     th = np.linspace(0.1, 1.2, n)
     ph = np.linspace(0, 2 * np.pi, n, endpoint=False)
     T, P = np.meshgrid(th, ph, indexing="ij")
-    pts = np.stack([radius * np.sin(T) * np.cos(P), radius * np.cos(T), radius * np.sin(T) * np.sin(P)], -1)
-    pts = pts.reshape(-1, 3)
+    pts = polar(T, radius, P).reshape(-1, 3)
     g = np.arange(n * n).reshape(n, n)
     quads = np.stack([g[:-1, :].ravel(), g[:-1, :][:, list(range(1, n)) + [0]].ravel(),
                       g[1:, :][:, list(range(1, n)) + [0]].ravel(), g[1:, :].ravel()], axis=1)

@@ -198,15 +198,15 @@ def test_off_sheet_distance_is_the_depth_under_an_open_shell_beyond_the_scalp():
     # closed sculpt it is not judged (0)
     from usdhair.evaluate import OFF_SHEET, off_sheet_distances
 
-    from .stagekit import hair_cap, sphere
+    from .stagekit import hair_cap, polar, sphere
     hp, ht = sphere(80.0, 4)
     c = hp[ht].mean(axis=1)
     scalp = c[:, 1] / np.linalg.norm(c, axis=1) > np.cos(0.8)
     cap, quads = hair_cap(95.0, 60)
     tris = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
 
-    def at(theta, radius, phi=0.7):
-        return radius * np.array([np.sin(theta) * np.cos(phi), np.cos(theta), np.sin(theta) * np.sin(phi)])
+    def at(theta, radius):
+        return polar(theta, radius, 0.7)
     # growth from the sheet beyond the scalp straight to the scalp's edge: through the air
     fan = np.linspace(at(1.15, 94.0), at(0.8, 80.0), 40)
     q = np.array([at(1.0, 84.0), at(1.0, 90.0), at(0.4, 84.0), at(1.0, 80.5), *fan])

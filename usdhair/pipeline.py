@@ -225,8 +225,11 @@ def attach(guides: Guides, sculpt: Sculpt, prep, lines, shot, p: PipelineParams,
                             "written_median_replaced": written.median_replaced,
                             "written_voxels": int(len(written.index)), "written_voxel_size": float(written.voxel_size)}
     # beyond the scalp an open shell's hair is its sheet, as deep as the hair stands on the head
-    # (both volumes: containment and growth hold guides to it, completion's traces stop at it)
-    depth = sheet_depth(sculpt.points, sdf, scalp, p.containment.sheet_depth) if not prep.closed else None
+    # (both volumes: containment and growth hold guides to it, completion's traces stop at it);
+    # timed with the scalp stage, whose growth first asks it (two exact closest-point queries
+    # of every sculpt vertex: 0.8 s on zoo001's 467k)
+    with timer.stage("scalp"):
+        depth = sheet_depth(sculpt.points, sdf, scalp, p.containment.sheet_depth) if not prep.closed else None
     summary["sheet_depth_mm"] = None if depth is None else round(depth, 3)
     volume = HairVolume(prep.points, prep.triangles, closed=prep.closed, head=sdf, proximity=prep.proximity,
                         sheet_depth=depth, scalp=scalp)

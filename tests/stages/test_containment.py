@@ -13,7 +13,7 @@ from usdhair.params import ContainmentParams
 from usdhair.stages.containment import contain_guides, first_outside
 from usdhair.stages.volume import HairVolume
 
-from ..stagekit import sphere
+from ..stagekit import polar, sphere
 from .conftest import R
 
 HAIR = 95.0
@@ -117,7 +117,7 @@ def test_containment_agrees_with_the_stray_metric_round_an_open_hem(ball):
         ht = ht[:, ::-1]
     vol = HairVolume(hp, ht, closed=False, head=sdf)
     r, t, phi = np.meshgrid(np.arange(82.0, 121.0, 3.0), np.linspace(0.9, 1.7, 17), [0.0, 2.0])
-    q = np.stack([r * np.sin(t) * np.cos(phi), r * np.cos(t), r * np.sin(t) * np.sin(phi)], -1).reshape(-1, 3)
+    q = polar(t, r, phi).reshape(-1, 3)
     stray = stray_distances(q, hp, ht, sdf.points, sdf.triangles)
     margin = 4.5
     inside = vol.contains(q, margin=margin, beside_edge=True)
@@ -192,7 +192,7 @@ def _round_a_lump(sdf, polar_max: float, polars: int, azimuths: int, margin: flo
     hp, ht = sphere(30.0, 4, centre=(0.0, 95.0, 0.0))
     vol = HairVolume(hp, ht, closed=True, head=sdf)
     t, phi = np.meshgrid(np.linspace(0.05, polar_max, polars), np.linspace(0.0, 2 * np.pi, azimuths, endpoint=False))
-    dirs = np.stack([np.sin(t) * np.cos(phi), np.cos(t), np.sin(t) * np.sin(phi)], -1).reshape(-1, 3)
+    dirs = polar(t, 1.0, phi).reshape(-1, 3)
     q = sdf.authored.query(R * dirs)[0] + 0.2 * dirs
     return vol.contains(q, margin=margin, beside_edge=True), stray_distances(q, hp, ht, sdf.points, sdf.triangles)
 

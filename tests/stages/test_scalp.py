@@ -20,7 +20,7 @@ from usdhair.stages.flowfield import FlowField
 from usdhair.stages.scalp import SHEET_KEEP, Scalp, connect_to_scalp
 from usdhair.stages.volume import HairVolume
 
-from ..stagekit import hair_cap
+from ..stagekit import hair_cap, polar
 from ..test_geometry import brute_force
 from .conftest import R, flared_hair, inside_convex
 
@@ -695,10 +695,8 @@ def test_hair_below_is_the_lowest_vertex_near_the_line_down_through_a_point():
     np.testing.assert_array_equal(HairBelow(np.zeros((0, 3)), G).reaches(q, depth=1.0, radius=20.0), [False] * 4)
 
 
-def _polar(theta, radius, phi=0.4):
-    theta, radius = np.broadcast_arrays(np.asarray(theta, dtype=np.float64), np.asarray(radius, dtype=np.float64))
-    return np.stack([radius * np.sin(theta) * np.cos(phi), radius * np.cos(theta),
-                     radius * np.sin(theta) * np.sin(phi)], axis=-1)
+def _polar(theta, radius):
+    return polar(theta, radius, 0.4)    # the sheet's guides run down this meridian
 
 
 def test_beyond_the_scalp_an_open_sheets_hair_reaches_its_sheet_depth_under_it(head, hair):

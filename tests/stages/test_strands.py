@@ -29,6 +29,7 @@ from usdhair.stages.strands import (CLEARANCE, EXTEND_STEP, INSET, UNDER, Sculpt
                                     resample_rows, rotations)
 from usdhair.strands import Strands
 
+from ..stagekit import polar
 from .conftest import R, flared_hair, head_sdf, inside_convex
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -255,7 +256,7 @@ def meridian(phi: float, theta0: float, theta1: float, n: int = 80, radius: floa
     phi from polar angle theta0 down to theta1 (y up)."""
     th = np.linspace(theta0, theta1, n)
     r = R + (radius - R) * np.minimum(1.0, (th - theta0) / 0.1)
-    return np.stack([r * np.sin(th) * np.cos(phi), r * np.cos(th), r * np.sin(th) * np.sin(phi)], axis=1)
+    return polar(th, r, phi)
 
 
 @pytest.fixture(scope="module")

@@ -112,13 +112,13 @@ def grow(starts: np.ndarray, d0: np.ndarray, *, sdf: HeadSDF, flow: FlowField | 
     used = np.zeros(n, dtype=np.int64)
     active = np.ones(n, dtype=bool)
     entered = np.zeros(n, dtype=bool)
+    sheet = volume is not None and volume.sheet_depth is not None
     for _ in range(max_steps):
         idx = np.flatnonzero(active)
         if len(idx) == 0:
             break
         pa = p[idx]
         S = _toward_scalp(pa, scalp, trees, None if barrier is None else barrier[2][idx], barrier)
-        sheet = volume is not None and volume.sheet_depth is not None
         before = d[idx].copy() if sheet else None
         target = S - 0.5 * flow.sample(pa) if (flow is not None and rate < 1.0) else S
         d[idx] = _unit(rate * target + (1.0 - rate) * d[idx])
