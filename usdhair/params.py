@@ -250,6 +250,13 @@ class ConnectionParams:
         join where a walk along the sculpt's strand lines from the tip passes within this many
         mm of the root, heading its way (0: off; see
         :func:`~usdhair.stages.connection.trace_joins`).
+    graft_walk : beyond the paper, a root off the scalp that no graft took walks back against
+        the other guides' flow, over the sculpt, for up to this many mm; where the walk passes
+        within 4 mm of another guide's last 12 mm, running its way (within 30°), it is grafted
+        there, the walk between (0: off, as ``graft_distance`` 0 also turns it off; see
+        :func:`~usdhair.stages.connection.graft_roots`):
+        a wavy or interrupted groove's fragment whose join the tests above refused, which grew
+        straight through the hair from the middle of its strand.
     """
 
     max_end_distance: float = 30.0
@@ -262,9 +269,11 @@ class ConnectionParams:
     graft_angle: float = 60.0
     graft_line_angle: float = 30.0
     trace: float = 2.0
+    graft_walk: float = 30.0
 
     def __post_init__(self) -> None:
         _positive("connection", self, "max_end_distance", "max_rms", "max_angle", "max_offset")
+        _require(self.graft_walk >= 0, "connection", "graft_walk", "must be >= 0 (0: off)", self.graft_walk)
         _require(self.graft_distance >= 0, "connection", "graft_distance", "must be >= 0 (0: off)", self.graft_distance)
         _require(0 < self.graft_angle <= 180, "connection", "graft_angle", "must be in ]0, 180] (degrees)",
                  self.graft_angle)

@@ -208,19 +208,24 @@ def test_a_root_beside_another_guide_is_carried_back_along_it_to_its_root():
     trunk = _line([0, 0, 0], [0, 0, 60])                     # rooted on the scalp
     branch = _line([2, 0, 30], [12, 0, 70])                  # rooted mid-air beside it, heading up
     out, res = _graft([trunk, branch])
-    assert res == {"grafted": 1}
+    assert res == {"grafted": 1, "walked": 0}
     np.testing.assert_array_equal(out.curves[0], trunk)     # the other guide is left as it was
     g = out.curves[1]
     np.testing.assert_allclose(g[0], trunk[0])               # its root is now the trunk's
     np.testing.assert_allclose(g[-1], branch[-1])            # its tip is its own
     # it runs along the trunk to the junction (the trunk's point nearest its old root), across
     # to its old root, then along itself: on that polyline, and all along it
-    path = resample(np.array([[0, 0, 0], [0, 0, 30], [2, 0, 30], [12, 0, 70]], dtype=np.float64), 0.01)
+    _assert_along(g, [[0, 0, 0], [0, 0, 30], [2, 0, 30], [12, 0, 70]])
+    assert out.get("connected").tolist() == [0, 1]
+
+
+def _assert_along(g, corners):
+    """``g`` lies on the polyline through ``corners`` and all along it, resampled every 0.5 mm."""
+    path = resample(np.array(corners, dtype=np.float64), 0.01)
     d_out, _ = cKDTree(path).query(g)
     d_back, _ = cKDTree(g).query(path)
     assert d_out.max() < 0.01 and d_back.max() < 0.26
     assert np.linalg.norm(np.diff(g, axis=0), axis=1).max() <= 0.5 + 1e-9
-    assert out.get("connected").tolist() == [0, 1]
 
 
 def test_the_graft_angle_bounds_how_far_a_root_may_turn_from_the_guide_it_joins():
@@ -228,9 +233,9 @@ def test_the_graft_angle_bounds_how_far_a_root_may_turn_from_the_guide_it_joins(
     # graft's own, not the joins' ``max_angle``
     trunk = _line([0, 0, 0], [0, 0, 60])
     branch = _line([2, 0, 30], [42, 0, 70])
-    assert _graft([trunk, branch], graft_angle=30.0)[1] == {"grafted": 0}
-    assert _graft([trunk, branch], graft_angle=60.0, graft_line_angle=60.0, max_angle=10.0)[1] == {"grafted": 1}
-    assert _graft([trunk, branch], graft_angle=40.0, graft_line_angle=90.0, max_angle=90.0)[1] == {"grafted": 0}
+    assert _graft([trunk, branch], graft_angle=30.0)[1] == {"grafted": 0, "walked": 0}
+    assert _graft([trunk, branch], graft_angle=60.0, graft_line_angle=60.0, max_angle=10.0)[1] == {"grafted": 1, "walked": 0}
+    assert _graft([trunk, branch], graft_angle=40.0, graft_line_angle=90.0, max_angle=90.0)[1] == {"grafted": 0, "walked": 0}
     for key in ("graft_angle", "graft_line_angle"):
         for bad in (0.0, -5.0, 181.0):
             with pytest.raises(ParamError, match=f"connection.{key}"):
@@ -276,12 +281,79 @@ def test_a_root_is_not_grafted_where_it_does_not_continue_the_other_guide(case):
         "on the scalp": (_line([2, 0, 1.0], [12, 0, 60]), {}),  # rooted where hair grows already
         "too far": (_line([3.5, 0, 30], [12, 0, 70]), {}),
         "off": (_line([2, 0, 30], [12, 0, 70]), {"graft_distance": 0.0}),
-        "at the tip": (_line([1, 0, 61], [12, 0, 90]), {}),   # beside the trunk's tip: a join's, not a graft's
+        # beside the trunk's tip: a join's, not a graft's (a walk back, below, takes it)
+        "at the tip": (_line([1, 0, 61], [12, 0, 90]), {"graft_walk": 0.0}),
     }[case]
     out, res = _graft([trunk, branch], **kw)
-    assert res == {"grafted": 0}
+    assert res == {"grafted": 0, "walked": 0}
     for a, b in zip(out.curves, [trunk, branch]):
         np.testing.assert_array_equal(a, b)
+
+
+def test_a_fragment_walks_back_against_the_flow_to_the_tip_of_its_strand_and_is_grafted_there():
+    # a groove's fragment whose root lies 8 mm past the trunk's tip, 1.5 mm to its side: no guide
+    # within graft_distance of the root, so no direct graft; the walk back against the trunk's
+    # flow meets the trunk's tip at its fifth step (3.35 mm off it, within WALK_REACH)
+    trunk = _line([0, 0, 0], [0, 0, 60])
+    fragment = _line([1.5, 0, 68], [1.5, 0, 120])
+    out, res = _graft([trunk, fragment])
+    assert res == {"grafted": 1, "walked": 1}
+    np.testing.assert_array_equal(out.curves[0], trunk)
+    g = out.curves[1]
+    np.testing.assert_allclose(g[0], trunk[0])
+    np.testing.assert_allclose(g[-1], fragment[-1])
+    # the trunk to its tip, across to the walk's fourth step, then the walk back up to the old
+    # root and the fragment: on that polyline and all along it
+    _assert_along(g, [[0, 0, 0], [0, 0, 60], [1.5, 0, 64], [1.5, 0, 120]])
+    assert out.get("connected").tolist() == [0, 1]
+    # the walk follows the trunk's flow, not its own heading: a fragment whose first 8 mm leave
+    # at 50° to the trunk's line would walk back diagonally past the tip, 5.2 mm off it at best
+    knee = [1.5 + 8 * np.sin(np.radians(50)), 0, 68 + 8 * np.cos(np.radians(50))]
+    bent = np.concatenate([_line([1.5, 0, 68], knee), _line(knee, [knee[0], 0, 120])[1:]])
+    assert _graft([trunk, bent])[1] == {"grafted": 1, "walked": 1}
+    # the walk goes at most graft_walk mm: from 40 mm past the tip it needs 37 steps
+    far = _line([1.5, 0, 100], [1.5, 0, 150])
+    assert _graft([trunk, far])[1] == {"grafted": 0, "walked": 0}
+    assert _graft([trunk, far], graft_walk=45.0)[1] == {"grafted": 1, "walked": 1}
+    assert _graft([trunk, fragment], graft_walk=0.0)[1] == {"grafted": 0, "walked": 0}
+    assert _graft([trunk, fragment], graft_distance=0.0)[1] == {"grafted": 0, "walked": 0}
+    with pytest.raises(ParamError, match="connection.graft_walk"):
+        ConnectionParams(graft_walk=-1.0)
+
+
+@pytest.mark.parametrize("case", ["against the flow", "beside the middle"])
+def test_a_walk_back_is_grafted_only_onto_a_tip_running_its_way(case):
+    if case == "against the flow":
+        # the other guide's tip lies where the walk goes, but it runs down where the walk goes
+        # down: it is not where this hair came from
+        other = _line([0, 0, 100], [0, 0, 60])
+        fragment = _line([1.5, 0, 68], [1.5, 0, 120])
+    else:
+        # a branch 45° off the trunk beside its middle (a wide graft, and no lines to allow it):
+        # its walk turns down along the trunk, beside its middle all the way, and is not grafted
+        # (a fragment's walk that meets a guide's middle came from beside it)
+        other = _line([0, 0, 0], [0, 0, 100])
+        fragment = _line([2.5, 0, 50], [32.5, 0, 80])
+    out, res = _graft([other, fragment])
+    assert res == {"grafted": 0, "walked": 0}
+    np.testing.assert_array_equal(out.curves[1], fragment)
+
+
+def test_a_walk_ends_where_the_other_guides_disagree():
+    # the fragment of the walk test above, its way back crossed by two guides running across it
+    # both ways, 3.5 mm to either side of it (strands crossing, or converging at a tie): their
+    # flow there adds up to nearly nothing, and the walk ends before the trunk's tip
+    trunk = _line([0, 0, 0], [0, 0, 60])
+    fragment = _line([1.5, 0, 68], [1.5, 0, 120])
+    one_way = _line([5, -10, 65], [5, 10, 65])
+    other_way = _line([-2, 10, 65], [-2, -10, 65])
+    out, res = _graft([trunk, fragment, one_way, other_way])
+    assert res == {"grafted": 0, "walked": 0}
+    np.testing.assert_array_equal(out.curves[1], fragment)
+    # with the crossing guides agreeing, the walk goes on (straight: their way is across its
+    # own) and is grafted
+    agreeing = _line([-2, -10, 65], [-2, 10, 65])
+    assert _graft([trunk, fragment, one_way, agreeing])[1] == {"grafted": 1, "walked": 1}
 
 
 def test_grafts_follow_chains_and_never_loop():
@@ -289,7 +361,7 @@ def test_grafts_follow_chains_and_never_loop():
     b = _line([2, 0, 20], [2, 0, 80])     # beside a
     c = _line([4, 0, 50], [4, 0, 100])    # beside b (a is 4 mm away)
     out, res = _graft([a, b, c])
-    assert res == {"grafted": 2}
+    assert res == {"grafted": 2, "walked": 0}
     for g in out.curves:
         np.testing.assert_allclose(g[0], a[0])
     assert out.curves[2][-1].tolist() == c[-1].tolist()
@@ -301,14 +373,14 @@ def test_grafts_follow_chains_and_never_loop():
         return resample(np.stack([r * np.cos(a), r * np.sin(a), np.full_like(a, 20.0)], 1), 0.5)
     arcs = [arc(k) for k in range(4)]
     out, res = _graft(arcs)
-    assert res == {"grafted": 3}
+    assert res == {"grafted": 3, "walked": 0}
     # a guide rooted beside the loop (1.5 mm outside the second arc, heading its way) keeps
     # its graft: it runs into the loop without being part of it
     a = np.radians(150.0)
     root = np.array([33.0 * np.cos(a), 33.0 * np.sin(a), 20.0])
     spur = _line(root, root + 30.0 * np.array([-np.sin(a), np.cos(a), 0.0]))
     out, res = _graft([spur] + arcs)
-    assert res == {"grafted": 4}
+    assert res == {"grafted": 4, "walked": 0}
     np.testing.assert_allclose(out.curves[0][0], arcs[0][0])  # the loop is cut at its first guide
     out, res = _graft(arcs)
     kept = [k for k in range(4) if len(out.curves[k]) == len(arcs[k]) and np.array_equal(out.curves[k], arcs[k])]

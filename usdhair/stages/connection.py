@@ -10,7 +10,8 @@ With the ``flow`` test (beyond the paper, the default) a chain keeps its pieces'
 joined by the straight gap or the walk that found the join, and is resampled.
 
 Beyond the paper, :func:`graft_roots` carries a root that lies off the scalp beside another
-guide's middle back along that guide to its root.
+guide's middle back along that guide to its root, or, walking back against the flow of the
+other guides, along the guide whose tip that walk reaches.
 """
 
 from __future__ import annotations
@@ -281,6 +282,115 @@ def _end_tangent(points: np.ndarray, k: int, *, tip: bool) -> np.ndarray:
     return d / n if n > 0 else d
 
 
+#: mm: the other guides' points within this of a graft walk steer it (weights 1 / d², d at
+#: least 0.5 mm): a few neighbouring strands, whose waves run in phase with the walk's own
+#: (the zoo's grooves lie some 6-14 mm apart); 1 mm steps follow a wave's turn (a median 50°
+#: over an 11 mm gap on zoo104) to well within the 4 mm reach
+WALK_RADIUS = 8.0
+#: mm: a graft walk is grafted onto another guide only within this of that guide's tip: a
+#: fragment's walk that meets a guide's middle came from beside that guide, not from its strand
+#: (grafting there too: precision worse on 13 of the 22 tuning shots, zoo014 0.919 -> 0.881)
+WALK_TIP = 12.0
+#: degrees, mm: ... running within WALK_ANGLE of the walk's way there, within WALK_REACH of the
+#: walk (tuning seeds against 3 mm: precision better on 10 of 22, coverage on 8, worse on 3 and
+#: 5; 5 mm: coverage better on 11 more, the flow median worse on 10; 45° instead of 30°:
+#: within a few thousandths)
+WALK_ANGLE, WALK_REACH = 30.0, 4.0
+#: the other guides' direction steers a walk only where it lies within acos(0.3), some 73°,
+#: of the walk's heading (across a crossing strand it goes straight on)
+WALK_AGREE = 0.3
+#: a walk ends where the other guides' directions near it, weighted, add up to less than this
+#: share of their weights (their weighted mean resultant length): at a ponytail's tie
+#: (validation shot zoo134) a walk from the tail's base through the tie took a guide from the
+#: head, and the flow field along its walk turned the traced guides arriving at the tie (the
+#: flow p90 26.7° -> 81.8°; 29.0° with this); 0.8 did not end that walk; on the tuning seeds
+#: 0.8, 0.9 and 0.95 are within a few thousandths of no bound
+WALK_COHERENCE = 0.9
+
+
+def _graft_walks(curves: list[np.ndarray], rest: np.ndarray, pts: np.ndarray, tan: np.ndarray, owner: np.ndarray,
+                 k_of: np.ndarray, lengths: np.ndarray, *, length: float, reach: float, segment_length: float,
+                 lines=None) -> dict[int, tuple[int, int, np.ndarray]]:
+    """Walks back from the roots of ``rest`` (guide indices) against the other guides' flow.
+
+    ``pts`` (P, 3) are all guides' points in order (about ``segment_length`` mm apart), ``tan``
+    their unit tangents, ``owner`` their guide, ``k_of`` their index in it; ``lengths`` the
+    guides' point counts; ``lines`` the sculpt's strand lines (None: the walk is not held to the
+    surface).
+
+    Each walk takes ``ceil(length)`` steps of 1 mm (the surface hold below moves it sideways
+    too), starting against its guide's heading over its first 8 mm; each step heads against the
+    mean direction of the other guides' points within :data:`WALK_RADIUS` (the 24 nearest
+    points, some three guides at 2 mm spacing; straight on where there are none or where that
+    direction does not agree with the heading, see :data:`WALK_AGREE`; where those directions
+    disagree among themselves, :data:`WALK_COHERENCE`, the walk ends) and is
+    held to the sculpt's surface (moved to the centre of the 4 nearest of ``lines``' points but
+    for the part along the heading, as :func:`trace_joins` holds its walks). A walk ends at the
+    first step within ``reach`` mm of a point of another guide (among the 16 points nearest the
+    step), past its root and within :data:`WALK_TIP` of its tip, whose direction lies within
+    :data:`WALK_ANGLE` of the way the walk goes (against its heading).
+
+    Returns
+    -------
+    {guide: (the other guide, the index of its point there, (M, 3) the walk's points from the
+    step before the one that met it back to the first step: neither that point, nor the step
+    that met it, nor the root)} for the walks that ended so.
+    """
+    found: dict[int, tuple[int, int, np.ndarray]] = {}
+    if not len(rest) or length <= 0:
+        return found
+    tree = cKDTree(pts)
+    k8 = max(2, int(round(8.0 / max(segment_length, 1e-9))) + 1)
+    x = np.array([curves[i][0] for i in rest], dtype=np.float64).reshape(-1, 3)
+    h = -np.array([_end_tangent(curves[i], k8, tip=False) for i in rest]).reshape(-1, 3)
+    tip_from = lengths - 1 - WALK_TIP / max(segment_length, 1e-9)
+    cos_w = np.cos(np.radians(WALK_ANGLE))
+    alive = np.ones(len(rest), dtype=bool)
+    path = np.empty((int(np.ceil(length)), len(rest), 3))
+    k = min(24, len(pts))
+    for s in range(len(path)):
+        idx = np.flatnonzero(alive)
+        if not len(idx):
+            break
+        d, j = tree.query(x[idx], k=k, distance_upper_bound=WALK_RADIUS)
+        d, j = d.reshape(len(idx), k), j.reshape(len(idx), k)
+        ok = np.isfinite(d)
+        jj = np.where(ok, j, 0)
+        ok &= owner[jj] != rest[idx][:, None]
+        w = np.where(ok, 1.0 / np.maximum(d, 0.5) ** 2, 0.0)
+        v = -np.einsum("pk,pkc->pc", w, tan[jj])
+        size = np.linalg.norm(v, axis=1)
+        v /= np.maximum(size, 1e-12)[:, None]
+        # where the other guides disagree (a tie, a whorl's centre, strands crossing), their
+        # flow says nothing of where this hair came from: the walk ends there, ungrafted
+        total = w.sum(axis=1)
+        lost = (total > 0) & (size < WALK_COHERENCE * total)
+        alive[idx[lost]] = False
+        steer = ((size > 1e-9) & (np.einsum("pc,pc->p", v, h[idx]) > WALK_AGREE))[~lost]
+        v, idx = v[~lost], idx[~lost]
+        if not len(idx):
+            break
+        me = rest[idx][:, None]
+        h[idx[steer]] = v[steer]
+        x[idx] += h[idx]
+        if lines is not None and len(lines.points):
+            _, near = lines.tree.query(x[idx], k=min(4, len(lines.points)))
+            c = lines.points[near.reshape(len(idx), -1)].mean(axis=1) - x[idx]
+            x[idx] += c - np.einsum("pc,pc->p", c, h[idx])[:, None] * h[idx]
+        path[s, idx] = x[idx]
+        # the points (nearest first) where the walk meets another guide's tip, running its way
+        d, j = tree.query(x[idx], k=min(16, len(pts)), distance_upper_bound=reach)
+        d, j = d.reshape(len(idx), -1), j.reshape(len(idx), -1)
+        jj = np.where(np.isfinite(d), j, 0)
+        hit = (np.isfinite(d) & (owner[jj] != me) & (k_of[jj] > 0) & (k_of[jj] >= tip_from[owner[jj]])
+               & (np.einsum("pkc,pc->pk", tan[jj], -h[idx]) >= cos_w))
+        for r in np.flatnonzero(hit.any(axis=1)):
+            t = jj[r, np.argmax(hit[r])]
+            found[int(rest[idx[r]])] = (int(owner[t]), int(k_of[t]), path[:s, idx[r]][::-1].copy())
+            alive[idx[r]] = False
+    return found
+
+
 def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, segment_length: float,
                 reach: int = 4, lines=None, min_strength: float = 0.02) -> tuple[Guides, dict]:
     """Beyond the paper: a guide whose root lies off the scalp beside another guide, heading
@@ -294,10 +404,18 @@ def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, seg
     points up to the junction, then its own. Grafts are followed in chains (the other may be
     grafted too); a loop of them (round a whorl) is cut at its first guide.
 
+    A root off the scalp that no such graft takes, a wavy or interrupted groove's fragment whose
+    join the connection tests refused, walks back against the other guides' flow for up to
+    ``params.graft_walk`` mm (see :func:`_graft_walks`); where the walk meets another guide's
+    tip region, running its way, it is grafted there: that guide's points up to there, the
+    walk, then its own (on the tuning seeds against straight growth from mid-strand: precision
+    better on 15 of 22, the flow median on 12, coverage on 11).
+
     Parameters
     ----------
     guides : polylines (mm), root first, about ``segment_length`` apart.
-    params : ``graft_distance`` (mm; 0 turns grafting off) and ``graft_angle`` (degrees)
+    params : ``graft_distance`` (mm; 0 turns grafting off, walks included), ``graft_walk``
+        (mm; 0: no walks) and ``graft_angle`` (degrees)
         between the guide's heading at its root and the other guide's at the junction; beyond
         ``graft_line_angle`` a graft also needs ``lines`` to show a strand line at the junction
         within that angle of the other guide (a wide graft follows hair the sculpt shows, not a
@@ -311,11 +429,12 @@ def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, seg
 
     Returns
     -------
-    The guides, grafted ones with ``connected`` set, and the stage's count.
+    The guides, grafted ones with ``connected`` set, and the stage's counts (``grafted`` in
+    all, ``walked`` of them by a walk).
     """
     n = len(guides)
     if n < 2 or params.graft_distance <= 0:
-        return guides, {"grafted": 0}
+        return guides, {"grafted": 0, "walked": 0}
     curves = [np.asarray(c, dtype=np.float64) for c in guides.curves]
     lengths = np.array([len(c) for c in curves])
     pts = np.concatenate(curves)
@@ -347,6 +466,10 @@ def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, seg
         if len(near):
             j = near[np.argmin(np.linalg.norm(pts[near] - pts[start[i]], axis=1))]
             parent[i], junction[i] = owner[j], k_of[j]
+    walks = _graft_walks(curves, off[parent[off] < 0], pts, tan, owner, k_of, lengths, length=params.graft_walk,
+                         reach=WALK_REACH, segment_length=segment_length, lines=lines)
+    for i, (o, k, _) in walks.items():
+        parent[i], junction[i] = o, k
     # a loop of grafts (round a whorl) is cut at the first of its guides; a chain that runs
     # into a loop it is not part of is left for that guide to cut
     for i in range(n):
@@ -372,8 +495,9 @@ def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, seg
                 done[j] = curves[j]
             else:
                 head = done[o][:len(done[o]) - len(curves[o]) + junction[j] + 1]
-                done[j] = np.concatenate([head, curves[j]])
+                done[j] = np.concatenate([head, walks[j][2] if j in walks else np.zeros((0, 3)), curves[j]])
     grafted = parent >= 0
     out = [resample(done[i], segment_length) if grafted[i] else curves[i] for i in range(n)]
     connected = guides.get("connected") | grafted.astype(np.int64)
-    return guides.replace(curves=out, connected=connected), {"grafted": int(grafted.sum())}
+    walked = int(sum(grafted[i] for i in walks))
+    return guides.replace(curves=out, connected=connected), {"grafted": int(grafted.sum()), "walked": walked}
