@@ -356,6 +356,22 @@ def test_a_walk_ends_where_the_other_guides_disagree():
     assert _graft([trunk, fragment, one_way, agreeing])[1] == {"grafted": 1, "walked": 1}
 
 
+def test_walks_round_a_ring_are_cut_where_they_would_loop():
+    # four arcs round a circle in the air (z = 50 mm, off the scalp), each rooted 8.4 mm past the
+    # one before it: every root walks back to the tip before it, and the ring of walk grafts is
+    # cut at its first guide, as a ring of direct grafts is (below)
+    def arc(k):
+        a = np.radians(np.linspace(90 * k + 6, 90 * k + 84, 120))
+        return resample(np.stack([40 * np.cos(a), 40 * np.sin(a), np.full_like(a, 50.0)], axis=1), 0.5)
+    arcs = [arc(k) for k in range(4)]
+    out, res = _graft(arcs)
+    assert res == {"grafted": 3, "walked": 3}
+    np.testing.assert_array_equal(out.curves[0], arcs[0])
+    for k in (1, 2, 3):
+        np.testing.assert_allclose(out.curves[k][0], arcs[0][0])
+        np.testing.assert_allclose(out.curves[k][-1], arcs[k][-1])
+
+
 def test_grafts_follow_chains_and_never_loop():
     a = _line([0, 0, 0], [0, 0, 60])
     b = _line([2, 0, 20], [2, 0, 80])     # beside a
