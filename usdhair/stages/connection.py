@@ -308,12 +308,13 @@ WALK_AGREE = 0.3
 WALK_COHERENCE = 0.9
 
 
-def _graft_walks(curves: list[np.ndarray], rest: np.ndarray, pts: np.ndarray, tan: np.ndarray, owner: np.ndarray,
-                 k_of: np.ndarray, lengths: np.ndarray, *, length: float, reach: float, segment_length: float,
-                 lines=None) -> dict[int, tuple[int, int, np.ndarray]]:
+def _graft_walks(curves: list[np.ndarray], rest: np.ndarray, pts: np.ndarray, tree: cKDTree, tan: np.ndarray,
+                 owner: np.ndarray, k_of: np.ndarray, lengths: np.ndarray, *, length: float, reach: float,
+                 segment_length: float, lines=None) -> dict[int, tuple[int, int, np.ndarray]]:
     """Walks back from the roots of ``rest`` (guide indices) against the other guides' flow.
 
-    ``pts`` (P, 3) are all guides' points in order (about ``segment_length`` mm apart), ``tan``
+    ``pts`` (P, 3) are all guides' points in order (about ``segment_length`` mm apart), ``tree``
+    their k-d tree (the one :func:`graft_roots` asks too), ``tan``
     their unit tangents, ``owner`` their guide, ``k_of`` their index in it; ``lengths`` the
     guides' point counts; ``lines`` the sculpt's strand lines (None: the walk is not held to the
     surface).
@@ -339,7 +340,6 @@ def _graft_walks(curves: list[np.ndarray], rest: np.ndarray, pts: np.ndarray, ta
     found: dict[int, tuple[int, int, np.ndarray]] = {}
     if not len(rest) or length <= 0:
         return found
-    tree = cKDTree(pts)
     k8 = max(2, int(round(8.0 / max(segment_length, 1e-9))) + 1)
     x = np.array([curves[i][0] for i in rest], dtype=np.float64).reshape(-1, 3)
     h = -np.array([_end_tangent(curves[i], k8, tip=False) for i in rest]).reshape(-1, 3)
@@ -447,7 +447,8 @@ def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, seg
     cos_max = np.cos(np.radians(params.graft_angle))
     cos_line = np.cos(np.radians(params.graft_line_angle))
     tip_points = int(np.ceil(params.graft_distance / segment_length))
-    hits = cKDTree(pts).query_ball_point(pts[start[off]], params.graft_distance) if len(off) else []
+    tree = cKDTree(pts) if len(off) else None
+    hits = tree.query_ball_point(pts[start[off]], params.graft_distance) if len(off) else []
     parent = np.full(n, -1)
     junction = np.zeros(n, dtype=np.int64)
     for i, near in zip(off, hits):
@@ -466,8 +467,8 @@ def graft_roots(guides: Guides, params: ConnectionParams, *, scalp_distance, seg
         if len(near):
             j = near[np.argmin(np.linalg.norm(pts[near] - pts[start[i]], axis=1))]
             parent[i], junction[i] = owner[j], k_of[j]
-    walks = _graft_walks(curves, off[parent[off] < 0], pts, tan, owner, k_of, lengths, length=params.graft_walk,
-                         reach=WALK_REACH, segment_length=segment_length, lines=lines)
+    walks = _graft_walks(curves, off[parent[off] < 0], pts, tree, tan, owner, k_of, lengths,
+                         length=params.graft_walk, reach=WALK_REACH, segment_length=segment_length, lines=lines)
     for i, (o, k, _) in walks.items():
         parent[i], junction[i] = o, k
     # a loop of grafts (round a whorl) is cut at the first of its guides; a chain that runs
