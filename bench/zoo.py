@@ -52,8 +52,8 @@ TARGETS = {
     "resolution_guide_count_ratio": ("within", 0.10),
     "resolution_hausdorff_mm_median": ("<=", 2.0),
 }
-REPORTED = list(TARGETS) + ["truth_coverage_4mm", "vdb_flow_defined_share", "max_stray_mm", "off_sheet_points_8mm",
-                            "max_off_sheet_mm", "wall_s"]
+REPORTED = list(TARGETS) + ["truth_coverage_4mm", "vdb_flow_defined_share", "scalp_bare_15mm", "max_stray_mm",
+                            "off_sheet_points_8mm", "max_off_sheet_mm", "wall_s"]
 
 
 def meets(metric: str, value) -> bool:

@@ -186,6 +186,9 @@ def test_metrics_score_the_truth_perfectly_and_known_bad_guides_badly(small_shot
         stray[0] - truth.head_points.mean(axis=0), axis=1, keepdims=True)
     bad = zoo_metrics(stray, kinds[:1], truth, hair_points=hair.points, hair_triangles=hair.triangles)
     assert bad["stray_points_5mm"] > 0 and bad["roots_on_scalp"] == 0.0
+    # one guide rooted off the head leaves all the scalp bare; the strands (rooted where their
+    # grooves start, at the parting and the hairline) leave less
+    assert bad["scalp_bare_15mm"] == 1.0 and good["scalp_bare_15mm"] < 0.9
     through = [np.linspace(truth.head_points.mean(axis=0) - 30, truth.head_points.mean(axis=0) + 30, 20)]
     inside = zoo_metrics(through, kinds[:1], truth, hair_points=hair.points, hair_triangles=hair.triangles)
     assert inside["points_inside_head"] > 0
@@ -220,6 +223,27 @@ def test_off_sheet_distance_is_the_depth_under_an_open_shell_beyond_the_scalp():
     assert off[0] > OFF_SHEET > off[1] > 0.0 and np.sum(off[4:] > OFF_SHEET) >= 5
     closed, closed_tris = sphere(95.0, 4)
     assert np.all(off_sheet_distances(q, closed, closed_tris, hp, ht, scalp) == 0.0)
+
+
+def test_bare_scalp_is_the_share_of_it_under_the_hair_far_from_every_root():
+    """A flat 100 mm square of scalp under a sheet of hair 10 mm over its left 50 mm: the scalp
+    under the hair (within 25 mm of the sheet) is its left 50 + √(25² − 10²) mm; one root at
+    (25, 50) leaves all of that bare but a disc of 15 mm (to the sampling's ±0.5 %)."""
+    from usdhair.evaluate import UNDER_HAIR, scalp_bare_share
+
+    head = np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 0.0], [100.0, 100.0, 0.0], [0.0, 100.0, 0.0]])
+    scalp = np.array([[0, 1, 2], [0, 2, 3]])
+    sheet = np.array([[0.0, 0.0, 10.0], [50.0, 0.0, 10.0], [50.0, 100.0, 10.0], [0.0, 100.0, 10.0]])
+    under = (50.0 + np.sqrt(UNDER_HAIR ** 2 - 10.0 ** 2)) * 100.0
+    got = scalp_bare_share(np.array([[25.0, 50.0, 0.0]]), head, scalp, sheet, scalp, radius=15.0)
+    assert got == pytest.approx(1.0 - np.pi * 15.0 ** 2 / under, abs=0.005)
+    # seeded: the same share again; roots every 10 mm leave nothing bare; none leave it all
+    assert scalp_bare_share(np.array([[25.0, 50.0, 0.0]]), head, scalp, sheet, scalp, radius=15.0) == got
+    grid = np.stack(np.meshgrid(np.arange(0.0, 101.0, 10.0), np.arange(0.0, 101.0, 10.0), [0.0]), -1).reshape(-1, 3)
+    assert scalp_bare_share(grid, head, scalp, sheet, scalp, radius=15.0) == 0.0
+    assert scalp_bare_share(np.zeros((0, 3)), head, scalp, sheet, scalp, radius=15.0) == 1.0
+    far = sheet + np.array([0.0, 0.0, 100.0])
+    assert np.isnan(scalp_bare_share(grid, head, scalp, far, scalp, radius=15.0))
 
 
 def test_is_a_truth_record():

@@ -33,6 +33,11 @@ Metrics of :func:`zoo_metrics` (one shot):
   distance. Beyond the scalp an open shell's hair is the sheet itself (long hair, a bob's
   flare): the stray metric's layer between head and shell also takes in the air under the
   hanging sheet, where growth from the sheet to the scalp crosses it unseen by that metric.
+* ``scalp_bare_15mm``: share of the scalp under the hair (its area within
+  :data:`UNDER_HAIR` mm of the sculpt, sampled evenly) farther than 15 mm from every guide
+  root: a groom interpolates its hair from the guides rooted near it, and where none is the
+  scalp's hair follows guides from far off (coverage completion seeds a trace every 6 mm where
+  no root is within 10 mm: this is the scalp its traces did not reach).
 * ``roots_on_scalp``: share of guide roots within 1 mm of a scalp triangle;
   ``points_inside_head``: guide points inside the head (winding number ≥ ½, more than
   0.01 mm from its surface); ``guides_by_kind``.
@@ -54,6 +59,8 @@ OFF_SHEET = 8.0
 #: strategies whose guides come from curvature analysis of the sculpt
 CURVATURE_KINDS = frozenset({"shortest", "skeleton", "groove", "joined"})
 STEP = 0.5  # mm: guides and truth are compared densely resampled at this spacing
+#: mm: the scalp this near the sculpt is under the hair (the zoo's hair lies 8-14 mm over it)
+UNDER_HAIR = 25.0
 
 
 def _dense(curves: list[np.ndarray], step: float = STEP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -271,10 +278,48 @@ def zoo_metrics(curves: list[np.ndarray], kinds: np.ndarray, truth: Truth, *, ha
     scalp = truth.head_triangles[np.asarray(truth.scalp_triangles, dtype=bool)]
     d_root, _ = closest(truth.head_points, scalp, roots)
     out["roots_on_scalp"] = float(np.mean(d_root <= 1.0)) if len(roots) else float("nan")
+    out["scalp_bare_15mm"] = scalp_bare_share(roots, truth.head_points, scalp, hair_points, hair_triangles,
+                                              radius=15.0)
     w = winding(truth.head_points, truth.head_triangles, written)
     d_head, _ = closest(truth.head_points, truth.head_triangles, written)
     out["points_inside_head"] = int(np.sum((w >= 0.5) & (d_head > 0.01)))
     return out
+
+
+def scalp_bare_share(roots: np.ndarray, head_points: np.ndarray, scalp_triangles: np.ndarray,
+                     hair_points: np.ndarray, hair_triangles: np.ndarray, *, radius: float,
+                     samples: int = 20000, seed: int = 0) -> float:
+    """Share of the scalp under the hair farther than ``radius`` mm from every root.
+
+    Parameters
+    ----------
+    roots : (R, 3) guide roots, mm.
+    head_points : (N, 3) mm; scalp_triangles : (S, 3) the scalp's triangles of the head.
+    hair_points, hair_triangles : the sculpt, mm.
+    samples, seed : the scalp is sampled evenly by area at this many points (seeded: the
+        same shot gives the same share); those within :data:`UNDER_HAIR` mm of the sculpt
+        count. NaN when none does; 1 when there are no roots.
+    """
+    P = np.asarray(head_points, dtype=np.float64)
+    T = np.asarray(scalp_triangles, dtype=np.int64).reshape(-1, 3)
+    area = 0.5 * np.linalg.norm(np.cross(P[T[:, 1]] - P[T[:, 0]], P[T[:, 2]] - P[T[:, 0]]), axis=1)
+    if not len(T) or area.sum() <= 0:
+        return float("nan")
+    rng = np.random.default_rng(seed)
+    k = rng.choice(len(T), size=samples, p=area / area.sum())
+    u, v = rng.random((2, samples))
+    fold = u + v > 1.0
+    u[fold], v[fold] = 1.0 - u[fold], 1.0 - v[fold]
+    a = P[T[k, 0]]
+    x = a + u[:, None] * (P[T[k, 1]] - a) + v[:, None] * (P[T[k, 2]] - a)
+    d_hair, _ = closest(hair_points, hair_triangles, x)
+    x = x[d_hair <= UNDER_HAIR]
+    if not len(x):
+        return float("nan")
+    if not len(roots):
+        return 1.0
+    d, _ = cKDTree(np.asarray(roots, dtype=np.float64).reshape(-1, 3)).query(x)
+    return float(np.mean(d > radius))
 
 
 def resolution_pair(low: list[np.ndarray], high: list[np.ndarray]) -> dict:
