@@ -542,3 +542,49 @@ def test_faces_through_a_point_are_every_triangle_it_lies_on():
     ring = [sorted(np.flatnonzero((F == F[i, 2]).any(axis=1))) for i in f]
     assert [sorted(r[r >= 0]) for r in got] == ring
     assert {len(r) for r in ring} == {5, 6}
+
+
+def _noisy_sphere(radius: float, subdivisions: int, jitter: float, seed: int = 5):
+    import trimesh
+
+    s = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    p = np.asarray(s.vertices) + np.random.default_rng(seed).normal(scale=jitter, size=s.vertices.shape)
+    return p, np.asarray(s.faces, dtype=np.int64)
+
+
+def _angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)))
+
+
+def test_smooth_normals_of_a_noisy_fine_sphere_are_its_radial_directions():
+    """A sphere of 40 mm, 1 mm edges, each vertex jittered 0.3 mm (a noisy million-triangle
+    sculpt's scale): its triangles' normals lie a median tens of degrees off the surface's,
+    the normals averaged over 2 mm of it within a few."""
+    p, t = _noisy_sphere(40.0, 6, 0.3)
+    prox = MeshProximity(p, t)
+    radial = p[t].mean(axis=1)
+    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+    raw = _angles_deg(prox.face_normals, radial)
+    smooth = prox.smooth_normals(2.0)
+    got = _angles_deg(smooth, radial)
+    assert np.median(raw) > 25.0                                  # the noise is real
+    assert np.median(got) < 3.0 and np.percentile(got, 99) < 8.0
+    np.testing.assert_allclose(np.linalg.norm(smooth, axis=1), 1.0, rtol=1e-12)
+    assert prox.smooth_normals(2.0) is smooth                     # computed once per radius
+    wider = _angles_deg(prox.smooth_normals(4.0), radial)
+    assert np.median(wider) < np.median(got)                      # more surface, less noise
+    assert prox.smooth_normals(0.0) is prox.face_normals
+
+
+def test_smooth_normals_never_cross_to_another_piece_or_side():
+    """Two concentric spheres 1 mm apart, the inner one facing in (a thin closed shell's two
+    sides): averaged over 4 mm, far more than the gap, each side keeps its own way."""
+    po, to = _noisy_sphere(40.0, 5, 0.1, seed=1)
+    pi_, ti = _noisy_sphere(39.0, 5, 0.1, seed=2)
+    p = np.concatenate([po, pi_])
+    t = np.concatenate([to, ti[:, ::-1] + len(po)])
+    prox = MeshProximity(p, t)
+    centre = p[t].mean(axis=1)
+    centre /= np.linalg.norm(centre, axis=1, keepdims=True)
+    out = np.einsum("ij,ij->i", prox.smooth_normals(4.0), centre)
+    assert out[:len(to)].min() > 0.95 and out[len(to):].max() < -0.95

@@ -186,6 +186,11 @@ class GridNeighbours:
         return out
 
 
+#: :meth:`MeshProximity.smooth_normals` averages at most this many times (a sculpt whose edges
+#: are far shorter than its radius: 1M triangles of 0.1 mm)
+SMOOTH_MAX_STEPS = 400
+
+
 class MeshProximity:
     """Exact closest-point queries on a triangle mesh (solver object: build once, query often).
 
@@ -214,6 +219,7 @@ class MeshProximity:
         self._build()
         self._winding = None
         self._vertex_faces: np.ndarray | None = None
+        self._smooth: dict[float, np.ndarray] = {}
 
     def _build(self) -> None:
         """The tree: a complete binary tree over LEAF-triangle leaves, each node's triangles
@@ -256,6 +262,49 @@ class MeshProximity:
         parts = core_slices(len(p), least=CLOSEST_ROWS_PER_CORE)
         on_cores(rows, parts, len(parts))
         return closest, np.sqrt(sq), tri
+
+    def smooth_normals(self, radius: float) -> np.ndarray:
+        """(M, 3) unit face normals of the surface averaged over about ``radius`` mm of it.
+
+        A sculpt's own face normals are those of its triangles: on a fine, noisy sculpt (a
+        ZBrush sculpt at a million triangles; the zoo's zoo003, 0.3 mm of jitter on 0.57 mm
+        edges) they lie a median 70° off the shell's (the head's outward direction · normal
+        0.35 where its traced guides left the hair), so any test of which way the shell faces
+        is noise there.
+        The area-weighted vertex normals are averaged over the mesh's edges (each step each
+        vertex takes the mean of itself and its neighbours) as many times as ``(radius /
+        mean edge)²``, a random walk that far along the surface, never across to another
+        piece or the other side of a thin shell; each face takes the mean of its corners'.
+        Computed once per radius; 0 gives the faces' own normals.
+        """
+        if radius <= 0 or not len(self.triangles):
+            return self.face_normals
+        out = self._smooth.get(radius)
+        if out is not None:
+            return out
+        from scipy import sparse
+
+        p, t = self.points, self.triangles
+        area_n = np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]])
+        n = len(p)
+        vn = np.zeros((n, 3))
+        for k in range(3):
+            for j in range(3):
+                vn[:, j] += np.bincount(t[:, k], weights=area_n[:, j], minlength=n)
+        i = np.concatenate([t[:, 0], t[:, 1], t[:, 2], np.arange(n)])
+        j = np.concatenate([t[:, 1], t[:, 2], t[:, 0], np.arange(n)])
+        a = sparse.coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)).tocsr()
+        a = a + a.T
+        a.data[:] = 1.0
+        w = sparse.diags(1.0 / np.asarray(a.sum(axis=1)).ravel()) @ a
+        edge = float(np.linalg.norm(p[t[:, 1]] - p[t[:, 0]], axis=1).mean())
+        for _ in range(min(SMOOTH_MAX_STEPS, int(np.ceil((radius / max(edge, 1e-9)) ** 2)))):
+            vn = w @ vn
+        fn = vn[t].sum(axis=1)
+        size = np.linalg.norm(fn, axis=1, keepdims=True)
+        out = np.where(size > 1e-30, fn / np.maximum(size, 1e-30), self.face_normals)
+        self._smooth[radius] = out
+        return out
 
     def faces_through(self, closest: np.ndarray, triangle: np.ndarray, tolerance: float = 1e-7) -> np.ndarray:
         """(P, K) the triangles each point of the mesh lies on, within ``tolerance`` mm

@@ -327,6 +327,41 @@ def test_traces_rise_into_the_hair_and_follow_it_to_its_edge(head, hair):
         assert np.linalg.norm(full - g[-1], axis=1).min() < 1.0  # the same path, cut short
 
 
+def test_traces_under_a_noisy_fine_shell_run_as_under_a_smooth_one(head, hair, monkeypatch):
+    """The hair cap at 80k triangles, each vertex jittered 0.3 mm (a noisy sculpt at a million
+    triangles has such triangles): its triangles' normals are noise, so every test of which way
+    the shell faces read them wrong and 104 of 106 traces left the hair as they rose. The
+    shell's normals over 2 mm of it (:meth:`MeshProximity.smooth_normals`) give the smooth
+    cap's traces: as many, on the same paths."""
+    from usdhair.stages import volume as volume_mod
+
+    sdf, _, scalp = head
+    _, _, flow, smooth_volume = hair
+    hp, quads = hair_cap(HAIR_R, 200)
+    ht = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    n = np.cross(hp[ht[:, 1]] - hp[ht[:, 0]], hp[ht[:, 2]] - hp[ht[:, 0]])
+    if np.mean(np.einsum("ij,ij->i", n, hp[ht].mean(axis=1)) > 0) < 0.5:
+        ht = ht[:, ::-1]
+    hp = hp + np.random.default_rng(3).normal(scale=0.3, size=hp.shape)
+    noisy = HairVolume(hp, ht, closed=False, head=sdf)
+    seeds = bare_seeds(scalp.points, np.zeros((0, 3)), spacing=10.0, radius=10.0)
+
+    def trace(volume):
+        return trace_from_scalp(seeds, flow=flow, sdf=sdf, volume=volume, step=2.0, max_length=400.0,
+                                min_length=20.0, min_cut_length=20.0, push_offset=0.2, segment_length=2.0,
+                                **TRACE_ENDS)
+    ref, got = trace(smooth_volume), trace(noisy)
+    assert len(ref.guides) > 80 and len(got.guides) >= len(ref.guides) - 2
+    by_seed = dict(zip(ref.seeds.tolist(), ref.guides))
+    shared = [(by_seed[s], g) for s, g in zip(got.seeds.tolist(), got.guides) if s in by_seed]
+    assert len(shared) >= len(ref.guides) - 2
+    far = [cKDTree(r).query(g)[0].max() for r, g in shared]
+    assert np.median(far) < 0.5 and max(far) < 3.0
+    # with the triangles' own normals (the sculpt's normals over no surface at all) they left
+    monkeypatch.setattr(volume_mod, "NORMAL_RADIUS", 0.0)
+    assert len(trace(HairVolume(hp, ht, closed=False, head=sdf)).guides) < 10
+
+
 def test_a_trace_in_the_hair_follows_the_sculpts_strand_lines_not_only_the_field(head, hair):
     """The field falls along the meridians, but the sculpt's strand lines run 30° off them
     (a wave the interpolated field smoothed away): in the hair, traces run along the lines,

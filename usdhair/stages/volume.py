@@ -29,6 +29,14 @@ NEAR_HEAD = 1.0
 #: mm: a point whose nearest scalp point is farther than its nearest head point by more than
 #: this lies beyond the scalp
 BEYOND_SCALP = 0.5
+#: mm: the sculpt's normals here are its surface's over this much of it, not its triangles'
+#: (:meth:`usdhair.geometry.MeshProximity.smooth_normals`): on a fine, noisy sculpt the
+#: triangles' normals are noise, and every test of which way the shell faces (under it, its
+#: top side or underside, a rim, an overhang) read them wrong: on ten of the zoo's shots of
+#: 0.5-2M triangles, jittered 0.2-0.3 mm, completion dropped 72-99 % of its traces, most as they
+#: rose from the scalp (zoo003: 574 of 698 left the hair within 20 mm), and left the scalp bare
+#: between the grooves
+NORMAL_RADIUS = 2.0
 
 
 def _stays_on_one_side(d_a: np.ndarray, d_b: np.ndarray, length: np.ndarray) -> np.ndarray:
@@ -76,7 +84,7 @@ class HairVolume:
     def signed_distance(self, p: np.ndarray, *, came_from: np.ndarray | None = None,
                         came_from_distance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(P,) distance to the sculpt, negative on its inner side; the closest points; and
-        the outward unit normals there.
+        the surface's outward unit normals there (over :data:`NORMAL_RADIUS` of it).
 
         ``came_from`` (P, 3) and ``came_from_distance`` (P,): where each point moved from in a
         straight line and what this gave there. A closed sculpt's side is then inherited
@@ -117,11 +125,12 @@ class HairVolume:
         return np.where(inside, -d, d), c, n
 
     def _nearest(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The points as (P, 3) float64, their closest sculpt points, distances and the normals
-        of the faces those lie on."""
+        """The points as (P, 3) float64, their closest sculpt points, distances and the
+        surface's normals there (those of the faces they lie on, averaged over
+        :data:`NORMAL_RADIUS` mm of the surface)."""
         p = np.atleast_2d(np.asarray(p, dtype=np.float64))
         c, d, tri = self.sculpt.query(p)
-        return p, c, d, self.sculpt.face_normals[tri]
+        return p, c, d, self.sculpt.smooth_normals(NORMAL_RADIUS)[tri]
 
     @staticmethod
     def _open_signed(p: np.ndarray, c: np.ndarray, d: np.ndarray, n: np.ndarray) -> np.ndarray:
