@@ -330,7 +330,7 @@ def test_traces_rise_into_the_hair_and_follow_it_to_its_edge(head, hair):
 def test_traces_under_a_noisy_fine_shell_run_as_under_a_smooth_one(head, hair, monkeypatch):
     """The hair cap at 80k triangles, each vertex jittered 0.3 mm (a noisy sculpt at a million
     triangles has such triangles): its triangles' normals are noise, so every test of which way
-    the shell faces read them wrong and 104 of 106 traces left the hair as they rose. The
+    the shell faces read them wrong, and 104 of its 106 traces were dropped. The
     shell's normals over 2 mm of it (:meth:`MeshProximity.smooth_normals`) give the smooth
     cap's traces: as many, on the same paths."""
     from usdhair.stages import volume as volume_mod

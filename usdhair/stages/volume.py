@@ -134,7 +134,8 @@ class HairVolume:
 
     @staticmethod
     def _open_signed(p: np.ndarray, c: np.ndarray, d: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """An open sculpt's signed distance: negative under the nearest face (its normal)."""
+        """An open sculpt's signed distance: negative under the nearest face (by the surface's
+        normal there, ``n``)."""
         return np.where(np.einsum("ij,ij->i", p - c, n) < 0, -d, d)
 
     def _winding_inside(self, p: np.ndarray) -> np.ndarray:
