@@ -557,7 +557,7 @@ def _angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def test_smooth_normals_of_a_noisy_fine_sphere_are_its_radial_directions():
-    """A sphere of 40 mm, 1 mm edges, each vertex jittered 0.3 mm (a noisy million-triangle
+    """A sphere of 40 mm, 0.7 mm edges, each vertex jittered 0.3 mm (a noisy million-triangle
     sculpt's scale): its triangles' normals lie a median tens of degrees off the surface's,
     the normals averaged over 2 mm of it within a few."""
     p, t = _noisy_sphere(40.0, 6, 0.3)

@@ -226,24 +226,32 @@ def test_off_sheet_distance_is_the_depth_under_an_open_shell_beyond_the_scalp():
 
 
 def test_bare_scalp_is_the_share_of_it_under_the_hair_far_from_every_root():
-    """A flat 100 mm square of scalp under a sheet of hair 10 mm over its left 50 mm: the scalp
-    under the hair (within 25 mm of the sheet) is its left 50 + √(25² − 10²) mm; one root at
-    (25, 50) leaves all of that bare but a disc of 15 mm (to the sampling's ±0.5 %)."""
+    """A flat 100 mm square of scalp (a fan of four triangles of 5 to 45 % of it round (10,
+    30): sampled evenly by area, not by triangle) under a sheet of hair 10 mm over its left
+    50 mm: the scalp under the hair (within 25 mm of the sheet) is its left 50 + √(25² − 10²)
+    mm; one root at (25, 50) leaves all of that bare but a disc of the radius (to the
+    sampling's ±0.5 %)."""
     from usdhair.evaluate import UNDER_HAIR, scalp_bare_share
 
-    head = np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 0.0], [100.0, 100.0, 0.0], [0.0, 100.0, 0.0]])
-    scalp = np.array([[0, 1, 2], [0, 2, 3]])
+    head = np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 0.0], [100.0, 100.0, 0.0], [0.0, 100.0, 0.0],
+                     [10.0, 30.0, 0.0]])
+    scalp = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])
     sheet = np.array([[0.0, 0.0, 10.0], [50.0, 0.0, 10.0], [50.0, 100.0, 10.0], [0.0, 100.0, 10.0]])
+    sheet_tris = np.array([[0, 1, 2], [0, 2, 3]])
     under = (50.0 + np.sqrt(UNDER_HAIR ** 2 - 10.0 ** 2)) * 100.0
-    got = scalp_bare_share(np.array([[25.0, 50.0, 0.0]]), head, scalp, sheet, scalp, radius=15.0)
+    got = scalp_bare_share(np.array([[25.0, 50.0, 0.0]]), head, scalp, sheet, sheet_tris, radius=15.0)
     assert got == pytest.approx(1.0 - np.pi * 15.0 ** 2 / under, abs=0.005)
-    # seeded: the same share again; roots every 10 mm leave nothing bare; none leave it all
-    assert scalp_bare_share(np.array([[25.0, 50.0, 0.0]]), head, scalp, sheet, scalp, radius=15.0) == got
+    narrow = scalp_bare_share(np.array([[25.0, 50.0, 0.0]]), head, scalp, sheet, sheet_tris, radius=8.0)
+    assert narrow == pytest.approx(1.0 - np.pi * 8.0 ** 2 / under, abs=0.005)
+    # seeded: the same share again; roots every 10 mm leave nothing bare; none leave it all,
+    # but no scalp under the hair is no share at all
+    assert scalp_bare_share(np.array([[25.0, 50.0, 0.0]]), head, scalp, sheet, sheet_tris, radius=15.0) == got
     grid = np.stack(np.meshgrid(np.arange(0.0, 101.0, 10.0), np.arange(0.0, 101.0, 10.0), [0.0]), -1).reshape(-1, 3)
-    assert scalp_bare_share(grid, head, scalp, sheet, scalp, radius=15.0) == 0.0
-    assert scalp_bare_share(np.zeros((0, 3)), head, scalp, sheet, scalp, radius=15.0) == 1.0
+    assert scalp_bare_share(grid, head, scalp, sheet, sheet_tris, radius=15.0) == 0.0
+    assert scalp_bare_share(np.zeros((0, 3)), head, scalp, sheet, sheet_tris, radius=15.0) == 1.0
     far = sheet + np.array([0.0, 0.0, 100.0])
-    assert np.isnan(scalp_bare_share(grid, head, scalp, far, scalp, radius=15.0))
+    assert np.isnan(scalp_bare_share(grid, head, scalp, far, sheet_tris, radius=15.0))
+    assert np.isnan(scalp_bare_share(np.zeros((0, 3)), head, scalp, far, sheet_tris, radius=15.0))
 
 
 def test_is_a_truth_record():

@@ -33,11 +33,11 @@ Metrics of :func:`zoo_metrics` (one shot):
   distance. Beyond the scalp an open shell's hair is the sheet itself (long hair, a bob's
   flare): the stray metric's layer between head and shell also takes in the air under the
   hanging sheet, where growth from the sheet to the scalp crosses it unseen by that metric.
-* ``scalp_bare_15mm``: share of the scalp under the hair (its area within
-  :data:`UNDER_HAIR` mm of the sculpt, sampled evenly) farther than 15 mm from every guide
-  root: a groom interpolates its hair from the guides rooted near it, and where none is the
-  scalp's hair follows guides from far off (coverage completion seeds a trace every 6 mm where
-  no root is within 10 mm: this is the scalp its traces did not reach).
+* ``scalp_bare_15mm``: share of the scalp under the hair (its area within :data:`UNDER_HAIR`
+  mm of the sculpt, sampled evenly) farther than 15 mm from every guide root on the scalp
+  (within 1 mm of it): a groom interpolates its hair from the guides rooted near it, and where
+  none is the scalp's hair follows guides from far off (coverage completion seeds a trace
+  every 6 mm where no root is within 10 mm: this is the scalp its traces did not reach).
 * ``roots_on_scalp``: share of guide roots within 1 mm of a scalp triangle;
   ``points_inside_head``: guide points inside the head (winding number ≥ ½, more than
   0.01 mm from its surface); ``guides_by_kind``.
@@ -278,8 +278,9 @@ def zoo_metrics(curves: list[np.ndarray], kinds: np.ndarray, truth: Truth, *, ha
     scalp = truth.head_triangles[np.asarray(truth.scalp_triangles, dtype=bool)]
     d_root, _ = closest(truth.head_points, scalp, roots)
     out["roots_on_scalp"] = float(np.mean(d_root <= 1.0)) if len(roots) else float("nan")
-    out["scalp_bare_15mm"] = scalp_bare_share(roots, truth.head_points, scalp, hair_points, hair_triangles,
-                                              radius=15.0)
+    # a root off the scalp (a guide never grown to it) guides no hair growing there
+    out["scalp_bare_15mm"] = scalp_bare_share(roots[d_root <= 1.0] if len(roots) else roots, truth.head_points,
+                                              scalp, hair_points, hair_triangles, radius=15.0)
     w = winding(truth.head_points, truth.head_triangles, written)
     d_head, _ = closest(truth.head_points, truth.head_triangles, written)
     out["points_inside_head"] = int(np.sum((w >= 0.5) & (d_head > 0.01)))

@@ -264,7 +264,8 @@ class MeshProximity:
         return closest, np.sqrt(sq), tri
 
     def smooth_normals(self, radius: float) -> np.ndarray:
-        """(M, 3) unit face normals of the surface averaged over about ``radius`` mm of it.
+        """(M, 3) face normals of the surface averaged over about ``radius`` mm of it (unit;
+        a face whose corners' averages cancel keeps its own normal, zero for a zero-area face).
 
         A sculpt's own face normals are those of its triangles: on a fine, noisy sculpt (a
         ZBrush sculpt at a million triangles; the zoo's zoo003, 0.3 mm of jitter on 0.57 mm
@@ -273,9 +274,11 @@ class MeshProximity:
         is noise there.
         The area-weighted vertex normals are averaged over the mesh's edges (each step each
         vertex takes the mean of itself and its neighbours) as many times as ``(radius /
-        mean edge)²``, a random walk that far along the surface, never across to another
-        piece or the other side of a thin shell; each face takes the mean of its corners'.
-        Computed once per radius; 0 gives the faces' own normals.
+        mean edge)²`` (at least once: on a coarse mesh one ring, more than the radius), a
+        random walk that far along the surface's edges: never across a gap to another piece,
+        nor across a seam where the mesh's vertices are split (an unwelded mesh keeps its
+        triangles' normals there); each face takes the mean of its corners'. Computed once
+        per radius; 0 gives the faces' own normals.
         """
         if radius <= 0 or not len(self.triangles):
             return self.face_normals

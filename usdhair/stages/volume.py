@@ -8,8 +8,9 @@ the scalp (the nearest head point off it) an open shell's hair is the sheet itse
 ``sheet_depth``, a point there deeper than that under the shell is outside (the air between
 long hair hanging off the head and the neck lies between head and shell too). Distances are
 exact (libigl): the signed distance to the sculpt is negative on the inner side of its surface
-(inside a closed sculpt, under an open one), signed by the normal of the nearest face (the
-sculpt is oriented away from the head by :mod:`usdhair.stages.prepare`).
+(inside a closed sculpt, under an open one: a closed sculpt's side by its winding number, an
+open one's by the surface's normal at the nearest face, :data:`NORMAL_RADIUS`; the sculpt is
+oriented away from the head by :mod:`usdhair.stages.prepare`).
 """
 
 from __future__ import annotations
