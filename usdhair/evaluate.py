@@ -51,7 +51,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .curves import length, resample, resampled_with_tangents
-from .geometry import is_closed
+from .geometry import area_samples, is_closed
 
 #: mm: beyond the scalp, a guide point farther than this from an open shell is off the sheet
 #: (the zoo's hair lies a median 8-14 mm over the scalp; hanging hair is thinner than that)
@@ -306,13 +306,8 @@ def scalp_bare_share(roots: np.ndarray, head_points: np.ndarray, scalp_triangles
     area = 0.5 * np.linalg.norm(np.cross(P[T[:, 1]] - P[T[:, 0]], P[T[:, 2]] - P[T[:, 0]]), axis=1)
     if not len(T) or area.sum() <= 0:
         return float("nan")
-    rng = np.random.default_rng(seed)
-    k = rng.choice(len(T), size=samples, p=area / area.sum())
-    u, v = rng.random((2, samples))
-    fold = u + v > 1.0
-    u[fold], v[fold] = 1.0 - u[fold], 1.0 - v[fold]
-    a = P[T[k, 0]]
-    x = a + u[:, None] * (P[T[k, 1]] - a) + v[:, None] * (P[T[k, 2]] - a)
+    k, w = area_samples(area, samples, np.random.default_rng(seed))
+    x = np.einsum("nk,nkd->nd", w, P[T[k]])
     d_hair, _ = closest(hair_points, hair_triangles, x)
     x = x[d_hair <= UNDER_HAIR]
     if not len(x):
@@ -476,9 +471,7 @@ def outer_surface_samples(hair_points: np.ndarray, hair_triangles: np.ndarray, h
     tri = hair_points[hair_triangles]
     nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     area = 0.5 * np.linalg.norm(nrm, axis=1)
-    f = rng.choice(len(tri), size=count, p=area / area.sum())
-    r1, r2 = np.sqrt(rng.random(count)), rng.random(count)
-    w = np.stack([1 - r1, r1 * (1 - r2), r1 * r2], axis=1)
+    f, w = area_samples(area, count, rng)
     p = np.einsum("nk,nkd->nd", w, tri[f])
     if not is_closed(hair_triangles):
         return p

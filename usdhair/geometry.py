@@ -467,6 +467,15 @@ def sample_triangles(points: np.ndarray, triangles: np.ndarray, *, max_area: flo
     return allp[np.sort(first)]
 
 
+def area_samples(area: np.ndarray, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Points spread evenly by area over triangles: (count,) indices into ``area`` (T,), each
+    triangle drawn in proportion to its area, and (count, 3) barycentric weights uniform over
+    it (``einsum("nk,nkd->nd", w, corners[pick])`` gives the points)."""
+    pick = rng.choice(len(area), size=count, p=area / area.sum())
+    r1, r2 = np.sqrt(rng.random(count)), rng.random(count)
+    return pick, np.stack([1 - r1, r1 * (1 - r2), r1 * r2], axis=1)
+
+
 def blue_noise(points: np.ndarray, spacing: float, *, seed: int = 0, priority: np.ndarray | None = None) -> np.ndarray:
     """Indices of a maximal subset of ``points`` no two closer than ``spacing``, in a fixed
     pseudo-random priority (deterministic), or in ``priority`` (lower first) when given.

@@ -68,7 +68,7 @@ from typing import Callable
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..geometry import blue_noise, core_slices, triangle_grid
+from ..geometry import area_samples, blue_noise, core_slices, triangle_grid
 from ..guides import Guides
 from ..interop import barycentric, parting_plane, parting_side, with_point_count
 from ..params import StrandsParams
@@ -292,9 +292,7 @@ def scalp_roots(sdf: HeadSDF, scalp: Scalp, count: int, seed: int) -> Roots:
     rng = np.random.default_rng([seed, 1])
     # four candidates a root: a maximal independent set over them is close to a maximal
     # Poisson-disk set, whose density is about 0.6 of the hexagonal packing's
-    pick = rng.choice(len(tri), size=4 * count, p=area / area.sum())
-    r1, r2 = np.sqrt(rng.random(4 * count)), rng.random(4 * count)
-    w = np.stack([1 - r1, r1 * (1 - r2), r1 * r2], axis=1)
+    pick, w = area_samples(area, 4 * count, rng)
     cand = np.einsum("nk,nkd->nd", w, tri[pick])
     # the independent set over four candidates a root holds about count roots at this spacing;
     # it is corrected from the count found (roots scale as 1 / spacing²) while it misses by more
